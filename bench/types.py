@@ -1,0 +1,260 @@
+"""The shared types of the harness: sequences, reconstructions, the method contract, errors.
+
+This module imports nothing else of the project, so that `methods` and `datasets`
+can depend on it without depending on the harness.
+
+Conventions (used everywhere):
+- tracks: (M, N, 2) float64 pixels, NaN where point n is not seen in frame m;
+- poses are camera-from-world: x_cam = R @ X + t, R (M, 3, 3) proper rotations, t (M, 3);
+- K: (3, 3) shared intrinsics or (M, 3, 3) per frame.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any, ClassVar, Literal
+
+import numpy as np
+
+SCHEMA_VERSION = 1
+
+#: The columns that other tools rely on, in this order (DESIGN.md "Results").
+RESULT_COLUMNS = (
+    "method", "dataset", "trial", "seed", "status", "error",
+    "shape_rms", "shape_rms_mirror", "mirror_ok", "rot_err_deg",
+    "fit_px", "reproj_px", "iterations", "converged", "seconds", "frames", "points",
+)
+
+#: Method needs of the camera, weakest first.
+CameraNeed = Literal["none", "principal_point", "intrinsics"]
+
+MIN_FRAMES = 3
+MIN_POINTS = 4
+
+
+# --------------------------------------------------------------------------- errors
+class HarnessError(Exception):
+    """Root of the harness's own exceptions."""
+
+    exit_code = 1
+
+
+class InputError(HarnessError):
+    """Bad input: a malformed file, NaN/inf, wrong shapes, too few frames or points."""
+
+    exit_code = 2
+
+
+class ConfigError(HarnessError):
+    """A bad configuration: unknown name, wrong type, out-of-range parameter."""
+
+    exit_code = 2
+
+
+class DegenerateError(InputError):
+    """The data cannot determine the answer (planar or rank-deficient configuration)."""
+
+
+# --------------------------------------------------------------------------- checks
+def check_array(name: str, a: Any, shape: tuple, *, finite: bool = True,
+                allow_nan: bool = False) -> np.ndarray:
+    """Return `a` as float64 with `shape` (None = any size), or raise InputError.
+
+    The message names the array, the expected and the found shape, e.g.
+    ``tracks: expected shape (M, N, 2), found (11, 50)``.
+    """
+    try:
+        arr = np.asarray(a, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{name}: expected a numeric array, found {type(a).__name__} ({exc})") from None
+    expected = "(" + ", ".join("?" if s is None else str(s) for s in shape) + ")"
+    if arr.ndim != len(shape) or any(s is not None and s != d for s, d in zip(shape, arr.shape)):
+        raise InputError(f"{name}: expected shape {expected}, found {tuple(arr.shape)}")
+    if finite:
+        bad = np.isinf(arr) if allow_nan else ~np.isfinite(arr)
+        if bad.any():
+            what = "inf" if allow_nan or np.isinf(arr).any() else "NaN"
+            idx = tuple(int(i) for i in np.argwhere(bad)[0])
+            raise InputError(f"{name}: contains {what} at index {idx}; values must be finite")
+    return arr
+
+
+# --------------------------------------------------------------------------- data
+@dataclass
+class Truth:
+    """Ground truth: world points (N, 3) and, where known, poses R (M, 3, 3), t (M, 3)."""
+
+    points: np.ndarray | None = None
+    R: np.ndarray | None = None
+    t: np.ndarray | None = None
+
+
+@dataclass
+class Sequence:
+    """Tracked feature points of one image sequence.
+
+    tracks: (M, N, 2) pixels, NaN where unseen. K: (3, 3) or (M, 3, 3), or None;
+    principal_point: (2,) when only that is known (derived from K when K is given).
+    """
+
+    name: str
+    tracks: np.ndarray
+    K: np.ndarray | None = None
+    principal_point: np.ndarray | None = None
+    truth: Truth | None = None
+    meta: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    @property
+    def frames(self) -> int:
+        return int(self.tracks.shape[0])
+
+    @property
+    def points(self) -> int:
+        return int(self.tracks.shape[1])
+
+    def validate(self) -> None:
+        """Check shapes and values at the boundary; raise InputError naming the array."""
+        self.tracks = check_array("tracks", self.tracks, (None, None, 2), allow_nan=True)
+        M, N, _ = self.tracks.shape
+        if M < MIN_FRAMES or N < MIN_POINTS:
+            raise InputError(f"tracks: {M} frames x {N} points; at least {MIN_FRAMES} frames "
+                             f"and {MIN_POINTS} points are needed")
+        # A point is either seen (both coordinates) or not (both NaN).
+        half = np.isnan(self.tracks[..., 0]) != np.isnan(self.tracks[..., 1])
+        if half.any():
+            m, n = (int(i) for i in np.argwhere(half)[0])
+            raise InputError(f"tracks: frame {m} point {n} has one coordinate NaN and one not")
+        if self.K is not None:
+            K = np.asarray(self.K, dtype=np.float64)
+            self.K = check_array("K", K, (3, 3) if K.ndim == 2 else (M, 3, 3))
+            Ks = self.intrinsics()
+            if np.any(Ks[:, 0, 0] <= 0) or np.any(Ks[:, 1, 1] <= 0) or np.any(
+                    np.abs(Ks[:, 2] - [0, 0, 1]) > 1e-12):
+                raise InputError("K: expected upper-triangular intrinsics with positive focal "
+                                 "lengths and last row (0, 0, 1)")
+        if self.principal_point is not None:
+            self.principal_point = check_array("principal_point", self.principal_point, (2,))
+        if self.truth is not None:
+            tr = self.truth
+            if tr.points is not None:
+                tr.points = check_array("points3d", tr.points, (N, 3))
+            if tr.R is not None:
+                tr.R = check_array("R", tr.R, (M, 3, 3))
+            if tr.t is not None:
+                tr.t = check_array("t", tr.t, (M, 3))
+            if (tr.R is None) != (tr.t is None):
+                raise InputError("R and t: give both camera-from-world poses or neither")
+
+    def intrinsics(self) -> np.ndarray | None:
+        """Per-frame intrinsics (M, 3, 3), or None when K is unknown."""
+        if self.K is None:
+            return None
+        K = np.asarray(self.K, dtype=np.float64)
+        return np.broadcast_to(K, (self.frames, 3, 3)) if K.ndim == 2 else K
+
+    def principal_points(self) -> np.ndarray | None:
+        """Per-frame principal points (M, 2), from K or from `principal_point`."""
+        if self.K is not None:
+            return self.intrinsics()[:, :2, 2].copy()
+        if self.principal_point is not None:
+            return np.broadcast_to(self.principal_point, (self.frames, 2)).copy()
+        return None
+
+    def observed(self) -> np.ndarray:
+        """Mask (M, N): True where a point is seen."""
+        return ~np.isnan(self.tracks[..., 0])
+
+    def complete(self) -> bool:
+        return bool(self.observed().all())
+
+    def subset(self, points: np.ndarray | None = None, frames: np.ndarray | None = None,
+               name: str | None = None) -> "Sequence":
+        """A new sequence with the chosen point and frame indices (truth kept in step)."""
+        p = slice(None) if points is None else np.asarray(points)
+        f = slice(None) if frames is None else np.asarray(frames)
+        K = self.K
+        if K is not None and np.ndim(K) == 3:
+            K = np.asarray(K)[f]
+        truth = None
+        if self.truth is not None:
+            tr = self.truth
+            truth = Truth(None if tr.points is None else tr.points[p],
+                          None if tr.R is None else tr.R[f],
+                          None if tr.t is None else tr.t[f])
+        return Sequence(name or self.name, self.tracks[f][:, p], K, self.principal_point,
+                        truth, dict(self.meta))
+
+
+@dataclass
+class Reconstruction:
+    """What a method returns.
+
+    points: (N, 3), NaN rows for points the method did not reconstruct;
+    R: (M, 3, 3) camera-from-world rotations, or None; NaN for frames it cannot determine;
+    t: (M, 3), NaN for components it cannot determine (e.g. t_z of an affine camera);
+    fitted: (M, N, 2) pixel positions predicted by the method's own camera model
+        (for `fit_px`), or None;
+    perspective: True when (R, t) with the sequence's K form a full perspective camera
+        (then `reproj_px` is defined);
+    info: diagnostics (iterations, converged, zeta, beta, eps, branch, ...).
+    """
+
+    points: np.ndarray
+    R: np.ndarray | None = None
+    t: np.ndarray | None = None
+    fitted: np.ndarray | None = None
+    perspective: bool = False
+    info: dict = field(default_factory=dict)
+
+    def validate(self, frames: int, points: int) -> None:
+        """Check the shapes against the sequence; raise InputError naming the array."""
+        self.points = check_array("reconstruction points", self.points, (points, 3),
+                                  allow_nan=True)
+        if self.R is not None:
+            self.R = check_array("reconstruction R", self.R, (frames, 3, 3), allow_nan=True)
+        if self.t is not None:
+            self.t = check_array("reconstruction t", self.t, (frames, 3), allow_nan=True)
+        if self.fitted is not None:
+            self.fitted = check_array("reconstruction fitted", self.fitted, (frames, points, 2),
+                                      allow_nan=True)
+
+
+# --------------------------------------------------------------------------- methods
+class Method:
+    """Base of all methods.
+
+    A subclass's constructor only stores its parameters (no logic, no validation);
+    the work happens in `reconstruct`. Class attributes declare its needs, which the
+    runner checks before calling it:
+
+    - `camera`: "none", "principal_point" or "intrinsics";
+    - `accepts_missing`: whether `reconstruct` accepts NaN entries in `tracks`.
+    """
+
+    camera: ClassVar[CameraNeed] = "none"
+    accepts_missing: ClassVar[bool] = False
+
+    def reconstruct(self, sequence: Sequence) -> Reconstruction:  # pragma: no cover
+        raise NotImplementedError
+
+    def params(self) -> dict:
+        """The constructor's parameters (dataclass fields or public attributes)."""
+        if dataclasses.is_dataclass(self):
+            return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        return {k: v for k, v in vars(self).items() if not k.startswith("_")}
+
+
+def unmet_needs(method: Method, sequence: Sequence) -> str | None:
+    """Why `method` cannot run on `sequence` (a skip reason), or None when it can."""
+    if method.camera == "intrinsics" and sequence.K is None:
+        return f"{type(method).__name__} needs camera intrinsics K; the sequence has none"
+    if method.camera == "principal_point" and sequence.principal_points() is None:
+        return (f"{type(method).__name__} needs a principal point; the sequence gives neither "
+                "K nor a principal point")
+    if not method.accepts_missing and not sequence.complete():
+        return (f"{type(method).__name__} needs complete tracks; the sequence has "
+                f"{int((~sequence.observed()).sum())} missing entries")
+    return None

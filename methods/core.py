@@ -1,0 +1,254 @@
+"""The factorization core shared by every affine method.
+
+Notation after Kanatani, Sugaya and Ackermann (2007), "Uncalibrated factorization using a
+variable symmetric affine camera" (IEICE E90-D(5)): frame k has image coordinates x_kn
+(relative to the principal point, in the units the model works in), centroid t~_k
+(Eq. 12), and the symmetric affine camera (Eq. 36)
+
+    Pi_k = (1/zeta_k) [I_2 | -beta_k t_k,xy],   so   Pi_k Pi_k^T = (1/zeta_k^2) I + beta_k^2 t~ t~^T
+
+(Eq. 40). Orthographic, weak and paraperspective projection are the special cases of
+Eqs. (37)-(39). A model says, per frame, which matrices Pi Pi^T it admits: a known part h_k
+plus the span of basis vectors B_k (in the coordinates (g11, g22, g12) of a symmetric 2x2
+matrix) with unknown coefficients c_k. The core then runs the recipe of Sect. 5:
+
+1. centroid and the rank-3 subspace U of the centred measurement matrix W (Eqs. 12-17);
+2. the metric matrix T from the metric constraint U_k^T T U_k = Pi_k Pi_k^T (Eq. 23) by
+   linear least squares, with the unknown c_k eliminated by projecting each frame's
+   constraint onto the orthogonal complement of span(B_k) (for the symmetric camera this is
+   Eq. (41), normalized to unit length per frame), then c_k by least squares (Eq. 40);
+3. T = A A^T with negative eigenvalues clipped to zero (Sect. 6), M = U A (Eq. 17);
+4. rotations from Eq. (42), made orthogonal by SVD;
+5. M recomputed from the rotations (Eqs. 11, 36); 6. shape S = M^+ W (Eq. 13).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from bench.types import DegenerateError, InputError, Method, Reconstruction, Sequence
+
+# Index pairs of the 6 unique entries of a symmetric 3x3 T, and (g11, g22, g12) of Pi Pi^T.
+_TRI = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))
+RANK_TOL = 1e-9
+
+
+class Model(Protocol):
+    """What an affine camera model states: its metric constraints and its zeta, beta."""
+
+    def constraints(self, centroid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(B (F, 3, k), h (F, 3)): admissible Pi Pi^T = h + B c per frame.
+
+        Zero columns of B are ignored (a model may switch a term off per frame)."""
+
+    def zeta_beta(self, c: np.ndarray, centroid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """zeta (F,), beta (F,) of Eq. (36) from the coefficients c (F, k)."""
+
+
+@dataclass
+class Factorization:
+    """Result of `factorize` for F frames and N points (model units).
+
+    R: (F, 3, 3); t: (F, 3) with t_z NaN (the core cannot know it); points: (N, 3);
+    zeta, beta: (F,); M: (2F, 3) motion (rows Pi_k R_k); T: (3, 3) metric matrix as solved;
+    clipped: number of negative eigenvalues of T set to zero; fitted: (F, N, 2) model images.
+    """
+
+    R: np.ndarray
+    t: np.ndarray
+    points: np.ndarray
+    zeta: np.ndarray
+    beta: np.ndarray
+    M: np.ndarray
+    T: np.ndarray
+    clipped: int
+    fitted: np.ndarray
+    singular_values: np.ndarray = field(repr=False)
+
+
+def measurement_matrix(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Centred measurement matrix W (2F, N) (rows x_1, y_1, x_2, ...) and centroid (F, 2)
+    of image points x (F, N, 2) (Eqs. 9, 12, 13)."""
+    centroid = x.mean(axis=1)
+    W = (x - centroid[:, None, :]).transpose(0, 2, 1).reshape(2 * len(x), -1)
+    return W, centroid
+
+
+def subspace(W: np.ndarray, rank: int = 3) -> tuple[np.ndarray, np.ndarray]:
+    """Orthonormal basis U (2F, rank) of the dominant column space of W and all singular
+    values (Sect. 5 step 1: the eigenvectors of C = W W^T, Eq. 14)."""
+    U, s, _ = np.linalg.svd(W, full_matrices=False)
+    return U[:, :rank], s
+
+
+def _metric_rows(U: np.ndarray) -> np.ndarray:
+    """G (F, 3, 6): (u1.T u1, u2.T u2, u1.T u2) as linear maps of T's 6 unique entries."""
+    u1, u2 = U[0::2], U[1::2]
+    cols = []
+    for i, j in _TRI:
+        k = 1.0 if i == j else 2.0
+        cols.append(np.stack([k * u1[:, i] * u1[:, j],
+                              k * u2[:, i] * u2[:, j],
+                              (u1[:, i] * u2[:, j] + u1[:, j] * u2[:, i]) if i != j
+                              else u1[:, i] * u2[:, i]], axis=1))
+    return np.stack(cols, axis=2)
+
+
+def _complement(B: np.ndarray) -> np.ndarray:
+    """P (F, 3, 3): orthogonal projectors onto the complement of span(B_k) per frame."""
+    if B.shape[2] == 0:
+        return np.broadcast_to(np.eye(3), (len(B), 3, 3))
+    u, s, _ = np.linalg.svd(B, full_matrices=True)  # u (F, 3, 3), s (F, k)
+    rank = (s > RANK_TOL * np.maximum(s[:, :1], 1e-300)).sum(axis=1)
+    uc = u * (np.arange(3)[None, :] >= rank[:, None])[:, None, :]
+    return uc @ uc.transpose(0, 2, 1)
+
+
+def metric_matrix(U: np.ndarray, B: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """T (3, 3) minimizing sum_k |P_k (G_k tau - h_k)|^2 (Eq. 23 with c_k eliminated).
+
+    When every h_k is 0 the constraint is homogeneous and T is the unit-norm minimizer
+    (its scale is the free scale of the reconstruction), signed to have positive trace."""
+    G = _metric_rows(U)
+    P = _complement(B)
+    A = (P @ G).reshape(-1, 6)
+    b = (P @ h[..., None]).reshape(-1)
+    if np.abs(b).max(initial=0.0) == 0.0:
+        _, s, vt = np.linalg.svd(A, full_matrices=False)
+        if len(s) < 6 or s[-2] <= 1e-10 * s[0]:
+            raise DegenerateError("metric constraints: the data do not determine the metric "
+                                  "matrix T (its null space has dimension > 1)")
+        tau = vt[-1]
+    else:
+        tau, _, rank, s = np.linalg.lstsq(A, b, rcond=None)
+        if rank < 6:
+            raise DegenerateError(f"metric constraints: rank {rank} < 6; the data do not "
+                                  "determine the metric matrix T")
+    T = np.zeros((3, 3))
+    for v, (i, j) in zip(tau, _TRI):
+        T[i, j] = T[j, i] = v
+    return T if np.trace(T) >= 0 else -T
+
+
+def rectifier(T: np.ndarray) -> tuple[np.ndarray, int]:
+    """A with T ~ A A^T (Eq. 24), negative eigenvalues clipped to 0 (Sect. 6); and how many
+    were clipped. Raise DegenerateError when fewer than 2 positive eigenvalues remain."""
+    w, Q = np.linalg.eigh(T)
+    clipped = int((w < 0).sum())
+    w = np.clip(w, 0.0, None)
+    if (w > 1e-12 * max(w.max(), 1e-300)).sum() < 2:
+        raise DegenerateError("metric matrix T has fewer than two positive eigenvalues: "
+                              "the shape is degenerate (collinear)")
+    return Q * np.sqrt(w), clipped
+
+
+def motion(M: np.ndarray, zeta: np.ndarray, beta: np.ndarray,
+           centroid: np.ndarray) -> np.ndarray:
+    """Rotations R (F, 3, 3) from the motion matrix M (2F, 3) by Eq. (42), each made
+    orthogonal (and proper) by SVD. t_x = zeta t~_x, t_y = zeta t~_y (Sect. 5 step 4)."""
+    m1, m2 = M[0::2], M[1::2]
+    p, q = beta * zeta * centroid[:, 0], beta * zeta * centroid[:, 1]
+    F = len(M) // 2
+    L = np.zeros((F, 3, 3))
+    L[:, 0, 0] = L[:, 1, 1] = L[:, 2, 2] = 1.0
+    L[:, 0, 2], L[:, 1, 2] = -p, -q
+    L[:, 2, 0], L[:, 2, 1] = p, q
+    rhs = np.stack([zeta[:, None] * m1, zeta[:, None] * m2,
+                    (zeta**2)[:, None] * np.cross(m1, m2)], axis=1)
+    Rraw = np.linalg.solve(L, rhs)
+    u, _, vt = np.linalg.svd(Rraw)
+    d = np.sign(np.linalg.det(u @ vt))
+    u[:, :, 2] *= d[:, None]
+    return u @ vt
+
+
+def model_motion(R: np.ndarray, zeta: np.ndarray, beta: np.ndarray,
+                 centroid: np.ndarray) -> np.ndarray:
+    """Motion matrix M (2F, 3) with rows Pi_k R_k of Eq. (36) (Sect. 5 step 5)."""
+    p, q = beta * zeta * centroid[:, 0], beta * zeta * centroid[:, 1]
+    m1 = (R[:, 0] - p[:, None] * R[:, 2]) / zeta[:, None]
+    m2 = (R[:, 1] - q[:, None] * R[:, 2]) / zeta[:, None]
+    return np.stack([m1, m2], axis=1).reshape(-1, 3)
+
+
+def shape(M: np.ndarray, W: np.ndarray) -> np.ndarray:
+    """Least-squares shape S^T (N, 3) with W ~ M S (Sect. 5 step 6: S = M^+ W)."""
+    return np.linalg.lstsq(M, W, rcond=None)[0].T
+
+
+def images(M: np.ndarray, points: np.ndarray, centroid: np.ndarray) -> np.ndarray:
+    """Model images (F, N, 2): centroid + M S, back in (F, N, 2) layout."""
+    F = len(centroid)
+    return (M @ points.T).reshape(F, 2, -1).transpose(0, 2, 1) + centroid[:, None, :]
+
+
+def factorize(W: np.ndarray, centroid: np.ndarray, model: Model) -> Factorization:
+    """Euclidean factorization of the centred measurements W (2F, N) under `model`.
+
+    centroid (F, 2) is the reference image point t~ of every frame (the image centroid for
+    the plain methods; the corrected reference x_0j for the affine iterations)."""
+    U, s = subspace(W)
+    B, h = model.constraints(centroid)
+    T = metric_matrix(U, B, h)
+    A, clipped = rectifier(T)
+    M = U @ A
+    # Eq. (40) by least squares: Pi Pi^T = h + B c, with g = (u1.Tu1, u2.Tu2, u1.Tu2).
+    g = np.stack([(M[0::2] ** 2).sum(1), (M[1::2] ** 2).sum(1),
+                  (M[0::2] * M[1::2]).sum(1)], axis=1)
+    c = (np.linalg.pinv(B, rcond=RANK_TOL) @ (g - h)[..., None])[..., 0]
+    zeta, beta = model.zeta_beta(c, centroid)
+    bad = ~(np.isfinite(zeta) & (zeta > 0))
+    if bad.any():
+        raise DegenerateError(f"frame {int(np.argmax(bad))}: the metric constraints give no "
+                              "positive scale 1/zeta^2; the configuration is degenerate")
+    R = motion(M, zeta, beta, centroid)
+    M = model_motion(R, zeta, beta, centroid)
+    points = shape(M, W)
+    t = np.column_stack([zeta * centroid[:, 0], zeta * centroid[:, 1],
+                         np.full(len(zeta), math.nan)])
+    return Factorization(R, t, points, zeta, beta, M, T, clipped,
+                         images(M, points, centroid), s)
+
+
+def checked_tracks(sequence: Sequence, method: Method) -> np.ndarray:
+    """The sequence's tracks (M, N, 2), refused with InputError unless complete and finite."""
+    x = sequence.tracks
+    if not np.isfinite(x).all():
+        raise InputError(f"{type(method).__name__}: tracks have missing or non-finite "
+                         "entries; this method needs complete tracks (use missing=block or "
+                         "missing=complete)")
+    return x
+
+
+class AffineMethod(Method):
+    """An affine factorization method: its model, and how pixels map to model units.
+
+    Subclasses implement `model(sequence)` and `units(sequence)`; the latter returns the
+    per-frame origin c (F, 2) and scales (F, 2) with x_model = (u - c) / scale (e.g. the
+    principal point and the focal lengths, for normalized camera coordinates)."""
+
+    def model(self, sequence: Sequence) -> Model:  # pragma: no cover
+        raise NotImplementedError
+
+    def units(self, sequence: Sequence) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover
+        raise NotImplementedError
+
+    def depth(self, fac: Factorization, sequence: Sequence) -> np.ndarray:
+        """t_z (F,) in model units, NaN when the model cannot know it."""
+        return np.full(len(fac.zeta), math.nan)
+
+    def reconstruct(self, sequence: Sequence) -> Reconstruction:
+        x = checked_tracks(sequence, self)
+        c, scale = self.units(sequence)
+        xm = (x - c[:, None, :]) / scale[:, None, :]
+        W, centroid = measurement_matrix(xm)
+        fac = factorize(W, centroid, self.model(sequence))
+        t = fac.t.copy()
+        t[:, 2] = self.depth(fac, sequence)
+        fitted = fac.fitted * scale[:, None, :] + c[:, None, :]
+        info = dict(zeta=fac.zeta.tolist(), beta=fac.beta.tolist(), clipped=fac.clipped,
+                    degenerate=fac.clipped > 0)
+        return Reconstruction(points=fac.points, R=fac.R, t=t, fitted=fitted, info=info)
