@@ -232,10 +232,17 @@ class Method:
 
     - `camera`: "none", "principal_point" or "intrinsics";
     - `accepts_missing`: whether `reconstruct` accepts NaN entries in `tracks`.
+
+    Two more tell the conformance kit (bench/conformance.py) what to expect:
+    - `exact_model`: the camera model ("orthographic", "weak", "para", "perspective")
+      whose noise-free images the method must reconstruct exactly;
+    - `expected_failures`: {check name: reason} for kit checks the method cannot pass.
     """
 
     camera: ClassVar[CameraNeed] = "none"
     accepts_missing: ClassVar[bool] = False
+    exact_model: ClassVar[str] = "perspective"
+    expected_failures: ClassVar[dict] = {}
 
     def reconstruct(self, sequence: Sequence) -> Reconstruction:  # pragma: no cover
         raise NotImplementedError
@@ -247,14 +254,20 @@ class Method:
         return {k: v for k, v in vars(self).items() if not k.startswith("_")}
 
 
-def unmet_needs(method: Method, sequence: Sequence) -> str | None:
-    """Why `method` cannot run on `sequence` (a skip reason), or None when it can."""
+def unmet_camera(method: Method, sequence: Sequence) -> str | None:
+    """Why the sequence's camera cannot satisfy `method` (a skip reason), or None."""
     if method.camera == "intrinsics" and sequence.K is None:
         return f"{type(method).__name__} needs camera intrinsics K; the sequence has none"
     if method.camera == "principal_point" and sequence.principal_points() is None:
         return (f"{type(method).__name__} needs a principal point; the sequence gives neither "
                 "K nor a principal point")
-    if not method.accepts_missing and not sequence.complete():
-        return (f"{type(method).__name__} needs complete tracks; the sequence has "
-                f"{int((~sequence.observed()).sum())} missing entries")
     return None
+
+
+def unmet_needs(method: Method, sequence: Sequence) -> str | None:
+    """Why `method` cannot run on `sequence` as it is (a skip reason), or None when it can."""
+    reason = unmet_camera(method, sequence)
+    if reason is None and not method.accepts_missing and not sequence.complete():
+        reason = (f"{type(method).__name__} needs complete tracks; the sequence has "
+                  f"{int((~sequence.observed()).sum())} missing entries")
+    return reason

@@ -1,0 +1,3 @@
+"""Part of the affine-factorization benchmark harness."""
+
+__affine_bench__ = True

@@ -191,6 +191,9 @@ def factorize(W: np.ndarray, centroid: np.ndarray, model: Model) -> Factorizatio
     centroid (F, 2) is the reference image point t~ of every frame (the image centroid for
     the plain methods; the corrected reference x_0j for the affine iterations)."""
     U, s = subspace(W)
+    if len(s) < 3 or s[2] <= 1e-10 * s[0]:
+        raise DegenerateError("the centred measurements have rank < 3: the points are "
+                              "coplanar or the motion is degenerate; shape is not determined")
     B, h = model.constraints(centroid)
     T = metric_matrix(U, B, h)
     A, clipped = rectifier(T)

@@ -27,6 +27,7 @@ class Orthographic(AffineMethod):
     """Tomasi-Kanade: needs nothing of the camera; works in pixels."""
 
     camera = "none"
+    exact_model = "orthographic"
 
     def model(self, sequence: Sequence) -> OrthographicModel:
         return OrthographicModel()

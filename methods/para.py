@@ -32,6 +32,7 @@ class Para(AffineMethod):
     Kanatani et al. (2007, Fig. 5) vary f to show that the best value is not always the
     true one; with f given only the principal point is needed."""
 
+    exact_model = "para"
     f: float | None = None
 
     @property

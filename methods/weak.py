@@ -28,6 +28,7 @@ class Weak(AffineMethod):
     """Weak perspective: needs the principal point; with K it also gives t_z (= f zeta)."""
 
     camera = "principal_point"
+    exact_model = "weak"
 
     def model(self, sequence: Sequence) -> WeakModel:
         return WeakModel()

@@ -1,0 +1,54 @@
+"""python -m bench: the Hydra entry point (see README.md for the command line).
+
+Hydra's own errors (an unknown config name, an override of a key that does not exist) are
+turned into one line and exit status 2, like the harness's own input and config errors.
+"""
+from __future__ import annotations
+
+import os
+import re
+import sys
+
+# Raise Hydra's errors to us instead of printing them and exiting 1.
+os.environ.setdefault("HYDRA_FULL_ERROR", "1")
+
+import hydra  # noqa: E402
+from hydra.core.hydra_config import HydraConfig  # noqa: E402
+from hydra.errors import HydraException, MissingConfigException  # noqa: E402
+from hydra.types import RunMode  # noqa: E402
+from omegaconf import DictConfig  # noqa: E402
+from omegaconf.errors import OmegaConfBaseException  # noqa: E402
+
+from bench.checks import check_own_packages  # noqa: E402
+
+
+@hydra.main(version_base="1.3", config_path="conf", config_name="config")
+def _task(cfg: DictConfig) -> int:
+    from bench.app import main
+
+    code = main(cfg)
+    if code and HydraConfig.get().mode == RunMode.RUN:
+        sys.exit(code)
+    return code
+
+
+def _one_line(exc: BaseException) -> str:
+    if isinstance(exc, MissingConfigException) and exc.missing_cfg_file:
+        group, _, name = exc.missing_cfg_file.rpartition("/")
+        if exc.options:
+            return f"unknown {group or 'config'} {name!r}; valid: {', '.join(exc.options)}"
+    text = " ".join(str(exc).split())
+    return re.sub(r"\s*Set the environment variable HYDRA_FULL_ERROR=1.*$", "", text)
+
+
+def cli() -> None:
+    check_own_packages()
+    try:
+        _task()
+    except (HydraException, OmegaConfBaseException) as exc:
+        print(f"error: {_one_line(exc)}", file=sys.stderr)
+        sys.exit(2)
+
+
+if __name__ == "__main__":
+    cli()

@@ -1,0 +1,118 @@
+"""What `python -m bench` does with a composed config: one cell, or a suite of cells.
+
+Exit status: 0 on success, 2 on bad input or configuration (one line naming what is
+valid), 1 on an internal failure or a detected regression.
+"""
+from __future__ import annotations
+
+import itertools
+import logging
+import sys
+from pathlib import Path
+
+import pandas as pd
+from hydra import compose
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig, OmegaConf
+
+from bench.records import ResultsFile
+from bench.runner import reference_seconds, run_cell
+from bench.types import ConfigError, HarnessError
+
+log = logging.getLogger(__name__)
+
+
+def label(group: str, choice: str, overrides: list[str]) -> str:
+    """`para[f=300]`: the config name plus the parameters overridden for that group."""
+    prefix = group + "."
+    params = [o.lstrip("+~")[len(prefix):] for o in overrides if o.lstrip("+~").startswith(prefix)]
+    return f"{choice}[{','.join(params)}]" if params else choice
+
+
+def compose_method(name: str) -> DictConfig:
+    """The config of method `name` (for methods that take another method as `init`)."""
+    return compose(config_name="config", overrides=[f"method={name}"]).method
+
+
+def suite_cells(suite: DictConfig) -> list[tuple[list[str], int, bool]]:
+    """(overrides, trials, recorded) for every cell of a suite's blocks (cross products of
+    methods x datasets x swept values)."""
+    cells = []
+    for block in suite.blocks:
+        sweep = dict(block.get("sweep") or {})
+        keys = list(sweep)
+        for m, d, *values in itertools.product(block.methods, block.datasets,
+                                               *(sweep[k] for k in keys)):
+            overrides = [f"method={m}", f"dataset={d}"] + [f"{k}={v}" for k, v in
+                                                           zip(keys, values)]
+            overrides += list(block.get("overrides") or [])
+            cells.append((overrides, int(block.get("trials") or suite.trials),
+                          bool(block.get("recorded", False))))
+    return cells
+
+
+def write_outputs(out_dir: Path) -> pd.DataFrame:
+    """summary.md (and the other report files) from the run's results.csv; print the table."""
+    from reports.tables import write_summary
+    from reports.results import load_results
+
+    df = load_results(out_dir / "results.csv")
+    paths = write_summary(df, out_dir)
+    print(Path(paths["md"]).read_text())
+    print(f"results: {out_dir}")
+    return df
+
+
+def run_single(cfg: DictConfig, out_dir: Path) -> int:
+    hc = HydraConfig.get()
+    overrides = list(hc.overrides.task)
+    m = label("method", hc.runtime.choices["method"], overrides)
+    d = label("dataset", hc.runtime.choices["dataset"], overrides)
+    run_cell(cfg, m, d, ResultsFile(out_dir / "results.csv"), out_dir, compose_method,
+             reference_seconds())
+    write_outputs(out_dir)
+    return 0
+
+
+def run_suite(cfg: DictConfig, out_dir: Path) -> int:
+    """Every cell of the suite into one results.csv, then its report and regression check."""
+    from bench.suite import finish_suite
+
+    suite = cfg.suite
+    results = ResultsFile(out_dir / "results.csv")
+    ref = reference_seconds()
+    base = [o for o in HydraConfig.get().overrides.task
+            if not o.startswith(("suite", "method", "dataset"))]
+    cells = suite_cells(suite)
+    for i, (overrides, trials, recorded) in enumerate(cells, 1):
+        cell_cfg = compose(config_name="config", overrides=base + overrides +
+                           [f"trials={trials}"])
+        m = label("method", overrides[0].split("=", 1)[1], overrides)
+        d = label("dataset", overrides[1].split("=", 1)[1], overrides)
+        log.info("[%d/%d] %s on %s", i, len(cells), m, d)
+        try:
+            run_cell(cell_cfg, m, d, results, out_dir, compose_method, ref)
+        except ConfigError as exc:
+            if not recorded:
+                raise
+            log.warning("skipping %s on %s: %s", m, d, exc)
+    df = write_outputs(out_dir)
+    return finish_suite(suite, df, out_dir)
+
+
+def main(cfg: DictConfig) -> int:
+    out_dir = Path(HydraConfig.get().runtime.output_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
+    try:
+        return run_suite(cfg, out_dir) if cfg.get("suite") else run_single(cfg, out_dir)
+    except HarnessError as exc:
+        if not (out_dir / "results.csv").exists():
+            # nothing was computed: leave no half-made run folder behind
+            (out_dir / "config.yaml").unlink(missing_ok=True)
+            try:
+                out_dir.rmdir()
+            except OSError:  # the folder holds other files: not ours to remove
+                pass
+        print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return exc.exit_code  # in a sweep, the other cells go on

@@ -1,0 +1,32 @@
+"""Hydra callbacks of the harness.
+
+Enable in the config with::
+
+    hydra:
+      callbacks:
+        combine_report:
+          _target_: bench.callbacks.CombineReport
+"""
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Any
+
+from hydra.experimental.callback import Callback
+from omegaconf import DictConfig
+
+from reports.report import combine
+
+log = logging.getLogger(__name__)
+
+
+class CombineReport(Callback):
+    """At the end of a multirun, combine the cells' results.csv into one table and one
+    report at the sweep folder (reports.report.combine) and print the report's path."""
+
+    def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
+        sweep_dir = Path(config.hydra.sweep.dir)
+        report = combine(sweep_dir)
+        # the command's answer for the user, like Hydra's own launch lines
+        log.info("combined report: %s", report)

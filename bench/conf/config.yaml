@@ -1,0 +1,29 @@
+# Defaults of `python -m bench`. Every key can be overridden on the command line.
+defaults:
+  - _self_
+  - method: symmetric
+  - dataset: approach
+  - suite: null
+  - override hydra/job_logging: stdout
+
+trials: 20          # seeded trials per cell (a dataset that is not stochastic runs once)
+seed: 0             # trial k draws from numpy SeedSequence([seed, k])
+save: false         # also write reconstructions/<dataset>-<method>-<trial>.npz
+missing: block      # incomplete tracks for methods that need complete ones:
+                    #   block (the complete sub-block), complete (affine completion), skip
+ml_bound: false     # add ml_ratio: shape_rms over the COLMAP bound on the same trial
+timeout: null       # seconds per reconstruct call (null: no limit)
+resume: false       # with the same output folder: compute only what is missing
+progress: true      # progress bar on runs longer than a couple of seconds
+data_root: ${oc.env:BENCH_DATA_ROOT,../shared/data/recorded}
+out_root: outputs
+
+hydra:
+  output_subdir: null
+  job:
+    chdir: false
+  run:
+    dir: ${out_root}/runs/${now:%Y-%m-%d_%H-%M-%S}_${hydra:runtime.choices.method}_${hydra:runtime.choices.dataset}
+  sweep:
+    dir: ${out_root}/sweeps/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.num}_${hydra:runtime.choices.method}_${hydra:runtime.choices.dataset}

@@ -1,0 +1,2 @@
+_target_: methods.para.Para
+f: null

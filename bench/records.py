@@ -1,0 +1,121 @@
+"""Result records and the results.csv they are appended to (DESIGN.md "Results").
+
+One row per (method, dataset, trial), long form, one schema (bench.types.SCHEMA_VERSION).
+Rows are appended as trials finish, each as one write of a whole line followed by fsync,
+so that an interrupted run keeps every row it finished and no partial one.
+"""
+from __future__ import annotations
+
+import csv
+import functools
+import io
+import json
+import math
+import os
+import subprocess
+from dataclasses import asdict, dataclass, field
+from importlib import metadata
+from pathlib import Path
+
+from bench.types import RESULT_COLUMNS, SCHEMA_VERSION
+
+EXTRA_COLUMNS = ("points_total", "ml_ratio", "completion_px", "ref_seconds", "method_params",
+                 "dataset_params", "info", "version", "commit", "schema")
+COLUMNS = RESULT_COLUMNS + EXTRA_COLUMNS
+
+
+@functools.cache
+def package_version() -> str:
+    try:
+        return metadata.version("affine-bench")
+    except metadata.PackageNotFoundError:
+        return "unknown"
+
+
+@functools.cache
+def git_commit() -> str:
+    """The commit of the source tree the harness runs from, or '' when unknown."""
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).parent,
+                             capture_output=True, text=True, timeout=5)
+    except (OSError, subprocess.SubprocessError):
+        return ""
+    return out.stdout.strip() if out.returncode == 0 else ""
+
+
+@dataclass
+class Record:
+    """One trial's result; metric fields are None where they do not apply."""
+
+    method: str
+    dataset: str
+    trial: int
+    seed: int
+    status: str = "ok"          # ok | partial | failed | skipped
+    error: str = ""
+    shape_rms: float | None = None
+    shape_rms_mirror: float | None = None
+    mirror_ok: bool | None = None
+    rot_err_deg: float | None = None
+    fit_px: float | None = None
+    reproj_px: float | None = None
+    iterations: int | None = None
+    converged: bool | None = None
+    seconds: float | None = None
+    frames: int | None = None
+    points: int | None = None
+    points_total: int | None = None
+    ml_ratio: float | None = None
+    completion_px: float | None = None
+    ref_seconds: float | None = None
+    method_params: dict = field(default_factory=dict)
+    dataset_params: dict = field(default_factory=dict)
+    info: dict = field(default_factory=dict)
+    version: str = field(default_factory=package_version)
+    commit: str = field(default_factory=git_commit)
+    schema: int = SCHEMA_VERSION
+
+    def row(self) -> dict:
+        """The CSV row: NaN and None are empty, dicts are JSON text."""
+        out = {}
+        for k, v in asdict(self).items():
+            if isinstance(v, dict):
+                v = json.dumps(v, sort_keys=True, default=str)
+            elif v is None or (isinstance(v, float) and math.isnan(v)):
+                v = ""
+            elif isinstance(v, float):
+                v = repr(v)
+            out[k] = v
+        return out
+
+
+def scalar_info(info: dict) -> dict:
+    """The scalar entries of a method's info (lists and arrays stay out of the CSV)."""
+    return {k: v for k, v in info.items() if isinstance(v, (bool, int, float, str))}
+
+
+def one_line(exc: BaseException) -> str:
+    """`Type: message` on one line."""
+    text = " ".join(str(exc).split()) or "(no message)"
+    return f"{type(exc).__name__}: {text}"
+
+
+class ResultsFile:
+    """results.csv of one run: header once, then whole rows appended and synced."""
+
+    def __init__(self, path: Path):
+        self.path = Path(path)
+
+    def append(self, record: Record) -> None:
+        buf = io.StringIO()
+        writer = csv.DictWriter(buf, fieldnames=COLUMNS, lineterminator="\n")
+        new = not self.path.exists() or self.path.stat().st_size == 0
+        if new:
+            writer.writeheader()
+        writer.writerow(record.row())
+        fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
+        try:
+            os.write(fd, buf.getvalue().encode())
+            os.fsync(fd)
+        finally:
+            os.close(fd)

@@ -1,0 +1,221 @@
+"""The trial loop: one cell (a method on a dataset), many seeded trials, one record each.
+
+Trial k of a cell draws everything random from numpy's SeedSequence([seed, k]), so any
+trial can be re-run alone and the same config gives the same numbers. A failure inside a
+trial becomes a `failed` record and the loop goes on; a method that cannot run on the data
+gives `skipped` records with the reason.
+"""
+from __future__ import annotations
+
+import logging
+import math
+import statistics
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from hydra.errors import InstantiationException
+from hydra.utils import instantiate
+from omegaconf import DictConfig, OmegaConf
+from tqdm import tqdm
+
+from bench import scoring
+from bench.records import Record, ResultsFile, one_line, scalar_info
+from bench.types import (MIN_POINTS, ConfigError, HarnessError, InputError, Method,
+                         Reconstruction, Sequence, unmet_camera, unmet_needs)
+
+log = logging.getLogger(__name__)
+MISSING_CHOICES = ("block", "complete", "skip")
+
+
+def trial_rng(seed: int, trial: int) -> np.random.Generator:
+    return np.random.default_rng(np.random.SeedSequence([int(seed), int(trial)]))
+
+
+def build(node: DictConfig, what: str):
+    """Instantiate a method or dataset config; bad parameters become a ConfigError."""
+    try:
+        return instantiate(node, _convert_="all")
+    except InstantiationException as exc:
+        cause = exc.__cause__
+        if isinstance(cause, HarnessError):
+            raise cause from None
+        target = node.get("_target_", "?")
+        detail = one_line(cause) if cause is not None else " ".join(str(exc).split())
+        raise ConfigError(f"{what} ({target}): {detail}") from None
+
+
+def params_of(node: DictConfig) -> dict:
+    return {k: v for k, v in OmegaConf.to_container(node, resolve=True).items()
+            if k != "_target_"}
+
+
+def reference_seconds(repeats: int = 5) -> float:
+    """Median time of a fixed computation (SVD of a seeded 200 x 200 matrix): the yardstick
+    that turns method times into machine-independent ratios."""
+    a = np.random.default_rng(0).standard_normal((200, 200))
+    times = []
+    for _ in range(repeats + 1):
+        t0 = time.perf_counter()
+        np.linalg.svd(a)
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times[1:])
+
+
+@dataclass
+class Prepared:
+    """What a method gets (`given`) and what it is scored against (`scored`)."""
+
+    given: Sequence | None
+    scored: Sequence | None
+    skip: str | None = None
+    completion_px: float | None = None
+
+
+def prepare(sequence: Sequence, method: Method, missing: str) -> Prepared:
+    """Check the method's needs and adapt incomplete tracks (DESIGN.md "method contract")."""
+    reason = unmet_camera(method, sequence)
+    if reason:
+        return Prepared(None, None, reason)
+    if method.accepts_missing or sequence.complete():
+        return Prepared(sequence, sequence)
+    if missing == "block":
+        keep = np.flatnonzero(sequence.observed().all(axis=0))
+        if len(keep) < MIN_POINTS:
+            return Prepared(None, None, f"only {len(keep)} tracks are complete (at least "
+                                        f"{MIN_POINTS} needed); try missing=complete")
+        block = sequence.subset(keep)
+        return Prepared(block, block)
+    if missing == "complete":
+        from methods.completion import complete
+
+        done = complete(sequence.tracks)
+        filled = Sequence(sequence.name, done.tracks, sequence.K, sequence.principal_point,
+                          sequence.truth, dict(sequence.meta))
+        return Prepared(filled, sequence, completion_px=done.rms_observed)
+    return Prepared(None, None, unmet_needs(method, sequence))
+
+
+def finite_or_none(v):
+    return None if v is None or (isinstance(v, float) and not math.isfinite(v)) else v
+
+
+def run_trial(method: Method, sequence: Sequence, rec_template: dict, missing: str,
+              bound: Method | None = None) -> tuple[Record, Reconstruction | None]:
+    """Run and score one trial; every failure becomes a failed record."""
+    record = Record(**rec_template, frames=sequence.frames, points_total=sequence.points)
+    try:
+        prep = prepare(sequence, method, missing)
+    except HarnessError as exc:
+        record.status, record.error = "failed", one_line(exc)
+        return record, None
+    if prep.skip:
+        record.status, record.error = "skipped", prep.skip
+        return record, None
+    record.completion_px = prep.completion_px
+    result = None
+    try:
+        t0 = time.perf_counter()
+        result = method.reconstruct(prep.given)
+        record.seconds = time.perf_counter() - t0
+        if not isinstance(result, Reconstruction):
+            raise InputError(f"reconstruct returned {type(result).__name__}, "
+                             "expected a Reconstruction")
+        scores = scoring.score(prep.scored, result)
+        for k, v in scores.items():
+            setattr(record, k, finite_or_none(v) if k != "mirror_ok" else v)
+        info = result.info
+        record.iterations = info.get("iterations")
+        record.converged = info.get("converged")
+        record.info = scalar_info(info)
+        if info.get("partial"):
+            record.status = "partial"
+            record.error = info.get("partial_reason", "part of the sequence not reconstructed")
+        if bound is not None and record.shape_rms is not None:
+            ref = scoring.score(prep.scored, bound.reconstruct(prep.scored))["shape_rms"]
+            record.ml_ratio = record.shape_rms / ref if ref > 0 else None
+    except Exception as exc:  # noqa: BLE001 - any failure of a method is a recorded value
+        log.debug("trial %s failed", rec_template["trial"], exc_info=True)
+        record.status, record.error = "failed", one_line(exc)
+        for k in ("shape_rms", "shape_rms_mirror", "mirror_ok", "rot_err_deg", "fit_px",
+                  "reproj_px", "points", "ml_ratio"):
+            setattr(record, k, None)
+        result = None
+    return record, result
+
+
+def save_reconstruction(path: Path, sequence: Sequence, result: Reconstruction) -> None:
+    """The trial's sequence in sequence-file keys plus rec_points3d, rec_R, rec_t."""
+    arrays = {"tracks": sequence.tracks, "name": np.array(sequence.name),
+              "rec_points3d": result.points}
+    if sequence.K is not None:
+        arrays["K"] = np.asarray(sequence.K)
+    tr = sequence.truth
+    if tr is not None:
+        for key, val in (("points3d", tr.points), ("R", tr.R), ("t", tr.t)):
+            if val is not None:
+                arrays[key] = val
+    if result.R is not None:
+        arrays["rec_R"] = result.R
+    if result.t is not None:
+        arrays["rec_t"] = result.t
+    tmp = path.with_suffix(".tmp.npz")
+    np.savez(tmp, **arrays)
+    tmp.replace(path)
+
+
+def resolve_init(method: Method, compose_method) -> Method:
+    """A method whose `init` names another method (e.g. colmap refine) gets an instance."""
+    init = getattr(method, "init", None)
+    if isinstance(init, str):
+        method.init = build(compose_method(init), f"method {init!r} (init)")
+    return method
+
+
+def run_cell(cfg: DictConfig, method_label: str, dataset_label: str, results: ResultsFile,
+             out_dir: Path, compose_method, ref_seconds: float | None = None) -> list[Record]:
+    """All trials of one cell, appended to `results` as they finish.
+
+    Raises HarnessError (exit status 2) when the method or dataset cannot be built or the
+    first sequence is invalid: nothing is written then."""
+    if cfg.missing not in MISSING_CHOICES:
+        raise ConfigError(f"missing={cfg.missing!r}; valid: {', '.join(MISSING_CHOICES)}")
+    dataset = build(cfg.dataset, f"dataset {dataset_label!r}")
+    method = resolve_init(build(cfg.method, f"method {method_label!r}"), compose_method)
+    if not isinstance(method, Method):
+        raise ConfigError(f"method {method_label!r}: {type(method).__name__} is not a "
+                          "bench.types.Method")
+    bound = None
+    if cfg.ml_bound:
+        from methods.colmap import Colmap
+
+        bound = Colmap(mode="bound")
+    trials = int(cfg.trials) if getattr(dataset, "stochastic", True) else 1
+    if trials < 1:
+        raise ConfigError(f"trials={trials}; it must be at least 1")
+    template = dict(method=method_label, dataset=dataset_label, seed=int(cfg.seed),
+                    method_params=params_of(cfg.method), dataset_params=params_of(cfg.dataset),
+                    ref_seconds=ref_seconds)
+    first = dataset.sequence(trial_rng(cfg.seed, 0))  # bad data fails here, before any output
+    records = []
+    bar = tqdm(total=trials, desc=f"{method_label} on {dataset_label}", unit="trial",
+               delay=2.0, disable=not cfg.progress, leave=False)
+    for k in range(trials):
+        try:
+            seq = first if k == 0 else dataset.sequence(trial_rng(cfg.seed, k))
+        except HarnessError as exc:
+            record, result = Record(**template, trial=k, status="failed",
+                                    error=one_line(exc)), None
+        else:
+            record, result = run_trial(method, seq, dict(template, trial=k), cfg.missing, bound)
+            if cfg.save and result is not None:
+                folder = out_dir / "reconstructions"
+                folder.mkdir(exist_ok=True)
+                save_reconstruction(folder / f"{dataset_label}-{method_label}-{k}.npz", seq,
+                                    result)
+        results.append(record)
+        records.append(record)
+        bar.update()
+    bar.close()
+    return records

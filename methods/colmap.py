@@ -1,0 +1,198 @@
+"""COLMAP, through pycolmap 4.x: the perspective maximum-likelihood reference.
+
+Three modes, all with the intrinsics K held fixed:
+
+- `mapper`: COLMAP's incremental mapper on the tracks alone (methods.colmap_db), followed
+  by a bundle adjustment on the float64 tracks (the database stores float32 keypoints,
+  which alone limits the result to ~1e-5 px);
+- `refine`: perspective bundle adjustment started from another method's result (`init`).
+  This is the "iterative non-linear computation based on perspective projection" that
+  Kanatani, Sugaya and Ackermann (2007, Sect. 7) recommend after affine factorization;
+- `bound`: the same bundle adjustment started from the truth: the accuracy that a
+  perspective maximum-likelihood estimate reaches on that very trial.
+
+An affine seed (not a perspective camera, or t_z unknown) is turned into a perspective
+start by keeping its rotations and shape and refitting, per frame, the weak-perspective
+camera of Kanatani et al. (2007) Eq. (4) with the known K: normalized image points
+q_mn = s_m R_m[:2] (X_n - c) + b_m (least squares in s_m, b_m; c the shape's centroid),
+so that the centroid's depth is t'_z = 1 / s_m and t' = (b_m / s_m, 1 / s_m). Such a
+seed is only determined up to the mirror reversal (Kanatani et al. Sect. 5, indeterminacy
+3; Christy and Horaud 1996, Sect. 5): X -> 2c - X with R_m -> diag(-1, -1, 1) R_m gives
+the same affine images, so both branches are refined and the lower final cost is kept.
+"""
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+
+try:
+    import pycolmap
+except ImportError as exc:  # pragma: no cover - depends on the installation
+    raise ImportError("methods.colmap needs pycolmap 4.x: pip install 'pycolmap>=4,<5'") from exc
+if int(pycolmap.__version__.split(".")[0]) != 4:  # pragma: no cover
+    raise ImportError(f"methods.colmap needs pycolmap 4.x; found {pycolmap.__version__}: "
+                      "pip install 'pycolmap>=4,<5'")
+
+from bench.types import (ConfigError, DegenerateError, InputError, Method, Reconstruction,
+                         Sequence, unmet_needs)
+from methods.colmap_ba import bundle_adjust, project
+from methods.colmap_db import run_mapper
+
+log = logging.getLogger(__name__)
+
+MODES = ("mapper", "refine", "bound")
+MIRROR = np.diag([-1.0, -1.0, 1.0])
+
+
+def quiet() -> None:
+    """COLMAP's log at warning level, to stderr only (glog writes no files then).
+
+    Set before every run: pycolmap.bundle_adjustment() resets these flags."""
+    pycolmap.logging.minloglevel = 2
+    pycolmap.logging.logtostderr = True
+
+
+quiet()
+
+
+def perspective_translations(sequence: Sequence, R: np.ndarray, points: np.ndarray
+                             ) -> np.ndarray:
+    """t (M, 3) of a perspective start for rotations R (M,3,3) and shape points (N,3) of an
+    affine seed: the per-frame weak-perspective fit of Kanatani et al. (2007) Eq. (4) with
+    the known K, in least squares over the observed entries (see the module docstring)."""
+    Kinv = np.linalg.inv(sequence.intrinsics())
+    q = np.einsum("mij,mnj->mni", Kinv[:, :2, :2], sequence.tracks) + Kinv[:, None, :2, 2]
+    c = np.nanmean(points, axis=0)
+    p = np.einsum("mij,nj->mni", R[:, :2], points - c)  # (M, N, 2)
+    posed = np.isfinite(R).all(axis=(1, 2))
+    w = (sequence.observed() & np.isfinite(points).all(axis=1) & posed[:, None])[..., None]
+    cnt = w.sum(axis=1)  # (M, 1)
+    if np.any(cnt[posed] < 2):
+        raise DegenerateError("refine: a frame of the seed sees fewer than 2 of its points; "
+                              "its camera cannot be fitted")
+    with np.errstate(invalid="ignore", divide="ignore"):  # unposed frames give NaN
+        qbar = np.where(w, q, 0).sum(axis=1) / cnt
+        pbar = np.where(w, p, 0).sum(axis=1) / cnt
+        dq, dp = np.where(w, q - qbar[:, None], 0), np.where(w, p - pbar[:, None], 0)
+        s = np.where(posed, (dq * dp).sum(axis=(1, 2)) / (dp * dp).sum(axis=(1, 2)), np.nan)
+    bad = posed & ~(s > 0)
+    if bad.any():
+        raise DegenerateError(f"refine: the seed's camera of frame {int(np.flatnonzero(bad)[0])} "
+                              "has a non-positive scale; it cannot be made a perspective camera")
+    b = qbar - s[:, None] * pbar
+    t_c = np.c_[b / s[:, None], 1 / s]  # pose relative to the centroid
+    return t_c - R @ c
+
+
+@dataclass
+class Colmap(Method):
+    """COLMAP reference (modes mapper / refine / bound, see the module docstring).
+
+    mode: "mapper", "refine" or "bound"; pairs: "all" or a window w (frames a < b matched
+    when b - a <= w); verify: COLMAP's RANSAC verification of the matches, or write them
+    as two-view inliers directly (see methods.colmap_db); init: the seed method instance
+    for refine; seed: COLMAP's random seed; min_inliers: the mapper's inlier minima;
+    max_iterations, tolerance: Ceres's iteration limit and function / gradient /
+    parameter tolerances.
+    """
+
+    camera: ClassVar[str] = "intrinsics"
+    accepts_missing: ClassVar[bool] = True
+
+    mode: str = "mapper"
+    pairs: Any = "all"
+    verify: bool = True
+    init: Any = None
+    seed: int = 0
+    min_inliers: int = 15
+    max_iterations: int = 200
+    tolerance: float = 1e-12
+
+    def reconstruct(self, sequence: Sequence) -> Reconstruction:
+        """tracks: (M, N, 2), K: (3, 3) or (M, 3, 3) -> R (M,3,3), t (M,3), points (N,3)."""
+        self._check()
+        quiet()
+        pycolmap.set_random_seed(self.seed)
+        ba = dict(max_iterations=self.max_iterations, tolerance=self.tolerance)
+        if self.mode == "mapper":
+            R, t, X, info = run_mapper(sequence, pairs=self.pairs, verify=self.verify,
+                                       min_inliers=self.min_inliers, seed=self.seed)
+            R, t, X, ba_info = bundle_adjust(sequence, R, t, X, **ba)
+            info.update(ba_info)
+        elif self.mode == "bound":
+            truth = sequence.truth
+            if truth is None or truth.points is None or truth.R is None:
+                raise InputError("colmap mode=bound needs the truth (points, R, t); "
+                                 f"sequence {sequence.name!r} has none")
+            R, t, X, info = bundle_adjust(sequence, truth.R, truth.t, truth.points, **ba)
+        else:
+            R, t, X, info = self._refine(sequence, ba)
+        return self._result(sequence, R, t, X, info)
+
+    def _refine(self, sequence: Sequence, ba: dict) -> tuple:
+        why = unmet_needs(self.init, sequence)
+        if why is not None:
+            raise InputError(f"colmap mode=refine: its init cannot run: {why}")
+        start = time.perf_counter()
+        seed = self.init.reconstruct(sequence)
+        init_seconds = time.perf_counter() - start
+        if seed.R is None or seed.t is None:
+            raise InputError(f"colmap mode=refine: init {type(self.init).__name__} gives no "
+                             "camera poses to start from")
+        R0 = np.asarray(seed.R, float)
+        X0 = np.asarray(seed.points, float)
+        if seed.perspective and np.isfinite(seed.t).all():
+            starts = {"given": (R0, np.asarray(seed.t, float), X0)}
+        else:
+            c = np.nanmean(X0, axis=0)
+            starts = {"given": (R0, perspective_translations(sequence, R0, X0), X0),
+                      "mirrored": (MIRROR @ R0,
+                                   perspective_translations(sequence, MIRROR @ R0, 2 * c - X0),
+                                   2 * c - X0)}
+        results = {name: bundle_adjust(sequence, *s, **ba) for name, s in starts.items()}
+        branch = min(results, key=lambda k: results[k][3]["cost_after"])
+        R, t, X, info = results[branch]
+        info.update(branch=branch, init=type(self.init).__name__, init_seconds=init_seconds,
+                    branch_costs={k: r[3]["cost_after"] for k, r in results.items()})
+        return R, t, X, info
+
+    def _result(self, sequence: Sequence, R: np.ndarray, t: np.ndarray, X: np.ndarray,
+                info: dict) -> Reconstruction:
+        """The Reconstruction with its perspective projections and the partial-result report."""
+        unregistered = np.flatnonzero(~np.isfinite(R).all(axis=(1, 2))).tolist()
+        untriangulated = np.flatnonzero(~np.isfinite(X).all(axis=1)).tolist()
+        info.update(unregistered_frames=unregistered, untriangulated_points=untriangulated,
+                    partial=bool(unregistered or untriangulated), mode=self.mode)
+        if info["partial"]:
+            log.warning("colmap %s on %s: %d of %d frames not registered, %d of %d tracks not "
+                        "triangulated", self.mode, sequence.name, len(unregistered),
+                        sequence.frames, len(untriangulated), sequence.points)
+        fitted = project(X, R, t, sequence.intrinsics())
+        return Reconstruction(points=X, R=R, t=t, fitted=fitted, perspective=True, info=info)
+
+    def _check(self) -> None:
+        """Validate the parameters (here, not in the constructor); raise ConfigError."""
+        if self.mode not in MODES:
+            raise ConfigError(f"colmap: unknown mode {self.mode!r}; valid: {', '.join(MODES)}")
+        if self.pairs != "all" and (isinstance(self.pairs, bool) or not isinstance(
+                self.pairs, (int, np.integer)) or self.pairs < 1):
+            raise ConfigError(f"colmap: pairs must be 'all' or a window >= 1; got {self.pairs!r}")
+        if not isinstance(self.verify, (bool, np.bool_)):
+            raise ConfigError(f"colmap: verify must be true or false; got {self.verify!r}")
+        for name, low in (("seed", 0), ("min_inliers", 8), ("max_iterations", 1)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+                raise ConfigError(f"colmap: {name} must be an integer >= {low}; got {value!r}")
+        if not (isinstance(self.tolerance, (int, float)) and 0 < self.tolerance < 1):
+            raise ConfigError(f"colmap: tolerance must be in (0, 1); got {self.tolerance!r}")
+        if self.mode == "refine":
+            if isinstance(self.init, str):
+                raise ConfigError(f"colmap: init is the name {self.init!r}; the runner must "
+                                  "resolve it into a method instance (method/<name>.yaml)")
+            if not isinstance(self.init, Method):
+                raise ConfigError("colmap mode=refine needs init: a method to start from, "
+                                  f"e.g. init=affine_iterative; got {self.init!r}")

@@ -1,0 +1,156 @@
+"""Perspective bundle adjustment with pycolmap, and the conversions between the harness's
+arrays and a pycolmap.Reconstruction (used by methods.colmap and methods.colmap_db).
+
+Keypoints: only observed entries become COLMAP keypoints. Keypoint k of frame m is track
+`keypoint_tracks(observed)[m][k]`; the inverse map is `keypoint_index(observed)[m, n]`.
+Image ids are frame index + 1; with one shared K the camera id is 1, with per-frame K
+(M, 3, 3) frame m has camera m + 1.
+
+The cost minimised is the plain (non-robust) sum of squared reprojection errors, i.e. the
+maximum-likelihood estimate under Gaussian pixel noise; it is reported as the RMS over
+observed coordinates (the definition of bench.scoring's pixel scores).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pycolmap
+
+from bench.types import DegenerateError, InputError, Sequence
+
+
+def keypoint_tracks(observed: np.ndarray) -> list[np.ndarray]:
+    """observed: (M, N) bool -> per frame, the track ids of its keypoints, in order."""
+    return [np.flatnonzero(o) for o in observed]
+
+
+def keypoint_index(observed: np.ndarray) -> np.ndarray:
+    """observed: (M, N) bool -> (M, N) int: keypoint index of track n in frame m (-1 if unseen)."""
+    return np.where(observed, np.cumsum(observed, axis=1) - 1, -1)
+
+
+def make_cameras(sequence: Sequence) -> tuple[list[pycolmap.Camera], np.ndarray]:
+    """COLMAP cameras for the sequence's K and the camera id (M,) of every frame.
+
+    SIMPLE_PINHOLE when fx == fy, else PINHOLE; COLMAP has no skew, so K with skew is
+    refused. The image size (which COLMAP uses only for sanity checks and its visibility
+    pyramid) is taken as twice the principal point, grown to cover every observation.
+    """
+    Ks = sequence.intrinsics()
+    shared = np.ndim(sequence.K) == 2
+    Ks = Ks[:1] if shared else Ks
+    if np.any(Ks[:, 0, 1] != 0):
+        raise InputError("K: has skew K[0, 1] != 0; COLMAP's pinhole models have none")
+    far = np.nanmax(sequence.tracks, axis=(0, 1))
+    cams = []
+    for i, K in enumerate(Ks):
+        fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
+        width = int(math.ceil(max(2 * cx, far[0] + 1, 1)))
+        height = int(math.ceil(max(2 * cy, far[1] + 1, 1)))
+        model, params = (("SIMPLE_PINHOLE", [fx, cx, cy]) if fx == fy
+                         else ("PINHOLE", [fx, fy, cx, cy]))
+        cam = pycolmap.Camera(model=model, width=width, height=height, params=params,
+                              camera_id=i + 1)
+        cam.has_prior_focal_length = True
+        cams.append(cam)
+    cam_of = np.ones(sequence.frames, int) if shared else np.arange(1, sequence.frames + 1)
+    return cams, cam_of
+
+
+def build_reconstruction(sequence: Sequence, R: np.ndarray, t: np.ndarray,
+                         points: np.ndarray) -> pycolmap.Reconstruction:
+    """A pycolmap.Reconstruction of the frames with finite poses R (M,3,3), t (M,3) and the
+    finite points (N,3) seen in at least two of those frames, observed at `sequence.tracks`."""
+    observed = sequence.observed()
+    kp, idx = keypoint_tracks(observed), keypoint_index(observed)
+    cams, cam_of = make_cameras(sequence)
+    rec = pycolmap.Reconstruction()
+    for cam in cams:
+        rec.add_camera_with_trivial_rig(cam)
+    posed = np.isfinite(R).all(axis=(1, 2)) & np.isfinite(t).all(axis=1)
+    for m in np.flatnonzero(posed):
+        img = pycolmap.Image(name=f"frame{m:05d}", keypoints=sequence.tracks[m, kp[m]],
+                             camera_id=int(cam_of[m]), image_id=int(m) + 1)
+        rec.add_image_with_trivial_frame(img, pycolmap.Rigid3d(np.c_[R[m], t[m]]))
+    seen = observed & posed[:, None]
+    for n in np.flatnonzero(np.isfinite(points).all(axis=1) & (seen.sum(axis=0) >= 2)):
+        frames = np.flatnonzero(seen[:, n])
+        track = pycolmap.Track([pycolmap.TrackElement(int(m) + 1, int(idx[m, n]))
+                                for m in frames])
+        rec.add_point3D(points[n], track)
+    return rec
+
+
+def read_reconstruction(rec: pycolmap.Reconstruction, observed: np.ndarray
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """R (M,3,3), t (M,3), points (N,3) of `rec`, NaN for unregistered frames and for tracks
+    without a 3-D point. If COLMAP split a track into several 3-D points, the one with the
+    most observations is kept."""
+    M, N = observed.shape
+    kp = keypoint_tracks(observed)
+    R, t = np.full((M, 3, 3), np.nan), np.full((M, 3), np.nan)
+    for image_id, image in rec.images.items():
+        if image.has_pose:
+            pose = image.cam_from_world().matrix()
+            R[image_id - 1], t[image_id - 1] = pose[:, :3], pose[:, 3]
+    points, length = np.full((N, 3), np.nan), np.zeros(N, int)
+    for p3 in rec.points3D.values():
+        ns = [int(kp[el.image_id - 1][el.point2D_idx]) for el in p3.track.elements]
+        n = max(set(ns), key=ns.count)  # one track id by construction of the matches
+        if len(ns) > length[n]:
+            points[n], length[n] = p3.xyz, len(ns)
+    return R, t, points
+
+
+def project(points: np.ndarray, R: np.ndarray, t: np.ndarray, Ks: np.ndarray) -> np.ndarray:
+    """Pixels (M, N, 2) of points (N, 3) under x ~ K (R X + t), Ks (M, 3, 3); NaN propagates."""
+    Xc = np.einsum("mij,nj->mni", R, points) + t[:, None, :]
+    x = np.einsum("mij,mnj->mni", Ks, Xc)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return x[..., :2] / x[..., 2:3]
+
+
+def rms_px(sequence: Sequence, R: np.ndarray, t: np.ndarray, points: np.ndarray) -> float:
+    """RMS reprojection error over observed coordinates that the estimate covers (px)."""
+    r = project(points, R, t, sequence.intrinsics()) - sequence.tracks
+    r = r[np.isfinite(r)]
+    return float(math.sqrt(np.mean(r**2))) if r.size else math.nan
+
+
+def bundle_adjust(sequence: Sequence, R: np.ndarray, t: np.ndarray, points: np.ndarray, *,
+                  max_iterations: int, tolerance: float
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
+    """Bundle adjustment of poses R (M,3,3), t (M,3) and points (N,3) with the intrinsics
+    held fixed, the gauge fixed by COLMAP's TWO_CAMS_FROM_WORLD (first pose and the scale
+    of the second), Ceres single-threaded. NaN frames and points stay out and stay NaN.
+
+    Returns R, t, points and info: cost_before, cost_after (RMS px), iterations, converged.
+    """
+    rec = build_reconstruction(sequence, R, t, points)
+    if rec.num_reg_images() < 2 or rec.num_points3D() < 3:
+        raise DegenerateError(f"bundle adjustment: {rec.num_reg_images()} posed frames and "
+                              f"{rec.num_points3D()} points seen twice; at least 2 and 3 needed")
+    options = pycolmap.BundleAdjustmentOptions(
+        refine_focal_length=False, refine_principal_point=False, refine_extra_params=False)
+    options.print_summary = False
+    solver = options.ceres.solver_options
+    solver.num_threads = 1
+    solver.max_num_iterations = max_iterations
+    solver.function_tolerance = solver.gradient_tolerance = solver.parameter_tolerance = tolerance
+    config = pycolmap.BundleAdjustmentConfig()
+    for image_id in rec.reg_image_ids():
+        config.add_image(image_id)
+    for camera_id in rec.cameras:
+        config.set_constant_cam_intrinsics(camera_id)
+    config.fix_gauge(pycolmap.BundleAdjustmentGauge.TWO_CAMS_FROM_WORLD)
+    summary = pycolmap.create_default_bundle_adjuster(options, config, rec).solve()
+    ceres = summary.ceres_summary
+    R1, t1, X1 = read_reconstruction(rec, sequence.observed())
+    info = dict(
+        cost_before=math.sqrt(2 * ceres.initial_cost / summary.num_residuals),
+        cost_after=math.sqrt(2 * ceres.final_cost / summary.num_residuals),
+        iterations=int(ceres.num_successful_steps + ceres.num_unsuccessful_steps),
+        converged=summary.termination_type == pycolmap.BundleAdjustmentTerminationType.CONVERGENCE,
+    )
+    return R1, t1, X1, info

@@ -1,0 +1,122 @@
+"""COLMAP's incremental mapper run on tracks alone (no images): the database and the run.
+
+The database (in a temporary folder, removed even when the run fails) holds the cameras
+of methods.colmap_ba.make_cameras, one image per frame, the observed track entries as
+keypoints (missing entries are not written: keypoint indices are remapped, see
+methods.colmap_ba), and for every chosen frame pair the tracks seen in both as matches.
+
+Two-view geometry, `verify`:
+- True: COLMAP's own geometric verification (RANSAC on E / F / H, 4 px threshold) decides
+  the inlier matches and the pair's configuration. It rejects bad tracks and flags planar
+  or pure-rotation pairs, as COLMAP does on real images; it costs a RANSAC per pair and
+  can reject pairs with few shared tracks or very narrow baselines.
+- False: every shared track is written as an inlier of a CALIBRATED pair. Faster and
+  independent of RANSAC, but trusts the tracks: outliers reach the mapper, whose own
+  RANSAC (initial pair, absolute pose) and filters must catch them.
+
+Narrow baselines: the mapper needs an initial pair with a triangulation angle of about
+16 degrees (`init_min_tri_angle`) and drops points whose angle is under 1.5 degrees. With
+matches between adjacent frames only (`pairs: 1`) and a small rotation per frame, no pair
+qualifies and the mapper fails (no reconstruction, DegenerateError) or registers a part;
+matching all pairs (the default) lets it start from distant frames.
+"""
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import pycolmap
+
+from bench.types import DegenerateError, Sequence
+from methods.colmap_ba import keypoint_index, keypoint_tracks, make_cameras, read_reconstruction
+
+
+def frame_pairs(frames: int, pairs: str | int) -> list[tuple[int, int]]:
+    """Frame pairs (a, b), a < b: all of them, or those with b - a <= window `pairs`."""
+    window = frames if pairs == "all" else int(pairs)
+    return [(a, b) for a in range(frames) for b in range(a + 1, min(a + window, frames - 1) + 1)]
+
+
+def write_database(path: Path, sequence: Sequence, pairs: str | int, verify: bool) -> None:
+    """Cameras, images, keypoints, matches and (unless `verify`) two-view geometries."""
+    observed = sequence.observed()
+    kp, idx = keypoint_tracks(observed), keypoint_index(observed)
+    cams, cam_of = make_cameras(sequence)
+    with pycolmap.Database.open(path) as db:
+        for cam in cams:
+            db.write_camera(cam, use_camera_id=True)
+        for m in range(sequence.frames):
+            db.write_image(pycolmap.Image(name=f"frame{m:05d}", camera_id=int(cam_of[m]),
+                                          image_id=m + 1), use_image_id=True)
+            db.write_keypoints(m + 1, sequence.tracks[m, kp[m]].astype(np.float32))
+        for a, b in frame_pairs(sequence.frames, pairs):
+            shared = observed[a] & observed[b]
+            if not shared.any():
+                continue
+            matches = np.c_[idx[a, shared], idx[b, shared]].astype(np.uint32)
+            db.write_matches(a + 1, b + 1, matches)
+            if not verify:
+                geometry = pycolmap.TwoViewGeometry()
+                geometry.config = pycolmap.TwoViewGeometryConfiguration.CALIBRATED
+                geometry.inlier_matches = matches
+                db.write_two_view_geometry(a + 1, b + 1, geometry)
+
+
+def mapper_options(seed: int, min_inliers: int) -> pycolmap.IncrementalPipelineOptions:
+    """Incremental mapping with the intrinsics fixed, one thread, fixed seeds.
+
+    COLMAP's inlier minima (100 for the initial pair, 30 per registered image, 15 matches
+    per pair) are made for thousands of SIFT features; with tens of tracks they are all
+    set to `min_inliers`."""
+    o = pycolmap.IncrementalPipelineOptions()
+    o.num_threads = 1
+    o.random_seed = seed
+    o.extract_colors = False
+    o.min_num_matches = min_inliers
+    o.min_model_size = 3
+    o.ba_refine_focal_length = False
+    o.ba_refine_principal_point = False
+    o.ba_refine_extra_params = False
+    o.mapper.init_min_num_inliers = min_inliers
+    o.mapper.abs_pose_min_num_inliers = min_inliers
+    o.mapper.abs_pose_refine_focal_length = False
+    o.mapper.abs_pose_refine_extra_params = False
+    o.mapper.num_threads = 1
+    o.mapper.random_seed = seed
+    o.triangulation.random_seed = seed
+    return o
+
+
+def run_mapper(sequence: Sequence, *, pairs: str | int, verify: bool, min_inliers: int,
+               seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
+    """COLMAP's incremental mapper on the sequence's tracks.
+
+    Returns R (M,3,3), t (M,3), points (N,3) of the largest reconstruction (NaN for frames
+    not registered and tracks not triangulated) and info (models: how many COLMAP made).
+    """
+    with tempfile.TemporaryDirectory(prefix="colmap-") as tmp:
+        tmp = Path(tmp)
+        db_path, images, out = tmp / "database.db", tmp / "images", tmp / "sparse"
+        images.mkdir()
+        out.mkdir()
+        write_database(db_path, sequence, pairs, verify)
+        if verify:
+            geometry = pycolmap.TwoViewGeometryOptions()
+            geometry.min_num_inliers = min_inliers
+            geometry.ransac.random_seed = seed
+            geometry.ransac.num_threads = 1
+            pycolmap.geometric_verification(
+                db_path, pycolmap.GeometricVerifierOptions(num_threads=1),
+                pycolmap.ExistingMatchedPairingOptions(), geometry)
+        models = pycolmap.incremental_mapping(db_path, images, out,
+                                              mapper_options(seed, min_inliers))
+    # With narrow baselines the mapper may register frames but filter every point out.
+    usable = [r for r in models.values() if r.num_reg_images() >= 2 and r.num_points3D() >= 3]
+    if not usable:
+        raise DegenerateError(f"COLMAP's mapper made {len(models)} reconstructions, none with "
+                              "2 frames and 3 points (baselines too narrow or too few shared "
+                              "tracks; try pairs=all or a lower min_inliers)")
+    best = max(usable, key=lambda r: (r.num_reg_images(), r.num_points3D()))
+    R, t, points = read_reconstruction(best, sequence.observed())
+    return R, t, points, dict(models=len(models))

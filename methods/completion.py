@@ -1,0 +1,221 @@
+"""Filling missing track entries with a low-rank (affine) fit to the observed entries.
+
+The measurement matrix W (2M, N) stacks the tracks (M, N, 2) as rows 2m = x, 2m+1 = y of
+frame m. Under an affine camera it is W = U V^T + m0 1^T with U (2M, 3), V (N, 3) and a
+per-row translation m0 (2M,) (the image of the centroid; Tomasi-Kanade, Kanatani et al.
+Eq. (8)); the general mode fits W = U V^T of rank r, r = 4 being the relaxation used in
+the matrix-factorization literature (Buchanan-Fitzgibbon 2005).
+
+Algorithm: damped Wiberg, i.e. Levenberg-Marquardt on the variable-projection cost
+(Okatani-Deguchi 2007; Okatani, Yoshida and Deguchi 2011; Hong and Fitzgibbon 2015,
+"RW2" / Kaufman approximation). V is eliminated in closed form, v_j = argmin over v of
+||w_j - m0 - U v|| on the observed rows of point j, so only U (and m0) are iterated:
+
+    f(U, m0) = sum_j ||P_j (w_j - m0)||^2,   P_j = I_j - U_j (U_j^T U_j)^-1 U_j^T,
+
+with U_j the observed rows of U. The Gauss-Newton matrix is
+J^T J = sum_j P_j (x) [v_j; 1][v_j; 1]^T and the gradient J^T r = -sum_j r_j [v_j; 1]^T.
+Why this algorithm: alternating least squares (the same two sub-problems in turn) crawls
+along the flat valleys of this cost and often stops far from the optimum on the dinosaur
+matrix, whereas damped Wiberg converges to the best known optimum from most starts in a
+few dozen iterations (Okatani et al. 2011, Table 2; Hong-Fitzgibbon 2015, Fig. 3). After
+each accepted step U is re-orthonormalized and m0 made orthogonal to U; the cost is
+invariant under both (the gauge U -> U G, m0 -> m0 + U c), so this only keeps the
+problem well conditioned.
+
+Starts: the first from the SVD of the matrix with missing entries filled by row means
+(row means as m0 in the affine mode), further ones random orthonormal U drawn from the
+given generator; the lowest cost wins, so a fixed seed gives a fixed answer.
+"""
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse.csgraph import connected_components
+
+from bench.types import ConfigError, DegenerateError, check_array
+
+log = logging.getLogger(__name__)
+
+#: Upper bound on the number of floats of the per-point projector blocks held at once.
+_CHUNK_FLOATS = 4_000_000
+
+
+@dataclass
+class Completion:
+    """The result of `complete`.
+
+    tracks: (M, N, 2) observed entries unchanged, missing ones filled by the fit;
+    rms_observed: sqrt(sum of squared residuals / number of observed x and y entries), px;
+    iterations: damped-Wiberg iterations of the winning start; converged: whether it met tol;
+    starts: number of starts tried; rms_starts: (starts,) the RMS each start reached.
+    """
+
+    tracks: np.ndarray
+    rms_observed: float
+    iterations: int
+    converged: bool
+    starts: int
+    rms_starts: np.ndarray
+
+
+def complete(tracks: np.ndarray, rank: int = 3, affine: bool = True, *,
+             max_iterations: int = 500, tol: float = 1e-10, starts: int = 1,
+             rng: np.random.Generator | None = None) -> Completion:
+    """Fit W ~ U V^T (+ m0 1^T when `affine`) to the observed entries of tracks (M, N, 2).
+
+    rank: r, the columns of U; affine: add the per-row translation m0 (rank 3 + centroid
+    is the affine camera). starts: 1 = the SVD start only; more add random starts drawn
+    from `rng` (required then). Raises DegenerateError when the observed entries cannot
+    determine the subspace (see `check_overlap`).
+    """
+    tracks = check_array("tracks", tracks, (None, None, 2), allow_nan=True)
+    M, N, _ = tracks.shape
+    if isinstance(rank, bool) or not isinstance(rank, (int, np.integer)) or not 1 <= rank < min(2 * M, N):
+        raise ConfigError(f"completion rank: expected an integer in 1..{min(2 * M, N) - 1} "
+                          f"for {M} frames x {N} points, found {rank!r}")
+    if not isinstance(starts, (int, np.integer)) or starts < 1:
+        raise ConfigError(f"completion starts: expected an integer >= 1, found {starts!r}")
+    if starts > 1 and rng is None:
+        raise ConfigError("completion: random starts (starts > 1) need a numpy Generator rng")
+    seen = ~np.isnan(tracks[..., 0])  # (M, N)
+    check_overlap(seen, rank, affine)
+    W = np.nan_to_num(tracks).transpose(0, 2, 1).reshape(2 * M, N)
+    mask = np.repeat(seen, 2, axis=0).astype(np.float64)  # (2M, N)
+
+    fits = []
+    for s in range(starts):
+        U0, m0 = _svd_start(W, mask, rank, affine) if s == 0 else _random_start(W, mask, rank, affine, rng)
+        fits.append(_damped_wiberg(W, mask, U0, m0, affine, max_iterations, tol))
+    costs = np.array([f[2] for f in fits])
+    U, m, cost, iterations, converged = fits[int(np.argmin(costs))]
+    n_obs = mask.sum()
+    V = _solve_points(W, mask, U, m)
+    filled = np.where(mask > 0, W, U @ V.T + m[:, None])
+    out = filled.reshape(M, 2, N).transpose(0, 2, 1).copy()
+    rms = math.sqrt(cost / n_obs)
+    log.info("completion rank %d%s: rms %.6g px on %d observed coordinates, %d iterations, "
+             "converged %s", rank, " + centroid" if affine else "", rms, int(n_obs), iterations,
+             converged)
+    return Completion(out, rms, iterations, converged, starts, np.sqrt(costs / n_obs))
+
+
+def check_overlap(seen: np.ndarray, rank: int, affine: bool) -> None:
+    """Raise DegenerateError unless the observed mask seen (M, N) can fix the subspace.
+
+    Necessary counts, with q = rank + 1 in the affine mode and q = rank otherwise (the
+    unknowns of one row of [U m0]): every frame sees >= q points; every point is seen in
+    >= ceil(rank / 2) frames (its rank coordinates need as many rows); and the frames are
+    tied together: groups of frames that share >= q points are merged (q shared points
+    fix the relative gauge, rank * q unknowns, rank equations per point) until one group
+    remains.
+    """
+    q = rank + int(affine)
+    per_frame = seen.sum(axis=1)
+    if per_frame.min() < q:
+        m = int(np.argmin(per_frame))
+        raise DegenerateError(f"completion: frame {m} sees {int(per_frame[m])} points; a rank-"
+                              f"{rank}{' + centroid' if affine else ''} fit needs >= {q} per frame")
+    need = math.ceil(rank / 2)
+    per_point = seen.sum(axis=0)
+    if per_point.min() < need:
+        n = int(np.argmin(per_point))
+        raise DegenerateError(f"completion: point {n} is seen in {int(per_point[n])} frames; a "
+                              f"rank-{rank} fit needs >= {need} per point")
+    groups = seen.astype(np.int64)  # (G, N): which points each group of frames sees
+    while len(groups) > 1:
+        shared = groups @ groups.T
+        k, label = connected_components(shared >= q, directed=False)
+        if k == len(groups):
+            raise DegenerateError(f"completion: the frames fall into {k} groups that share "
+                                  f"fewer than {q} points with each other; too little overlap "
+                                  "to determine the subspace")
+        groups = np.stack([groups[label == g].max(axis=0) for g in range(k)])
+
+
+# --------------------------------------------------------------------------- internals
+def _svd_start(W, mask, rank, affine):
+    """U from the SVD of W with missing entries set to their row mean (m0 = row means)."""
+    counts = mask.sum(axis=1)
+    mean = (W * mask).sum(axis=1) / counts
+    filled = np.where(mask > 0, W, mean[:, None])
+    m = mean if affine else np.zeros(len(W))
+    U = np.linalg.svd(filled - m[:, None], full_matrices=False)[0][:, :rank]
+    return U, m
+
+
+def _random_start(W, mask, rank, affine, rng):
+    U = np.linalg.qr(rng.standard_normal((len(W), rank)))[0]
+    m = (W * mask).sum(axis=1) / mask.sum(axis=1) if affine else np.zeros(len(W))
+    return U, m
+
+
+def _solve_points(W, mask, U, m):
+    """V (N, r): per point the least-squares coordinates on its observed rows."""
+    Ut = mask.T[:, :, None] * U[None]  # (N, 2M, r)
+    G = Ut.transpose(0, 2, 1) @ Ut
+    b = np.einsum("jkr,kj->jr", Ut, (W - m[:, None]) * mask)
+    return np.linalg.solve(G, b[..., None])[..., 0]
+
+
+def _cost(W, mask, U, m):
+    try:
+        V = _solve_points(W, mask, U, m)
+    except np.linalg.LinAlgError:
+        return math.inf, None
+    R = mask * (W - m[:, None] - U @ V.T)
+    return float((R * R).sum()), (V, R)
+
+
+def _normal_equations(mask, U, V, R, affine):
+    """Gauss-Newton matrix H and gradient g over the rows of [U m0] (row-major)."""
+    rows, r = U.shape
+    Ve = np.hstack([V, np.ones((len(V), 1))]) if affine else V  # (N, q)
+    q = Ve.shape[1]
+    H = np.zeros((rows, rows, q, q))
+    step = max(1, _CHUNK_FLOATS // (rows * rows))
+    for s in range(0, len(V), step):
+        mk = mask.T[s:s + step]  # (n, 2M)
+        Ut = mk[:, :, None] * U[None]
+        Gi = np.linalg.inv(Ut.transpose(0, 2, 1) @ Ut)
+        P = mk[:, :, None] * np.eye(rows)[None] - Ut @ Gi @ Ut.transpose(0, 2, 1)
+        v = Ve[s:s + step]
+        vv = (v[:, :, None] * v[:, None, :]).reshape(len(v), q * q)
+        H += (P.reshape(len(v), rows * rows).T @ vv).reshape(rows, rows, q, q)
+    g = -(R @ Ve)  # (2M, q)
+    return H.transpose(0, 2, 1, 3).reshape(rows * q, rows * q), g.reshape(-1)
+
+
+def _damped_wiberg(W, mask, U, m, affine, max_iterations, tol):
+    """Levenberg-Marquardt on f(U, m0); returns (U, m0, cost, iterations, converged)."""
+    rows, r = U.shape
+    cost, (V, R) = _cost(W, mask, U, m)
+    lam, it, converged = 1e-3, 0, False
+    floor = 1e-24 * max(1.0, float((W * W * mask).sum()))
+    while it < max_iterations and not converged:
+        it += 1
+        H, g = _normal_equations(mask, U, V, R, affine)
+        scale = np.trace(H) / len(H)
+        while True:
+            step = np.linalg.solve(H + lam * scale * np.eye(len(H)), -g).reshape(rows, -1)
+            Un, mn = _retract(U + step[:, :r], m + step[:, r] if affine else m)
+            new, parts = _cost(W, mask, Un, mn)
+            if new < cost:
+                converged = cost - new <= tol * cost or new <= floor
+                U, m, cost, (V, R) = Un, mn, new, parts
+                lam = max(lam / 10, 1e-12)
+                break
+            lam *= 10
+            if lam > 1e12:  # no descent direction left: a minimum to machine precision
+                converged = True
+                break
+    return U, m, cost, it, converged
+
+
+def _retract(U, m):
+    """Orthonormal U and m0 orthogonal to it (same cost: the gauge of U V^T + m0)."""
+    Q = np.linalg.qr(U)[0]
+    return Q, m - Q @ (Q.T @ m)

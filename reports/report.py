@@ -1,0 +1,52 @@
+"""Building the whole report of a run or a sweep from its stored results."""
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+from reports.results import RESULTS_FILE, cell_tables, concat_tables, load_results, typed
+from reports.tables import summary_table, write_tables
+
+log = logging.getLogger(__name__)
+
+REPORT_FILE = "report.html"
+
+
+def build(path: str | Path, out: str | Path | None = None) -> dict[str, Path]:
+    """Rebuild summary.md, summary.csv, summary.tex, plots/*.png and report.html.
+
+    path: a results.csv, a run folder or a sweep folder (see results.find_tables);
+    out: the folder to write into (default: the folder of the results).
+    Returns {"md", "csv", "tex", "html": path, "plot:<title>": path, ...}.
+    """
+    # matplotlib loads only when a report is built, not for every import of reports
+    from reports.html import write_html
+    from reports.plots import write_plots
+
+    path = Path(path)
+    out = Path(out) if out is not None else (path if path.is_dir() else path.parent)
+    df = load_results(path)
+    summary = summary_table(df)
+    paths = write_tables(summary, out)
+    plots = write_plots(df, out / "plots")
+    paths.update({f"plot:{p.title}": p.path for p in plots})
+    paths["html"] = write_html(df, summary, plots, out / REPORT_FILE,
+                               title=f"Benchmark report: {path.resolve().name}")
+    log.info("report written to %s", paths["html"])
+    return paths
+
+
+def combine(sweep_dir: str | Path) -> Path:
+    """Combine the cells' results.csv below `sweep_dir` into `sweep_dir`/results.csv
+    (rows copied as text, cells in natural order) and build its report there.
+
+    Returns the path of the combined report.html.
+    """
+    sweep_dir = Path(sweep_dir)
+    cells = cell_tables(sweep_dir)
+    raw = concat_tables(cells)
+    typed(raw, where=str(sweep_dir))  # refuse garbage before writing anything
+    raw.to_csv(sweep_dir / RESULTS_FILE, index=False)
+    log.info("combined %d results tables (%d rows) into %s", len(cells), len(raw),
+             sweep_dir / RESULTS_FILE)
+    return build(sweep_dir)["html"]

@@ -1,0 +1,167 @@
+"""Reading stored result tables: one results.csv, a run folder or a sweep folder.
+
+Tables are read as text first (so that combining cells copies them unchanged), checked
+(schema version, required columns, equal column sets), then typed: numbers as float64
+(NaN where empty), the flags mirror_ok and converged as 1.0 / 0.0 / NaN.
+"""
+from __future__ import annotations
+
+import logging
+import re
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from bench.types import RESULT_COLUMNS, SCHEMA_VERSION, InputError
+
+log = logging.getLogger(__name__)
+
+RESULTS_FILE = "results.csv"
+STATUSES = ("ok", "failed", "skipped")
+NUMERIC = ("trial", "seed", "shape_rms", "shape_rms_mirror", "rot_err_deg", "fit_px",
+           "reproj_px", "iterations", "seconds", "frames", "points", "points_total",
+           "ml_ratio", "ref_seconds", "schema")
+FLAGS = ("mirror_ok", "converged")
+_FLAG_VALUES = {"true": 1.0, "1": 1.0, "1.0": 1.0, "false": 0.0, "0": 0.0, "0.0": 0.0,
+                "": np.nan}
+
+
+def _natural(path: Path) -> list:
+    """Sort key that puts sweep cell 2 before cell 10."""
+    return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", path.as_posix())]
+
+
+def find_tables(path: str | Path) -> list[Path]:
+    """The results.csv files that `path` stands for.
+
+    A file is itself; a folder with a results.csv is a run (or an already combined
+    sweep); any other folder is a sweep: every results.csv below it.
+    """
+    path = Path(path)
+    if path.is_file():
+        return [path]
+    if not path.is_dir():
+        raise InputError(f"{path}: no such file or folder; give a results.csv, a run folder "
+                         "or a sweep folder")
+    if (path / RESULTS_FILE).is_file():
+        return [path / RESULTS_FILE]
+    return cell_tables(path)
+
+
+def cell_tables(sweep_dir: str | Path) -> list[Path]:
+    """Every results.csv below `sweep_dir` (not its own), in natural order."""
+    sweep_dir = Path(sweep_dir)
+    found = sorted((p for p in sweep_dir.rglob(RESULTS_FILE) if p.parent != sweep_dir),
+                   key=lambda p: _natural(p.relative_to(sweep_dir)))
+    if not found:
+        raise InputError(f"{sweep_dir}: no {RESULTS_FILE} below it; give a run or sweep "
+                         "folder of the harness")
+    return found
+
+
+def read_table(path: Path) -> pd.DataFrame:
+    """One results.csv as text (all columns str, empty cells ""), schema checked."""
+    try:
+        raw = pd.read_csv(path, dtype=str, keep_default_na=False)
+    except (OSError, UnicodeDecodeError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
+        raise InputError(f"{path}: cannot read a results table ({exc})") from None
+    if "schema" not in raw.columns:
+        raise InputError(f"{path}: no 'schema' column, so not a results table of this "
+                         f"harness (schema {SCHEMA_VERSION} expected)")
+    stale = sorted(set(raw["schema"].str.strip()) - {str(SCHEMA_VERSION)})
+    if stale:
+        raise InputError(f"{path}: results schema {', '.join(map(repr, stale))}; this version "
+                         f"reads schema {SCHEMA_VERSION} only: rerun the benchmark or use the "
+                         "harness version that wrote it")
+    missing = [c for c in RESULT_COLUMNS if c not in raw.columns]
+    if missing:
+        raise InputError(f"{path}: missing result columns {', '.join(missing)}")
+    return raw
+
+
+def concat_tables(paths: list[Path]) -> pd.DataFrame:
+    """The text tables of `paths` stacked; they must have the same set of columns."""
+    tables = [read_table(p) for p in paths]
+    first = tables[0].columns
+    for path, table in zip(paths[1:], tables[1:]):
+        extra = [c for c in table.columns if c not in first]
+        lacking = [c for c in first if c not in table.columns]
+        if extra or lacking:
+            raise InputError(f"{path}: columns differ from {paths[0]} (only in this one: "
+                             f"{', '.join(extra) or '-'}; only in the first: "
+                             f"{', '.join(lacking) or '-'}); tables of different layouts "
+                             "are not merged")
+    return pd.concat([t[first] for t in tables], ignore_index=True)
+
+
+def typed(raw: pd.DataFrame, where: str = "results") -> pd.DataFrame:
+    """A text results table with numbers as float64 and flags as 1.0 / 0.0 / NaN."""
+    df = raw.copy()
+    bad_status = sorted(set(df["status"]) - set(STATUSES))
+    if bad_status:
+        raise InputError(f"{where}: unknown status {', '.join(map(repr, bad_status))}; "
+                         f"valid: {', '.join(STATUSES)}")
+    for col in NUMERIC:
+        if col in df.columns:
+            text = df[col].str.strip()
+            try:
+                df[col] = pd.to_numeric(text.where(text != "", None), errors="raise").astype(
+                    np.float64)
+            except (ValueError, TypeError):
+                bad = next(v for v in text if v != "" and _not_number(v))
+                raise InputError(f"{where}: column {col}: {bad!r} is not a number") from None
+    for col in FLAGS:
+        flags = df[col].str.strip().str.lower()
+        unknown = sorted(set(flags) - set(_FLAG_VALUES))
+        if unknown:
+            raise InputError(f"{where}: column {col}: {unknown[0]!r} is not true/false")
+        df[col] = flags.map(_FLAG_VALUES).astype(np.float64)
+    return df
+
+
+def _not_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return True
+    return False
+
+
+def load_raw(path: str | Path) -> pd.DataFrame:
+    """The results table(s) that `path` stands for, as text (see find_tables)."""
+    return concat_tables(find_tables(path))
+
+
+def load_results(path: str | Path) -> pd.DataFrame:
+    """Load a results.csv, a run folder or a sweep folder (all results.csv combined).
+
+    Refuses (InputError) a table of another schema version, one that lacks result
+    columns, and tables of different column sets. Returns the typed table.
+    """
+    df = typed(load_raw(path), where=str(path))
+    log.debug("loaded %d result rows from %s", len(df), path)
+    return df
+
+
+#: The error metrics (all lower-is-better) that statistics and comparisons accept.
+METRICS = ("shape_rms", "shape_rms_mirror", "rot_err_deg", "fit_px", "reproj_px")
+
+
+def metric_for(rows: pd.DataFrame) -> str:
+    """shape_rms_mirror, or fit_px when no ok row has a 3-D score (no 3-D truth)."""
+    ok = rows[rows["status"] == "ok"]
+    if len(ok) and ok["shape_rms_mirror"].isna().all():
+        return "fit_px"
+    return "shape_rms_mirror"
+
+
+def errors(rows: pd.DataFrame, metric: str) -> np.ndarray:
+    """Errors (n,) of the non-skipped rows: `metric` of ok rows and +inf for failed rows.
+
+    Skipped rows are not trials of the method; an ok row whose metric is empty (the
+    score does not apply) is left out too.
+    """
+    ok = rows.loc[rows["status"] == "ok", metric].to_numpy(dtype=np.float64)
+    failed = int((rows["status"] == "failed").sum())
+    return np.concatenate([ok[~np.isnan(ok)], np.full(failed, np.inf)])

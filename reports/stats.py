@@ -1,0 +1,94 @@
+"""Statistics of error samples in which a failed trial counts as an infinite error.
+
+Values are extended reals: finite errors, +inf for a failed trial and, in paired
+differences, -inf for a trial that only the other side failed. To keep arithmetic
+with several infinities defined, a value is read as ``c * L + f`` with L -> infinity
+(c in {-1, 0, 1}: the failure count, f: the finite part): a mean or an interpolated
+quantile is computed on (c, f) and then taken to the limit, so +inf - inf of two
+failures of the same trial is 0, and one failure more on a side makes that side +inf.
+On finite data everything equals the plain numpy statistics.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+#: Bootstrap resamples and seed used by the reports unless told otherwise.
+RESAMPLES = 2000
+SEED = 0
+
+
+def parts(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Split extended reals x (n,) into failure counts c (n,) and finite parts f (n,)."""
+    x = np.asarray(x, dtype=np.float64)
+    inf = np.isinf(x)
+    return np.where(inf, np.sign(x), 0.0), np.where(inf, 0.0, x)
+
+
+def limit(c: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """The limit of c * L + f for L -> infinity (elementwise)."""
+    return np.where(c > 0, np.inf, np.where(c < 0, -np.inf, f))
+
+
+def mean(x: np.ndarray) -> float:
+    """Mean of extended reals x (n,); NaN for an empty sample."""
+    if len(x) == 0:
+        return np.nan
+    c, f = parts(x)
+    return float(limit(c.sum(), f.mean()))
+
+
+def quantile(x: np.ndarray, q: float) -> float:
+    """The q-quantile (0..1) of extended reals x (n,), linear interpolation as numpy's
+    default ("linear", Hyndman-Fan type 7), taken to the limit next to an infinity."""
+    x = np.sort(np.asarray(x, dtype=np.float64))
+    if x.size == 0:
+        return np.nan
+    pos = q * (x.size - 1)
+    lo = int(np.floor(pos))
+    hi = min(lo + 1, x.size - 1)
+    w = pos - lo
+    c, f = parts(x[[lo, hi]])
+    return float(limit((1 - w) * c[0] + w * c[1], (1 - w) * f[0] + w * f[1]))
+
+
+def bootstrap_mean(groups: list[tuple[np.ndarray, np.ndarray]],
+                   resamples: int = RESAMPLES, seed: int = SEED) -> np.ndarray:
+    """Bootstrap distribution (resamples,) of the mean of extended values.
+
+    groups: list of samples as (c, f) parts (see `parts`), each (n_g,); each group is
+    resampled within itself (a stratified bootstrap, so that the share of each group
+    stays fixed) and the mean is taken over all of them, in the limit L -> infinity.
+    The generator is seeded with `seed`.
+    """
+    rng = np.random.default_rng(seed)
+    n = sum(len(c) for c, _ in groups)
+    c_sum = np.zeros(resamples)
+    f_sum = np.zeros(resamples)
+    for c, f in groups:
+        idx = rng.integers(0, len(c), size=(resamples, len(c)))
+        c_sum += c[idx].sum(axis=1)
+        f_sum += f[idx].sum(axis=1)
+    return limit(c_sum, f_sum / n)
+
+
+def mean_ci(groups: list[tuple[np.ndarray, np.ndarray]], level: float = 0.95,
+            resamples: int = RESAMPLES, seed: int = SEED) -> tuple[float, float]:
+    """Percentile bootstrap interval (low, high) of the mean of the pooled groups
+    ((c, f) parts as for bootstrap_mean).
+
+    NaN, NaN for no data; a single value gives a zero-width interval.
+    """
+    groups = [(np.asarray(c, np.float64), np.asarray(f, np.float64))
+              for c, f in groups if len(c)]
+    if not groups:
+        return np.nan, np.nan
+    means = bootstrap_mean(groups, resamples, seed)
+    alpha = (1 - level) / 2
+    return quantile(means, alpha), quantile(means, 1 - alpha)
+
+
+def describe(x: np.ndarray, resamples: int = RESAMPLES, seed: int = SEED) -> dict:
+    """mean, median, p90 and the bootstrap 95% interval of the mean of errors x (n,)."""
+    low, high = mean_ci([parts(x)], 0.95, resamples, seed)
+    return {"mean": mean(x), "median": quantile(x, 0.5), "p90": quantile(x, 0.9),
+            "ci95_low": low, "ci95_high": high}

@@ -1,0 +1,189 @@
+"""The COLMAP reference (methods.colmap): mapper, refine and bound modes."""
+from __future__ import annotations
+
+import os
+import tempfile
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from bench.scoring import score
+from bench.types import (ConfigError, DegenerateError, InputError, Method, Reconstruction,
+                         Sequence, Truth)
+from datasets.projection import project
+
+pycolmap = pytest.importorskip("pycolmap")
+from methods import colmap_db  # noqa: E402
+from methods.colmap import MIRROR, Colmap  # noqa: E402
+
+K = np.array([[600.0, 0, 300], [0, 600, 300], [0, 0, 1]])
+
+
+def rotation_y(deg: float) -> np.ndarray:
+    a = np.radians(deg)
+    return np.array([[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]])
+
+
+def scene(rng: np.random.Generator, frames: int = 8, points: int = 40, step: float = 5.0,
+          sigma: float = 0.0) -> Sequence:
+    """A random object (radius ~1) at depth 6 turning by `step` degrees per frame, f = 600."""
+    X = rng.uniform(-1, 1, (points, 3))
+    X -= X.mean(axis=0)
+    R = np.stack([rotation_y(step * m) @ rotation_y(-step * frames / 2) for m in range(frames)])
+    t = np.tile([0.1, -0.2, 6.0], (frames, 1))
+    x = project(X, R, t, K) + rng.normal(0, sigma, (frames, points, 2))
+    return Sequence("scene", x, K, truth=Truth(X, R, t))
+
+
+@dataclass
+class AffineSeed(Method):
+    """A stand-in affine method: the truth's shape and rotations, perturbed, no t_z."""
+
+    camera = "intrinsics"
+    accepts_missing = True
+    mirrored: bool = False
+    perturb: float = 0.0
+
+    def reconstruct(self, sequence: Sequence) -> Reconstruction:
+        rng = np.random.default_rng(7)
+        X = sequence.truth.points + self.perturb * rng.normal(size=sequence.truth.points.shape)
+        R = np.stack([r @ rotation_y(self.perturb * 20 * rng.normal())
+                      for r in sequence.truth.R])
+        if self.mirrored:
+            X, R = -X, MIRROR @ R
+        t = np.full((sequence.frames, 3), np.nan)
+        return Reconstruction(points=X, R=R, t=t)
+
+
+@pytest.fixture
+def clean():
+    return scene(np.random.default_rng(0))
+
+
+@pytest.fixture
+def noisy():
+    return scene(np.random.default_rng(1), sigma=1.0)
+
+
+METHODS = {
+    "mapper": Colmap(),
+    "mapper_unverified": Colmap(verify=False),
+    "bound": Colmap(mode="bound"),
+    "refine": Colmap(mode="refine", init=AffineSeed(perturb=0.05)),
+    "refine_mirrored": Colmap(mode="refine", init=AffineSeed(mirrored=True, perturb=0.05)),
+}
+
+
+@pytest.mark.parametrize("name", METHODS)
+def test_noise_free_recovers_the_truth(clean, name):
+    rec = METHODS[name].reconstruct(clean)
+    s = score(clean, rec)
+    assert s["shape_rms"] < 1e-6
+    assert s["reproj_px"] < 1e-6 and s["fit_px"] < 1e-6
+    assert s["rot_err_deg"] < 1e-6
+    assert rec.perspective and not rec.info["partial"]
+    assert rec.info["converged"]
+
+
+def test_refine_keeps_the_right_mirror_branch(clean):
+    given = Colmap(mode="refine", init=AffineSeed(perturb=0.05)).reconstruct(clean)
+    mirrored = Colmap(mode="refine", init=AffineSeed(mirrored=True, perturb=0.05)).reconstruct(clean)
+    assert given.info["branch"] == "given" and mirrored.info["branch"] == "mirrored"
+    for rec in (given, mirrored):
+        costs = rec.info["branch_costs"]
+        assert max(costs.values()) > 0.1 > 1e-6 > min(costs.values())
+        assert rec.info["cost_before"] > 1.0 > 1e-6 > rec.info["cost_after"]
+
+
+def test_noisy_modes_agree_with_the_bound(noisy):
+    bound = Colmap(mode="bound").reconstruct(noisy)
+    s_bound = score(noisy, bound)
+    # sigma * sqrt(1 - parameters / residuals): 8 x 40 x 2 residuals, 40 x 3 + 8 x 6 - 7 dof
+    assert 0.8 < s_bound["reproj_px"] < 0.95
+    assert bound.info["cost_after"] == pytest.approx(s_bound["reproj_px"], rel=1e-9)
+    for name in ("mapper", "mapper_unverified", "refine"):
+        s = score(noisy, METHODS[name].reconstruct(noisy))
+        assert s["shape_rms"] == pytest.approx(s_bound["shape_rms"], rel=0.03)
+        assert s["reproj_px"] == pytest.approx(s_bound["reproj_px"], rel=1e-6)
+
+
+@pytest.mark.parametrize("name", ["mapper", "refine"])
+def test_same_seed_same_numbers(noisy, name):
+    a, b = (METHODS[name].reconstruct(noisy) for _ in range(2))
+    for x, y in ((a.points, b.points), (a.R, b.R), (a.t, b.t)):
+        np.testing.assert_array_equal(x, y)
+
+
+def test_mapper_handles_missing_entries(clean):
+    tracks = clean.tracks.copy()
+    rng = np.random.default_rng(3)
+    hide = rng.random(tracks.shape[:2]) < 0.2
+    hide[:, :5] = False
+    tracks[hide] = np.nan
+    tracks[1:, 0] = np.nan  # track 0 seen once: cannot be triangulated
+    tracks[-1, 6:] = np.nan  # last frame sees 6 tracks: too few to register
+    seq = Sequence("holes", tracks, K, truth=clean.truth)
+    rec = Colmap().reconstruct(seq)
+    assert rec.info["untriangulated_points"] == [0]
+    assert rec.info["unregistered_frames"] == [clean.frames - 1]
+    assert rec.info["partial"]
+    assert np.isnan(rec.points[0]).all() and np.isnan(rec.R[-1]).all()
+    s = score(seq, rec)
+    assert s["points"] == clean.points - 1
+    assert s["shape_rms"] < 1e-6 and s["reproj_px"] < 1e-6
+
+
+def test_narrow_baselines_need_distant_pairs():
+    # 0.3 degrees per frame: adjacent pairs alone give no usable initial pair.
+    seq = scene(np.random.default_rng(0), frames=11, points=50, step=0.3, sigma=1.0)
+    with pytest.raises(DegenerateError, match="baselines too narrow"):
+        Colmap(pairs=1).reconstruct(seq)
+    assert not Colmap(pairs="all").reconstruct(seq).info["partial"]
+
+
+def test_temporary_files_removed_even_on_failure(clean, tmp_path, monkeypatch):
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    Colmap().reconstruct(clean)
+    assert list(tmp_path.iterdir()) == []
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("mapper crashed")
+
+    monkeypatch.setattr(colmap_db.pycolmap, "incremental_mapping", broken)
+    with pytest.raises(RuntimeError, match="mapper crashed"):
+        Colmap().reconstruct(clean)
+    assert list(tmp_path.iterdir()) == []
+
+
+def glog_files(folder: str) -> set[str]:
+    """glog's files of this process: [.]<program>.<host>.<user>.log.<LEVEL>.<time>.<pid>."""
+    return {n for n in os.listdir(folder) if ".log." in n and n.endswith(f".{os.getpid()}")}
+
+
+def test_no_log_files(clean, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    before = glog_files(tempfile.gettempdir())
+    for name in ("mapper", "bound"):
+        METHODS[name].reconstruct(clean)
+    assert glog_files(tempfile.gettempdir()) == before
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("params, error, match", [
+    (dict(mode="sfm"), ConfigError, "unknown mode"),
+    (dict(pairs=0), ConfigError, "pairs"),
+    (dict(pairs="some"), ConfigError, "pairs"),
+    (dict(min_inliers=3), ConfigError, "min_inliers"),
+    (dict(mode="refine"), ConfigError, "needs init"),
+    (dict(mode="refine", init="affine_iterative"), ConfigError, "runner must resolve"),
+])
+def test_bad_parameters(clean, params, error, match):
+    with pytest.raises(error, match=match):
+        Colmap(**params).reconstruct(clean)
+
+
+def test_bound_needs_the_truth(clean):
+    seq = Sequence("no truth", clean.tracks, K)
+    with pytest.raises(InputError, match="needs the truth"):
+        Colmap(mode="bound").reconstruct(seq)
