@@ -16,10 +16,16 @@ import hydra  # noqa: E402
 from hydra.core.hydra_config import HydraConfig  # noqa: E402
 from hydra.errors import HydraException, MissingConfigException  # noqa: E402
 from hydra.types import RunMode  # noqa: E402
-from omegaconf import DictConfig  # noqa: E402
+from omegaconf import DictConfig, OmegaConf  # noqa: E402
 from omegaconf.errors import OmegaConfBaseException  # noqa: E402
 
 from bench.checks import check_own_packages  # noqa: E402
+
+
+# The run folder's name: the suite's, or the method's and the dataset's.
+OmegaConf.register_new_resolver(
+    "run_name", lambda method, dataset, suite=None: f"{suite}" if suite else f"{method}_{dataset}",
+    replace=True)
 
 
 @hydra.main(version_base="1.3", config_path="conf", config_name="config")

@@ -13,6 +13,7 @@ from pathlib import Path
 import pandas as pd
 from hydra import compose
 from hydra.core.hydra_config import HydraConfig
+from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 
 from bench.records import ResultsFile
@@ -51,13 +52,15 @@ def suite_cells(suite: DictConfig) -> list[tuple[list[str], int, bool]]:
     return cells
 
 
-def write_outputs(out_dir: Path) -> pd.DataFrame:
-    """summary.md (and the other report files) from the run's results.csv; print the table."""
-    from reports.tables import write_summary
+def write_outputs(out_dir: Path, full: bool = True) -> pd.DataFrame:
+    """summary.md (with full=True also the plots and report.html) from the run's
+    results.csv; print the summary table."""
+    from reports.report import build
     from reports.results import load_results
+    from reports.tables import write_summary
 
     df = load_results(out_dir / "results.csv")
-    paths = write_summary(df, out_dir)
+    paths = build(out_dir) if full else write_summary(df, out_dir)
     print(Path(paths["md"]).read_text())
     print(f"results: {out_dir}")
     return df
@@ -70,7 +73,8 @@ def run_single(cfg: DictConfig, out_dir: Path) -> int:
     d = label("dataset", hc.runtime.choices["dataset"], overrides)
     run_cell(cfg, m, d, ResultsFile(out_dir / "results.csv"), out_dir, compose_method,
              reference_seconds())
-    write_outputs(out_dir)
+    # In a sweep the cells only summarize; bench.callbacks builds one report at the end.
+    write_outputs(out_dir, full=HydraConfig.get().mode == RunMode.RUN)
     return 0
 
 
@@ -81,8 +85,10 @@ def run_suite(cfg: DictConfig, out_dir: Path) -> int:
     suite = cfg.suite
     results = ResultsFile(out_dir / "results.csv")
     ref = reference_seconds()
+    # Command-line overrides apply to every cell, except the choices the cells make.
     base = [o for o in HydraConfig.get().overrides.task
-            if not o.startswith(("suite", "method", "dataset"))]
+            if o.split("=", 1)[0].lstrip("+~") not in ("suite", "method", "dataset")
+            and not o.startswith("suite.")]
     cells = suite_cells(suite)
     for i, (overrides, trials, recorded) in enumerate(cells, 1):
         cell_cfg = compose(config_name="config", overrides=base + overrides +
@@ -96,7 +102,7 @@ def run_suite(cfg: DictConfig, out_dir: Path) -> int:
             if not recorded:
                 raise
             log.warning("skipping %s on %s: %s", m, d, exc)
-    df = write_outputs(out_dir)
+    df = write_outputs(out_dir, full=False)
     return finish_suite(suite, df, out_dir)
 
 

@@ -17,7 +17,7 @@ from dataclasses import asdict, dataclass, field
 from importlib import metadata
 from pathlib import Path
 
-from bench.types import RESULT_COLUMNS, SCHEMA_VERSION
+from bench.types import RESULT_COLUMNS, SCHEMA_VERSION, ConfigError
 
 EXTRA_COLUMNS = ("points_total", "ml_ratio", "completion_px", "ref_seconds", "method_params",
                  "dataset_params", "info", "version", "commit", "schema")
@@ -105,6 +105,23 @@ class ResultsFile:
 
     def __init__(self, path: Path):
         self.path = Path(path)
+
+    def done(self) -> set[tuple[str, str, int]]:
+        """(method, dataset, trial) of the rows already written, for resume=true.
+
+        A trailing partial line (a run killed inside a write) is cut off first."""
+        if not self.path.exists():
+            return set()
+        data = self.path.read_bytes()
+        end = data.rfind(b"\n") + 1
+        if end < len(data):
+            with open(self.path, "r+b") as fh:
+                fh.truncate(end)
+        rows = csv.DictReader(io.StringIO(data[:end].decode()))
+        if rows.fieldnames and tuple(rows.fieldnames) != COLUMNS:
+            raise ConfigError(f"{self.path}: its columns are not those of schema "
+                              f"{SCHEMA_VERSION}; resume needs a results.csv of this version")
+        return {(r["method"], r["dataset"], int(r["trial"])) for r in rows}
 
     def append(self, record: Record) -> None:
         buf = io.StringIO()

@@ -20,7 +20,7 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
-from bench import scoring
+from bench import guard, scoring
 from bench.records import Record, ResultsFile, one_line, scalar_info
 from bench.types import (MIN_POINTS, ConfigError, HarnessError, InputError, Method,
                          Reconstruction, Sequence, unmet_camera, unmet_needs)
@@ -102,8 +102,11 @@ def finite_or_none(v):
 
 
 def run_trial(method: Method, sequence: Sequence, rec_template: dict, missing: str,
-              bound: Method | None = None) -> tuple[Record, Reconstruction | None]:
-    """Run and score one trial; every failure becomes a failed record."""
+              bound: Method | None = None,
+              timeout: float | None = None) -> tuple[Record, Reconstruction | None]:
+    """Run and score one trial; every failure becomes a failed record.
+
+    With a timeout, reconstruct runs in a child process that is killed at the limit."""
     record = Record(**rec_template, frames=sequence.frames, points_total=sequence.points)
     try:
         prep = prepare(sequence, method, missing)
@@ -116,9 +119,7 @@ def run_trial(method: Method, sequence: Sequence, rec_template: dict, missing: s
     record.completion_px = prep.completion_px
     result = None
     try:
-        t0 = time.perf_counter()
-        result = method.reconstruct(prep.given)
-        record.seconds = time.perf_counter() - t0
+        result, record.seconds = guard.call(method.reconstruct, prep.given, timeout=timeout)
         if not isinstance(result, Reconstruction):
             raise InputError(f"reconstruct returned {type(result).__name__}, "
                              "expected a Reconstruction")
@@ -198,17 +199,20 @@ def run_cell(cfg: DictConfig, method_label: str, dataset_label: str, results: Re
                     method_params=params_of(cfg.method), dataset_params=params_of(cfg.dataset),
                     ref_seconds=ref_seconds)
     first = dataset.sequence(trial_rng(cfg.seed, 0))  # bad data fails here, before any output
+    done = results.done() if cfg.resume else set()
+    todo = [k for k in range(trials) if (method_label, dataset_label, k) not in done]
     records = []
-    bar = tqdm(total=trials, desc=f"{method_label} on {dataset_label}", unit="trial",
+    bar = tqdm(total=len(todo), desc=f"{method_label} on {dataset_label}", unit="trial",
                delay=2.0, disable=not cfg.progress, leave=False)
-    for k in range(trials):
+    for k in todo:
         try:
             seq = first if k == 0 else dataset.sequence(trial_rng(cfg.seed, k))
         except HarnessError as exc:
             record, result = Record(**template, trial=k, status="failed",
                                     error=one_line(exc)), None
         else:
-            record, result = run_trial(method, seq, dict(template, trial=k), cfg.missing, bound)
+            record, result = run_trial(method, seq, dict(template, trial=k), cfg.missing,
+                                       bound, cfg.timeout)
             if cfg.save and result is not None:
                 folder = out_dir / "reconstructions"
                 folder.mkdir(exist_ok=True)

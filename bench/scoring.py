@@ -50,12 +50,15 @@ def align_rms(truth: np.ndarray, est: np.ndarray, mirror: bool = False) -> float
         raise DegenerateError(f"align_rms: {int(keep.sum())} finite points; at least 3 needed")
     g = _normalized(truth[keep], "truth")
     e = _normalized(est[keep], "reconstruction")
-    u, s, vt = np.linalg.svd(e.T @ g)
+    u, _, vt = np.linalg.svd(e.T @ g)
     d = np.sign(np.linalg.det(u @ vt)) or 1.0
-    # Proper rotation: flip the weakest axis when the unconstrained optimum is a reflection.
-    best = s.sum() if (mirror or d > 0) else s[0] + s[1] - s[2]
-    n = len(g)
-    return math.sqrt(max(2.0 - 2.0 * best / n, 0.0))
+    rms = []
+    for flip in ([1.0, 1.0, d], [1.0, 1.0, 1.0]) if mirror else ([1.0, 1.0, d],):
+        # R = V D U^T maps e onto g; the residual is formed explicitly (not as
+        # sqrt(2 - 2 tr(S D) / n), which cancels below ~1e-8).
+        R = (vt.T * flip) @ u.T
+        rms.append(math.sqrt(((g - e @ R.T) ** 2).sum() / len(g)))
+    return min(rms)
 
 
 def rotation_error_deg(R_true: np.ndarray, R_est: np.ndarray) -> float:

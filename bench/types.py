@@ -236,13 +236,16 @@ class Method:
     Two more tell the conformance kit (bench/conformance.py) what to expect:
     - `exact_model`: the camera model ("orthographic", "weak", "para", "perspective")
       whose noise-free images the method must reconstruct exactly;
-    - `expected_failures`: {check name: reason} for kit checks the method cannot pass.
+    - `expected_failures`: {check name: reason} for kit checks the method cannot pass;
+    - `exact_params`: constructor parameters the kit's exactness check uses (e.g. a
+      tighter iteration tolerance).
     """
 
     camera: ClassVar[CameraNeed] = "none"
     accepts_missing: ClassVar[bool] = False
     exact_model: ClassVar[str] = "perspective"
     expected_failures: ClassVar[dict] = {}
+    exact_params: ClassVar[dict] = {}
 
     def reconstruct(self, sequence: Sequence) -> Reconstruction:  # pragma: no cover
         raise NotImplementedError

@@ -29,13 +29,12 @@ import math
 import os
 import tempfile
 import zipfile
-import zlib
 from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
 
-from bench.types import ConfigError, InputError, Sequence, Truth
+from bench.types import ConfigError, InputError, Sequence, Truth, check_array
 
 #: Largest number of array elements (or CSV cells) a file may declare: a 2**25-element
 #: float64 array is 256 MB, far beyond any tracked sequence, and refusing more keeps an
@@ -48,11 +47,6 @@ IGNORED_KEYS = ("rec_points3d", "rec_R", "rec_t")
 CAMERA_KEYS = ("K", "principal_point", "R", "t", "name")
 TRACKS_HEADER = ("frame", "point", "x", "y")
 POINTS_HEADER = ("point", "X", "Y", "Z")
-
-# What reading a damaged zip or .npy member can raise.
-_READ_ERRORS = (zipfile.BadZipFile, zipfile.LargeZipFile, zlib.error, OSError, EOFError,
-                ValueError, KeyError, NotImplementedError, RuntimeError, OverflowError,
-                TypeError, SyntaxError, MemoryError)
 
 
 def _fail(path: str, what: str, line: int | None = None) -> InputError:
@@ -96,7 +90,8 @@ def _read_npz(path: str) -> dict[str, np.ndarray]:
     """The arrays of an .npz archive, each checked before it is read: numeric (or, for
     `name`, a 0-d string), no objects, at most MAX_ELEMENTS elements, not truncated."""
     if not zipfile.is_zipfile(path):
-        raise _fail(path, "not an .npz archive (a zip of .npy arrays) nor a .csv file")
+        raise _fail(path, "not a readable .npz archive (a zip of .npy arrays): damaged, "
+                          "truncated or another format")
     arrays: dict[str, np.ndarray] = {}
     try:
         with zipfile.ZipFile(path) as zf:
@@ -116,7 +111,10 @@ def _read_npz(path: str) -> dict[str, np.ndarray]:
                     arrays[key] = arr
     except InputError:
         raise
-    except _READ_ERRORS as exc:
+    except Exception as exc:  # noqa: BLE001
+        # Untrusted bytes pass through zipfile, zlib and numpy's header parser, which fail
+        # in many ways (BadZipFile, zlib.error, ValueError, tokenize.TokenError, ...);
+        # every one of them means a damaged file.
         raise _fail(path, f"damaged .npz file ({type(exc).__name__}: {exc})") from None
     return arrays
 
@@ -141,12 +139,12 @@ def _read_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo, path: str, key: str
             raise _fail(path, f"{key}: expected a numeric (float or integer) array, found dtype "
                               f"{dtype}")
         count = math.prod(shape)
-        if count > MAX_ELEMENTS:
-            raise _fail(path, f"{key}: declared shape {shape} has {count} elements, more than "
-                              f"the limit of {MAX_ELEMENTS}")
+        nbytes = count * dtype.itemsize
+        if count > MAX_ELEMENTS or nbytes > 8 * MAX_ELEMENTS:
+            raise _fail(path, f"{key}: declared shape {shape} of {dtype} is larger than the "
+                              f"limit of {MAX_ELEMENTS} elements")
         if dtype.itemsize == 0:
             raise _fail(path, f"{key}: dtype {dtype} has no size")
-        nbytes = count * dtype.itemsize
         data = fp.read(nbytes)
         if len(data) != nbytes:
             raise _fail(path, f"{key}: truncated: shape {shape} needs {nbytes} bytes, found "
@@ -285,15 +283,180 @@ def _read_camera(path: str) -> dict:
     if "name" in cam and not isinstance(cam["name"], str):
         raise _fail(path, f"name must be a string, found {type(cam['name']).__name__}")
     out = {"name": cam.get("name")}
-    shapes = {"K": None, "principal_point": (2,), "R": (None, 3, 3), "t": (None, 3)}
-    for key, shape in shapes.items():
+    shapes = {"principal_point": (2,), "R": (None, 3, 3), "t": (None, 3)}
+    for key in ("K", "principal_point", "R", "t"):
         if key in cam:
-            value = np.asarray(cam[key], dtype=object)
-            if shape is None:
-                shape = (3, 3) if value.ndim == 2 else (None, 3, 3)
+            shape = shapes.get(key) or ((None, 3, 3) if _depth(cam[key]) == 3 else (3, 3))
             try:
-                from bench.types import check_array
                 out[key] = check_array(key, cam[key], shape)
             except InputError as exc:
                 raise _fail(path, str(exc)) from None
     return out
+
+
+def _depth(value) -> int:
+    """Nesting depth of a JSON list (by its first elements)."""
+    depth = 0
+    while isinstance(value, list) and value:
+        value, depth = value[0], depth + 1
+    return depth
+
+
+def _load_csv(tracks_path: str) -> Sequence:
+    folder = os.path.dirname(tracks_path)
+    if not os.path.isfile(tracks_path):
+        raise _fail(tracks_path, "no such file; a CSV sequence needs tracks.csv (header "
+                                 "`frame,point,x,y`)")
+    ids, xy, lines = _read_table(tracks_path, TRACKS_HEADER, 2)
+    points_path = os.path.join(folder, "points3d.csv")
+    camera_path = os.path.join(folder, "camera.json")
+    points3d = None
+    if os.path.isfile(points_path):
+        pid, P, plines = _read_table(points_path, POINTS_HEADER, 1)
+        dup = _first_duplicate(pid[:, 0])
+        if dup is not None:
+            raise _fail(points_path, f"point {pid[dup[0], 0]} appears twice (first on line "
+                                     f"{plines[dup[1]]})", plines[dup[0]])
+        if len(pid) and pid.max() >= len(pid):
+            r = int(np.argmax(pid[:, 0]))
+            raise _fail(points_path, f"point ids must be 0 to {len(pid) - 1} (one row each), "
+                                     f"found {pid[r, 0]}", plines[r])
+        points3d = np.empty((len(pid), 3))
+        points3d[pid[:, 0]] = P
+    cam = _read_camera(camera_path) if os.path.isfile(camera_path) else {"name": None}
+    # Sizes: from the ids, unless the truth or per-frame cameras say there are more.
+    M = int(ids[:, 0].max()) + 1 if len(ids) else 0
+    N = int(ids[:, 1].max()) + 1 if len(ids) else 0
+    frame_arrays = [a for a in (cam.get("R"), cam.get("t")) if a is not None]
+    if cam.get("K") is not None and cam["K"].ndim == 3:
+        frame_arrays.append(cam["K"])
+    if frame_arrays:
+        declared = len(frame_arrays[0])
+        if M > declared:
+            r = int(np.argmax(ids[:, 0]))
+            raise _fail(tracks_path, f"frame {M - 1} is beyond the {declared} frames of "
+                                     "camera.json", lines[r])
+        M = declared
+    if points3d is not None:
+        if N > len(points3d):
+            r = int(np.argmax(ids[:, 1]))
+            raise _fail(tracks_path, f"point {N - 1} has no row in points3d.csv (which has "
+                                     f"{len(points3d)} points)", lines[r])
+        N = len(points3d)
+    if 2 * M * N > MAX_ELEMENTS:
+        raise _fail(tracks_path, f"{M} frames x {N} points is more than the limit of "
+                                 f"{MAX_ELEMENTS // 2} observations")
+    dup = _first_duplicate(ids[:, 0] * N + ids[:, 1])
+    if dup is not None:
+        f, p = ids[dup[0]]
+        raise _fail(tracks_path, f"duplicate observation of frame {f} point {p} (first on "
+                                 f"line {lines[dup[1]]})", lines[dup[0]])
+    tracks = np.full((M, N, 2), np.nan)
+    tracks[ids[:, 0], ids[:, 1]] = xy
+    truth = None
+    if points3d is not None or "R" in cam or "t" in cam:
+        truth = Truth(points3d, cam.get("R"), cam.get("t"))
+    name = cam["name"]
+    if name is None:
+        name = os.path.basename(os.path.abspath(folder))
+    return _sequence(tracks_path, name, tracks, cam.get("K"), cam.get("principal_point"),
+                     truth, "csv")
+
+
+# --------------------------------------------------------------------------- saving
+def save_sequence(sequence: Sequence, path: str | os.PathLike) -> None:
+    """Write `sequence` as .npz (a path ending in .npz) or as CSV (a folder, or the path of
+    its tracks .csv file). Each file goes to a temporary file first, then is renamed."""
+    p = os.path.expanduser(os.fspath(path))
+    if p.lower().endswith(".npz"):
+        _save_npz(sequence, p)
+    elif p.lower().endswith(".csv"):
+        _save_csv(sequence, p)
+    else:
+        _save_csv(sequence, os.path.join(p, "tracks.csv"))
+
+
+def _arrays(sequence: Sequence) -> dict[str, np.ndarray]:
+    out = {"tracks": sequence.tracks}
+    tr = sequence.truth or Truth()
+    for key, value in (("K", sequence.K), ("principal_point", sequence.principal_point),
+                       ("points3d", tr.points), ("R", tr.R), ("t", tr.t)):
+        if value is not None:
+            out[key] = np.asarray(value, dtype=np.float64)
+    return out
+
+
+def _save_npz(sequence: Sequence, path: str) -> None:
+    arrays = _arrays(sequence)
+    arrays["name"] = np.array(str(sequence.name))
+    _write_atomic(path, "wb", lambda fh: np.savez(fh, **arrays))
+
+
+def _save_csv(sequence: Sequence, tracks_path: str) -> None:
+    folder = os.path.dirname(tracks_path) or "."
+    arrays = _arrays(sequence)
+    seen = sequence.observed()
+    has_frames = any(k in arrays for k in ("R", "t")) or np.ndim(sequence.K) == 3
+    # CSV sizes come from the largest ids unless points3d / per-frame arrays give them.
+    if not has_frames and not seen[-1].any():
+        raise _fail(tracks_path, f"cannot store as CSV: frame {sequence.frames - 1} has no "
+                                 "observation and nothing else gives the number of frames; "
+                                 "save as .npz")
+    if "points3d" not in arrays and not seen[:, -1].any():
+        raise _fail(tracks_path, f"cannot store as CSV: point {sequence.points - 1} is never "
+                                 "seen and there is no points3d; save as .npz")
+    m, n = np.nonzero(seen)
+    xy = sequence.tracks[m, n]
+    rows = [",".join(TRACKS_HEADER)]
+    rows += [f"{a},{b},{float(x)!r},{float(y)!r}" for a, b, (x, y) in zip(m, n, xy)]
+    _write_atomic(tracks_path, "w", lambda fh: fh.write("\n".join(rows) + "\n"))
+    points_path = os.path.join(folder, "points3d.csv")
+    if "points3d" in arrays:
+        rows = [",".join(POINTS_HEADER)]
+        rows += [f"{i}," + ",".join(repr(float(v)) for v in X)
+                 for i, X in enumerate(arrays["points3d"])]
+        _write_atomic(points_path, "w", lambda fh: fh.write("\n".join(rows) + "\n"))
+    elif os.path.exists(points_path):
+        os.remove(points_path)  # stale: it would change the sequence read back
+    cam = {k: arrays[k].tolist() for k in CAMERA_KEYS if k in arrays}
+    cam["name"] = str(sequence.name)
+    _write_atomic(os.path.join(folder, "camera.json"), "w",
+                  lambda fh: json.dump(cam, fh, indent=1))
+
+
+def _write_atomic(path: str, mode: str, write) -> None:
+    """Call write(file) on a temporary file next to `path`, then rename it to `path`."""
+    folder = os.path.dirname(path) or "."
+    os.makedirs(folder, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix="." + os.path.basename(path) + ".",
+                               suffix=".tmp")
+    try:
+        with os.fdopen(fd, mode, **({} if "b" in mode else {"encoding": "utf-8",
+                                                             "newline": ""})) as fh:
+            write(fh)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.chmod(tmp, 0o644)  # mkstemp makes it private; a sequence file is not secret
+        os.replace(tmp, path)
+    except BaseException:
+        os.unlink(tmp)
+        raise
+
+
+# --------------------------------------------------------------------------- dataset
+@dataclass
+class FileDataset:
+    """A sequence file as a dataset (`dataset=file dataset.path=PATH`): every trial gives
+    the same sequence.
+
+    Parameters: path (mandatory): an .npz file, a CSV folder or its tracks .csv file
+    (relative paths are taken from the current folder).
+    """
+
+    path: str
+    stochastic: ClassVar[bool] = False
+
+    def sequence(self, rng: np.random.Generator | None = None) -> Sequence:
+        if not isinstance(self.path, (str, os.PathLike)):
+            raise ConfigError(f"file: `path` must be a file or folder path, got {self.path!r}")
+        return load_sequence(self.path)

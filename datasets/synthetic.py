@@ -31,8 +31,8 @@ from typing import Any, ClassVar
 import numpy as np
 
 from bench.types import MIN_FRAMES, MIN_POINTS, ConfigError, Sequence
-from datasets.scenes import (axis_rotation, euler_rotation, integer, intrinsics, line_motion,
-                             number, random_object, render, vector)
+from datasets.scenes import (axis_rotation, integer, intrinsics, line_motion, number,
+                             random_object, render, vector)
 
 
 def _plain(value: Any) -> Any:
@@ -103,9 +103,9 @@ class Approach(_Synthetic):
     Parameters (defaults): frames 11, points 50, noise 1.0 px, f 600 px,
     image_size [600, 600], radius 1.0, start_distance 15.0, end_distance 8.0,
     start_offset [-1.5, 0.8], end_offset [0.6, 0.5] (world units, x right, y down),
-    rotation [30, 40, 20] degrees, scene_seed null. The centroid's image goes from about
+    rotation [30, 40, 20] degrees, scene_seed null. The centroid's image goes from
     (-60, 32) to (45, 38) px from the principal point while the object's image doubles
-    (about 40 to 75 px in radius).
+    (up to about 45, then 90 px in radius).
     """
 
     label: ClassVar[str] = "approach"
@@ -133,11 +133,11 @@ class Deep(Approach):
     """Strong perspective: a wide-angle camera close to a deep object that moves in depth.
 
     Same motion as `approach` (straight line plus rotation) with the object's depth extent
-    (2 * radius = 2) close to its distance: it comes from 5 to 2.5 units, so the nearest
-    points end at about 1.5 units and the farthest at 3.5, a depth ratio above 2 within one
-    frame, and every point's depth halves over the sequence. f = 400 px on a 600 x 600
-    image (a 74-degree field of view) keeps the object, at most about 170 px in radius in
-    the image, inside it. Affine models fit these images badly: a stress test for the
+    (2 * radius = 2) close to its distance: it comes from 5 to 2.5 units, so in the last
+    frame the nearest points are at about 1.6 units and the farthest at 3.3, a depth ratio
+    near 2 within one frame, and every point's depth about halves over the sequence.
+    f = 400 px on a 600 x 600 image (a 74-degree field of view) keeps the object, up to
+    about 210 px in radius in the last image, inside it. Affine models fit these images badly: a stress test for the
     perspective-correcting methods.
 
     Parameters (defaults): frames 11, points 50, noise 1.0 px, f 400 px,

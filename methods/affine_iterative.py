@@ -99,11 +99,12 @@ class AffineIterative(Method):
 
     base: "para" (Eq. 19, default) or "weak" (Eq. 18);
     tol: stop when max |delta eps| < tol. A change d of eps moves a corrected point s_ij by
-        |x_ij - x_0j| d (para; |x_ij| d for weak), so the default 1e-4 stops when the next
-        correction would move the points by less than 0.03 px even 300 px from the
-        reference, far below 1 px of noise (which itself leaves eps wrong by about 5e-3 at
-        D = 3). The shape's noise-free error at stopping is about D times the remaining eps
-        error (depth = t_z eps): ~5e-6 at D = 20 with the default, ~1e-14 with tol 1e-10;
+        |x_ij - x_0j| d (para; |x_ij| d for weak), so the default 1e-4 stops once an
+        iteration moves the corrected points by under 0.03 px (for a point 300 px from the
+        reference), far below 1 px of noise, which itself leaves eps wrong by about 5e-3
+        at D = 3. The shape's noise-free error at stopping is about D times the remaining eps
+        error (depth = t_z eps): 4e-6 (para) to 1e-5 (weak) at D = 20 with the default,
+        ~1e-14 with tol 1e-10;
     max_iterations: the most factorizations per branch (the first counts as 1).
 
     `exact_params` gives the conformance kit's noise-free exactness check a tolerance at

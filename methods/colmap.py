@@ -2,9 +2,12 @@
 
 Three modes, all with the intrinsics K held fixed:
 
-- `mapper`: COLMAP's incremental mapper on the tracks alone (methods.colmap_db), followed
-  by a bundle adjustment on the float64 tracks (the database stores float32 keypoints,
-  which alone limits the result to ~1e-5 px);
+- `mapper`: COLMAP's incremental mapper on the tracks alone (methods.colmap_db), then a
+  bundle adjustment on the float64 tracks (the database stores float32 keypoints, which
+  alone limit the result to ~1e-5 px) from the mapper's result and from its mirror
+  reversal (below), keeping the lower cost: under near-affine viewing COLMAP's two-view
+  initialisation lands in the reversed local minimum on about a third of the `approach`
+  trials (shape error ~0.9 against the bound's 0.04, at a higher reprojection cost);
 - `refine`: perspective bundle adjustment started from another method's result (`init`).
   This is the "iterative non-linear computation based on perspective projection" that
   Kanatani, Sugaya and Ackermann (2007, Sect. 7) recommend after affine factorization;
@@ -18,7 +21,13 @@ q_mn = s_m R_m[:2] (X_n - c) + b_m (least squares in s_m, b_m; c the shape's cen
 so that the centroid's depth is t'_z = 1 / s_m and t' = (b_m / s_m, 1 / s_m). Such a
 seed is only determined up to the mirror reversal (Kanatani et al. Sect. 5, indeterminacy
 3; Christy and Horaud 1996, Sect. 5): X -> 2c - X with R_m -> diag(-1, -1, 1) R_m gives
-the same affine images, so both branches are refined and the lower final cost is kept.
+the same affine images, so both branches are refined and the lower final cost is kept
+(info: branch, branch_costs). A perspective seed (perspective=True, t finite) is refined
+as given.
+
+info also holds cost_before / cost_after (RMS reprojection px over observed coordinates),
+iterations, converged, and unregistered_frames / untriangulated_points (indices, NaN rows
+in the result), with partial=True and partial_reason when either is not empty.
 """
 from __future__ import annotations
 
@@ -38,7 +47,7 @@ if int(pycolmap.__version__.split(".")[0]) != 4:  # pragma: no cover
                       "pip install 'pycolmap>=4,<5'")
 
 from bench.types import (ConfigError, DegenerateError, InputError, Method, Reconstruction,
-                         Sequence, unmet_needs)
+                         Sequence, check_array, unmet_needs)
 from methods.colmap_ba import bundle_adjust, project
 from methods.colmap_db import run_mapper
 
@@ -49,7 +58,7 @@ MIRROR = np.diag([-1.0, -1.0, 1.0])
 
 
 def quiet() -> None:
-    """COLMAP's log at warning level, to stderr only (glog writes no files then).
+    """COLMAP's log: errors only (minloglevel 2), to stderr (glog writes no files then).
 
     Set before every run: pycolmap.bundle_adjustment() resets these flags."""
     pycolmap.logging.minloglevel = 2
@@ -88,6 +97,15 @@ def perspective_translations(sequence: Sequence, R: np.ndarray, points: np.ndarr
     return t_c - R @ c
 
 
+def reversals(R: np.ndarray, t: np.ndarray, points: np.ndarray) -> dict:
+    """The start and its mirror reversal about the centroid c: points 2c - X, rotations
+    diag(-1, -1, 1) R, the centroid's camera coordinates t + R c kept (the same affine
+    images; Kanatani et al. 2007 Sect. 5, Christy and Horaud 1996 Sect. 5)."""
+    c = np.nanmean(points, axis=0)
+    Rm = MIRROR @ R
+    return {"given": (R, t, points), "mirrored": (Rm, t + R @ c - Rm @ c, 2 * c - points)}
+
+
 @dataclass
 class Colmap(Method):
     """COLMAP reference (modes mapper / refine / bound, see the module docstring).
@@ -102,6 +120,7 @@ class Colmap(Method):
 
     camera: ClassVar[str] = "intrinsics"
     accepts_missing: ClassVar[bool] = True
+    exact_model: ClassVar[str] = "perspective"  # for the conformance kit
 
     mode: str = "mapper"
     pairs: Any = "all"
@@ -115,25 +134,25 @@ class Colmap(Method):
     def reconstruct(self, sequence: Sequence) -> Reconstruction:
         """tracks: (M, N, 2), K: (3, 3) or (M, 3, 3) -> R (M,3,3), t (M,3), points (N,3)."""
         self._check()
+        check_array("tracks", sequence.tracks, (None, None, 2), allow_nan=True)
         quiet()
         pycolmap.set_random_seed(self.seed)
-        ba = dict(max_iterations=self.max_iterations, tolerance=self.tolerance)
         if self.mode == "mapper":
             R, t, X, info = run_mapper(sequence, pairs=self.pairs, verify=self.verify,
                                        min_inliers=self.min_inliers, seed=self.seed)
-            R, t, X, ba_info = bundle_adjust(sequence, R, t, X, **ba)
+            R, t, X, ba_info = self._adjust(sequence, reversals(R, t, X))
             info.update(ba_info)
         elif self.mode == "bound":
             truth = sequence.truth
             if truth is None or truth.points is None or truth.R is None:
                 raise InputError("colmap mode=bound needs the truth (points, R, t); "
                                  f"sequence {sequence.name!r} has none")
-            R, t, X, info = bundle_adjust(sequence, truth.R, truth.t, truth.points, **ba)
+            R, t, X, info = self._adjust(sequence, {"given": (truth.R, truth.t, truth.points)})
         else:
-            R, t, X, info = self._refine(sequence, ba)
+            R, t, X, info = self._refine(sequence)
         return self._result(sequence, R, t, X, info)
 
-    def _refine(self, sequence: Sequence, ba: dict) -> tuple:
+    def _refine(self, sequence: Sequence) -> tuple:
         why = unmet_needs(self.init, sequence)
         if why is not None:
             raise InputError(f"colmap mode=refine: its init cannot run: {why}")
@@ -143,21 +162,22 @@ class Colmap(Method):
         if seed.R is None or seed.t is None:
             raise InputError(f"colmap mode=refine: init {type(self.init).__name__} gives no "
                              "camera poses to start from")
-        R0 = np.asarray(seed.R, float)
-        X0 = np.asarray(seed.points, float)
+        R, X = np.asarray(seed.R, float), np.asarray(seed.points, float)
         if seed.perspective and np.isfinite(seed.t).all():
-            starts = {"given": (R0, np.asarray(seed.t, float), X0)}
+            starts = {"given": (R, np.asarray(seed.t, float), X)}
         else:
-            c = np.nanmean(X0, axis=0)
-            starts = {"given": (R0, perspective_translations(sequence, R0, X0), X0),
-                      "mirrored": (MIRROR @ R0,
-                                   perspective_translations(sequence, MIRROR @ R0, 2 * c - X0),
-                                   2 * c - X0)}
-        results = {name: bundle_adjust(sequence, *s, **ba) for name, s in starts.items()}
+            starts = reversals(R, perspective_translations(sequence, R, X), X)
+        R, t, X, info = self._adjust(sequence, starts)
+        info.update(init=type(self.init).__name__, init_seconds=init_seconds)
+        return R, t, X, info
+
+    def _adjust(self, sequence: Sequence, starts: dict) -> tuple:
+        """Bundle adjustment from every start {branch: (R, t, points)}; the lowest cost wins."""
+        results = {name: bundle_adjust(sequence, *s, max_iterations=self.max_iterations,
+                                       tolerance=self.tolerance) for name, s in starts.items()}
         branch = min(results, key=lambda k: results[k][3]["cost_after"])
         R, t, X, info = results[branch]
-        info.update(branch=branch, init=type(self.init).__name__, init_seconds=init_seconds,
-                    branch_costs={k: r[3]["cost_after"] for k, r in results.items()})
+        info.update(branch=branch, branch_costs={k: r[3]["cost_after"] for k, r in results.items()})
         return R, t, X, info
 
     def _result(self, sequence: Sequence, R: np.ndarray, t: np.ndarray, X: np.ndarray,
@@ -168,9 +188,10 @@ class Colmap(Method):
         info.update(unregistered_frames=unregistered, untriangulated_points=untriangulated,
                     partial=bool(unregistered or untriangulated), mode=self.mode)
         if info["partial"]:
-            log.warning("colmap %s on %s: %d of %d frames not registered, %d of %d tracks not "
-                        "triangulated", self.mode, sequence.name, len(unregistered),
-                        sequence.frames, len(untriangulated), sequence.points)
+            info["partial_reason"] = (
+                f"colmap {self.mode}: {len(unregistered)} of {sequence.frames} frames not "
+                f"registered, {len(untriangulated)} of {sequence.points} tracks not triangulated")
+            log.warning("%s (sequence %s)", info["partial_reason"], sequence.name)
         fitted = project(X, R, t, sequence.intrinsics())
         return Reconstruction(points=X, R=R, t=t, fitted=fitted, perspective=True, info=info)
 

@@ -111,11 +111,28 @@ def project(points: np.ndarray, R: np.ndarray, t: np.ndarray, Ks: np.ndarray) ->
         return x[..., :2] / x[..., 2:3]
 
 
-def rms_px(sequence: Sequence, R: np.ndarray, t: np.ndarray, points: np.ndarray) -> float:
-    """RMS reprojection error over observed coordinates that the estimate covers (px)."""
-    r = project(points, R, t, sequence.intrinsics()) - sequence.tracks
-    r = r[np.isfinite(r)]
-    return float(math.sqrt(np.mean(r**2))) if r.size else math.nan
+def check_determined(sequence: Sequence, R: np.ndarray, t: np.ndarray,
+                     points: np.ndarray) -> None:
+    """Raise DegenerateError when the start cannot determine a shape: the posed frames
+    share one camera centre (no baseline, depths undetermined), or the observations of the
+    distinct tracks are fewer than the unknowns (6 per frame + 3 per point - 7 of gauge)."""
+    posed = np.isfinite(R).all(axis=(1, 2)) & np.isfinite(t).all(axis=1)
+    seen = sequence.observed()[posed]
+    used = np.isfinite(points).all(axis=1) & (seen.sum(axis=0) >= 2)
+    centres = -np.einsum("mji,mj->mi", R[posed], t[posed])
+    depth = np.linalg.norm(points[used][None] - centres[:, None], axis=2).mean()
+    if np.linalg.norm(centres - centres[0], axis=1).max() <= 1e-9 * depth:
+        raise DegenerateError("bundle adjustment: all frames share one camera centre (no "
+                              "baseline); the depths of the points are undetermined")
+    # Identical tracks (coincident points) count once.
+    columns = np.where(seen[..., None], sequence.tracks[posed], np.inf)[:, used]
+    distinct = np.unique(columns.transpose(1, 0, 2).reshape(int(used.sum()), -1), axis=0)
+    observations = int(np.isfinite(distinct).sum())  # two per observed entry
+    unknowns = 6 * int(posed.sum()) + 3 * len(distinct) - 7
+    if observations < unknowns:
+        raise DegenerateError(f"bundle adjustment: {observations // 2} observations of "
+                              f"{len(distinct)} distinct tracks in {int(posed.sum())} frames "
+                              f"cannot determine {unknowns} unknowns")
 
 
 def bundle_adjust(sequence: Sequence, R: np.ndarray, t: np.ndarray, points: np.ndarray, *,
@@ -131,6 +148,7 @@ def bundle_adjust(sequence: Sequence, R: np.ndarray, t: np.ndarray, points: np.n
     if rec.num_reg_images() < 2 or rec.num_points3D() < 3:
         raise DegenerateError(f"bundle adjustment: {rec.num_reg_images()} posed frames and "
                               f"{rec.num_points3D()} points seen twice; at least 2 and 3 needed")
+    check_determined(sequence, R, t, points)
     options = pycolmap.BundleAdjustmentOptions(
         refine_focal_length=False, refine_principal_point=False, refine_extra_params=False)
     options.print_summary = False

@@ -114,9 +114,11 @@ def run_mapper(sequence: Sequence, *, pairs: str | int, verify: bool, min_inlier
     # With narrow baselines the mapper may register frames but filter every point out.
     usable = [r for r in models.values() if r.num_reg_images() >= 2 and r.num_points3D() >= 3]
     if not usable:
+        hint = "" if pairs == "all" else "; try pairs=all"
         raise DegenerateError(f"COLMAP's mapper made {len(models)} reconstructions, none with "
-                              "2 frames and 3 points (baselines too narrow or too few shared "
-                              "tracks; try pairs=all or a lower min_inliers)")
+                              "2 frames and 3 points (baselines too narrow: points under 1.5 "
+                              f"degrees of triangulation angle are dropped, or too few shared "
+                              f"tracks{hint})")
     best = max(usable, key=lambda r: (r.num_reg_images(), r.num_points3D()))
     R, t, points = read_reconstruction(best, sequence.observed())
     return R, t, points, dict(models=len(models))

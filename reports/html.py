@@ -34,7 +34,7 @@ img { max-width: 100%; }
 {% if sweeps %}<h2>Swept parameters</h2>
 {% for image in sweeps %}<figure><img alt="{{ image.title }}" src="data:image/png;base64,{{ image.data }}"><figcaption>{{ image.title }}</figcaption></figure>
 {% endfor %}{% endif %}
-{% if failures %}<h2>Failed and skipped trials</h2>
+{% if failures %}<h2>Failed, skipped and partial trials</h2>
 {{ failures|safe }}{% endif %}
 </body></html>
 """, autoescape=True)
@@ -50,7 +50,8 @@ def _about(df: pd.DataFrame) -> str:
     def values(col: str) -> str:
         if col not in df.columns:
             return "-"
-        return ", ".join(sorted({str(v) for v in df[col].dropna() if str(v) != ""})) or "-"
+        text = {f"{v:g}" if isinstance(v, float) else str(v) for v in df[col].dropna()}
+        return ", ".join(sorted(text - {""})) or "-"
     return (f"{len(df)} trials of {df['method'].nunique()} methods on "
             f"{df['dataset'].nunique()} datasets; version {values('version')}; "
             f"commit {values('commit')}; schema {values('schema')}")

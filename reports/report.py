@@ -32,7 +32,7 @@ def build(path: str | Path, out: str | Path | None = None) -> dict[str, Path]:
     paths.update({f"plot:{p.title}": p.path for p in plots})
     paths["html"] = write_html(df, summary, plots, out / REPORT_FILE,
                                title=f"Benchmark report: {path.resolve().name}")
-    log.info("report written to %s", paths["html"])
+    log.debug("report written to %s", paths["html"])
     return paths
 
 

@@ -18,7 +18,9 @@ from bench.types import RESULT_COLUMNS, SCHEMA_VERSION, InputError
 log = logging.getLogger(__name__)
 
 RESULTS_FILE = "results.csv"
-STATUSES = ("ok", "failed", "skipped")
+STATUSES = ("ok", "partial", "failed", "skipped")
+#: Trials with scores: partial ones are scored on the points the method reconstructed.
+SCORED = ("ok", "partial")
 NUMERIC = ("trial", "seed", "shape_rms", "shape_rms_mirror", "rot_err_deg", "fit_px",
            "reproj_px", "iterations", "seconds", "frames", "points", "points_total",
            "ml_ratio", "ref_seconds", "schema")
@@ -149,19 +151,20 @@ METRICS = ("shape_rms", "shape_rms_mirror", "rot_err_deg", "fit_px", "reproj_px"
 
 
 def metric_for(rows: pd.DataFrame) -> str:
-    """shape_rms_mirror, or fit_px when no ok row has a 3-D score (no 3-D truth)."""
-    ok = rows[rows["status"] == "ok"]
+    """shape_rms_mirror, or fit_px when no scored row has a 3-D score (no 3-D truth)."""
+    ok = rows[rows["status"].isin(SCORED)]
     if len(ok) and ok["shape_rms_mirror"].isna().all():
         return "fit_px"
     return "shape_rms_mirror"
 
 
 def errors(rows: pd.DataFrame, metric: str) -> np.ndarray:
-    """Errors (n,) of the non-skipped rows: `metric` of ok rows and +inf for failed rows.
+    """Errors (n,) of the non-skipped rows: `metric` of scored rows (ok, partial) and +inf
+    for failed rows.
 
-    Skipped rows are not trials of the method; an ok row whose metric is empty (the
+    Skipped rows are not trials of the method; a scored row whose metric is empty (the
     score does not apply) is left out too.
     """
-    ok = rows.loc[rows["status"] == "ok", metric].to_numpy(dtype=np.float64)
+    ok = rows.loc[rows["status"].isin(SCORED), metric].to_numpy(dtype=np.float64)
     failed = int((rows["status"] == "failed").sum())
     return np.concatenate([ok[~np.isnan(ok)], np.full(failed, np.inf)])

@@ -11,7 +11,7 @@ from pathlib import Path
 import pandas as pd
 
 from reports import stats
-from reports.results import errors, metric_for
+from reports.results import SCORED, errors, metric_for
 
 log = logging.getLogger(__name__)
 
@@ -19,8 +19,9 @@ SUMMARY_COLUMNS = ("dataset", "method", "metric", "trials", "ok", "failed", "ski
                    "mean", "median", "p90", "ci95_low", "ci95_high", "mirror_ok",
                    "iterations", "seconds")
 COUNTS = ("trials", "ok", "failed", "skipped")
-NOTE = ("failed trials count as infinite error (inf); skipped trials are counted but not "
-        "in the statistics; ci95: bootstrap 95% interval of the mean")
+NOTE = ("ok: scored trials (partial ones included); failed trials count as infinite error "
+        "(inf); skipped trials are counted but not in the statistics; ci95: bootstrap 95% "
+        "interval of the mean")
 
 
 def summary_table(df: pd.DataFrame, resamples: int = stats.RESAMPLES,
@@ -28,15 +29,16 @@ def summary_table(df: pd.DataFrame, resamples: int = stats.RESAMPLES,
     """One row per (dataset, method), in order of first appearance.
 
     df: a results table as load_results returns it. The error metric is chosen per
-    dataset (results.metric_for); mirror_ok is the share of ok trials with mirror_ok,
-    iterations their mean, seconds their median.
+    dataset (results.metric_for); `ok` counts the scored trials (ok and partial),
+    mirror_ok is the share of them with mirror_ok, iterations their mean, seconds their
+    median.
     """
     rows = []
     for dataset, drows in df.groupby("dataset", sort=False):
         metric = metric_for(drows)
         for method, cell in drows.groupby("method", sort=False):
             status = cell["status"]
-            ok = cell[status == "ok"]
+            ok = cell[status.isin(SCORED)]
             rows.append({
                 "dataset": dataset, "method": method, "metric": metric,
                 "trials": len(cell), "ok": len(ok), "failed": int((status == "failed").sum()),
@@ -108,7 +110,8 @@ def write_summary(df: pd.DataFrame, folder: str | Path) -> dict[str, Path]:
 
 
 def failures_table(df: pd.DataFrame) -> pd.DataFrame:
-    """Failed and skipped trials grouped by (dataset, method, status, error), with counts."""
+    """Failed, skipped and partial trials grouped by (dataset, method, status, error),
+    with their counts."""
     bad = df[df["status"] != "ok"]
     keys = ["dataset", "method", "status", "error"]
     return bad.groupby(keys, sort=False).size().reset_index(name="trials")

@@ -67,3 +67,26 @@ def synthetic_results(cells: list[Cell], trials: int, rng: np.random.Generator,
                 rows.append(record(**common, status="ok", error="", fit_px=30 * e,
                                    iterations=5, converged=True, seconds=seconds, **shape))
     return pd.DataFrame(rows, columns=list(COLUMNS))
+
+
+def fixed_results() -> pd.DataFrame:
+    """A small hand-made table (for golden texts): on christy[D=3] para has errors
+    0.1, 0.2, 0.3, fails trial 3 and is skipped in trial 4, affine_iterative has
+    0.05 ... 0.09; dino has no 3-D truth (para: fit_px 1.5, 2.5)."""
+    rows = []
+    for t, e in enumerate([0.1, 0.2, 0.3, None, None]):
+        status = "ok" if e is not None else ("failed" if t == 3 else "skipped")
+        rows.append(record(method="para", dataset="christy[D=3]", trial=t, seed=t, status=status,
+                           error="" if e is not None else "boom", shape_rms=e, shape_rms_mirror=e,
+                           mirror_ok=(t != 1) if e is not None else np.nan,
+                           iterations=4 if e is not None else np.nan,
+                           seconds=0.001 * (t + 1) if e is not None else np.nan,
+                           schema=SCHEMA_VERSION))
+    for t, e in enumerate([0.05, 0.06, 0.07, 0.08, 0.09]):
+        rows.append(record(method="affine_iterative", dataset="christy[D=3]", trial=t, seed=t,
+                           status="ok", error="", shape_rms=e, shape_rms_mirror=e,
+                           mirror_ok=True, iterations=7, seconds=0.01, schema=SCHEMA_VERSION))
+    for t, e in enumerate([1.5, 2.5]):
+        rows.append(record(method="para", dataset="dino", trial=t, seed=t, status="ok", error="",
+                           fit_px=e, iterations=1, seconds=0.5, schema=SCHEMA_VERSION))
+    return pd.DataFrame(rows, columns=list(COLUMNS))

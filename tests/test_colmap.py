@@ -12,6 +12,7 @@ from bench.scoring import score
 from bench.types import (ConfigError, DegenerateError, InputError, Method, Reconstruction,
                          Sequence, Truth)
 from datasets.projection import project
+from datasets.synthetic import Approach
 
 pycolmap = pytest.importorskip("pycolmap")
 from methods import colmap_db  # noqa: E402
@@ -128,10 +129,20 @@ def test_mapper_handles_missing_entries(clean):
     assert rec.info["untriangulated_points"] == [0]
     assert rec.info["unregistered_frames"] == [clean.frames - 1]
     assert rec.info["partial"]
+    assert "1 of 8 frames not registered, 1 of 40 tracks" in rec.info["partial_reason"]
     assert np.isnan(rec.points[0]).all() and np.isnan(rec.R[-1]).all()
     s = score(seq, rec)
     assert s["points"] == clean.points - 1
     assert s["shape_rms"] < 1e-6 and s["reproj_px"] < 1e-6
+
+
+def test_mapper_escapes_the_reversed_minimum():
+    # On this approach trial COLMAP's own initialisation lands in the mirror-reversed basin.
+    seq = Approach().sequence(np.random.default_rng(1001))
+    rec = Colmap().reconstruct(seq)
+    bound = score(seq, Colmap(mode="bound").reconstruct(seq))
+    assert rec.info["branch"] == "mirrored"
+    assert score(seq, rec)["shape_rms"] == pytest.approx(bound["shape_rms"], rel=1e-4)
 
 
 def test_narrow_baselines_need_distant_pairs():

@@ -19,11 +19,14 @@ data_root: ${oc.env:BENCH_DATA_ROOT,../shared/data/recorded}
 out_root: outputs
 
 hydra:
+  callbacks:
+    combine_report:         # one table and one report for a whole multirun
+      _target_: bench.callbacks.CombineReport
   output_subdir: null
   job:
     chdir: false
   run:
-    dir: ${out_root}/runs/${now:%Y-%m-%d_%H-%M-%S}_${hydra:runtime.choices.method}_${hydra:runtime.choices.dataset}
+    dir: ${out_root}/runs/${now:%Y-%m-%d_%H-%M-%S}_${run_name:${hydra:runtime.choices.method},${hydra:runtime.choices.dataset},${hydra:runtime.choices.suite}}
   sweep:
     dir: ${out_root}/sweeps/${now:%Y-%m-%d_%H-%M-%S}
     subdir: ${hydra.job.num}_${hydra:runtime.choices.method}_${hydra:runtime.choices.dataset}

@@ -1,0 +1,147 @@
+"""Recorded sequences read from the data root: Model House, Merton College I, the dinosaur.
+
+The data stay outside the repository, in `<root>/<folder>` (config: `root: ${data_root}`,
+overridable by `data_root=PATH` or the BENCH_DATA_ROOT environment variable); each folder
+has a SOURCE.txt with its provenance. Every dataset chooses frames (`frames`: a list of
+0-based frame numbers, a range "start-stop" with both ends included, or null for all) and
+tracks: with `complete: true` only those seen in every chosen frame, otherwise those seen
+in at least `min_views` of them (others carry too little to reconstruct).
+
+- `House`: Oxford VGG Model House, 10 frames, 672 tracks, 42% observed; default frames
+  0-4 complete (182 tracks); K, R, t and the points as truth (vgg.py).
+- `Merton`: Oxford VGG Merton College I, 3 frames, 717 tracks (241 seen in all three).
+- `Dino`: the Buchanan-Fitzgibbon rotating-dinosaur measurement matrix, 36 frames, 319
+  tracks, 23% observed; no camera, no truth.
+"""
+from __future__ import annotations
+
+import os
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+
+from bench.types import MIN_FRAMES, MIN_POINTS, ConfigError, InputError, Sequence
+from datasets.matrix import load_measurement_matrix
+from datasets.vgg import HOUSE, MERTON, load_vgg
+
+_RANGE = re.compile(r"^\s*(\d+)\s*-\s*(\d+)\s*$")
+
+
+def data_folder(root: str | os.PathLike | None, folder: str, dataset: str) -> Path:
+    """The resolved `<root>/<folder>`, or ConfigError saying where it looked and how to fix it."""
+    if root is None or str(root) == "":
+        raise ConfigError(f"dataset {dataset}: no data root given; point to the recorded data "
+                          "with data_root=PATH on the command line or the BENCH_DATA_ROOT "
+                          "environment variable")
+    path = Path(os.path.expanduser(str(root))).joinpath(folder).resolve()
+    if not path.is_dir():
+        raise ConfigError(f"dataset {dataset}: recorded data not found at {path}; point to the "
+                          "data with data_root=PATH on the command line or the BENCH_DATA_ROOT "
+                          "environment variable")
+    return path
+
+
+def frame_indices(frames: Any, total: int, dataset: str) -> np.ndarray:
+    """Sorted 0-based frame numbers from a list, a "start-stop" range or None (all)."""
+    if frames is None:
+        chosen = list(range(total))
+    elif isinstance(frames, str):
+        match = _RANGE.match(frames)
+        if not match:
+            raise ConfigError(f"dataset {dataset}: frames={frames!r}; expected a list of frame "
+                              "numbers or a range 'start-stop' such as '0-4'")
+        chosen = list(range(int(match[1]), int(match[2]) + 1))
+    else:
+        try:
+            chosen = list(frames)
+        except TypeError:
+            chosen = [frames]
+        if not all(isinstance(f, (int, np.integer)) and not isinstance(f, bool) for f in chosen):
+            raise ConfigError(f"dataset {dataset}: frames={chosen!r}; expected integer frame "
+                              "numbers")
+    bad = [int(f) for f in chosen if not 0 <= f < total]
+    if bad or len(set(chosen)) != len(chosen) or len(chosen) < MIN_FRAMES:
+        raise ConfigError(f"dataset {dataset}: frames {frames!r}; expected at least {MIN_FRAMES} "
+                          f"distinct frames numbered 0..{total - 1}")
+    return np.array(sorted(int(f) for f in chosen))
+
+
+@dataclass
+class Recorded:
+    """Base of the recorded datasets: choose frames and tracks of the whole sequence."""
+
+    root: str
+    folder: str = ""
+    frames: Any = None
+    complete: bool = False
+    min_views: int = 2
+
+    stochastic: ClassVar[bool] = False
+
+    def load(self, path: Path) -> Sequence:  # pragma: no cover
+        raise NotImplementedError
+
+    def sequence(self, rng: np.random.Generator | None = None) -> Sequence:
+        """The chosen frames and tracks (the same every call: `rng` is not used)."""
+        name = type(self).__name__.lower()
+        whole = self.load(data_folder(self.root, self.folder, name))
+        frames = frame_indices(self.frames, whole.frames, name)
+        if not isinstance(self.complete, bool):
+            raise ConfigError(f"dataset {name}: complete={self.complete!r}; expected true or false")
+        need = len(frames) if self.complete else self.min_views
+        if isinstance(need, bool) or not isinstance(need, (int, np.integer)) or not 1 <= need <= len(frames):
+            raise ConfigError(f"dataset {name}: min_views={self.min_views!r}; expected an integer "
+                              f"in 1..{len(frames)} (the number of chosen frames)")
+        views = whole.observed()[frames].sum(axis=0)
+        keep = np.flatnonzero(views >= need)
+        if len(keep) < MIN_POINTS:
+            raise ConfigError(f"dataset {name}: frames {frames.tolist()} keep {len(keep)} tracks "
+                              f"seen in >= {need} of them; at least {MIN_POINTS} are needed "
+                              "(choose other frames, or complete=false)")
+        seq = whole.subset(points=keep, frames=frames, name=name)
+        seq.meta.update(frames=frames.tolist(), points_total=whole.points)
+        return seq
+
+
+@dataclass
+class House(Recorded):
+    """Oxford VGG Model House: 10 frames; default frames 0-4, complete tracks (182)."""
+
+    folder: str = "model-house"
+    frames: Any = "0-4"
+    complete: bool = True
+
+    def load(self, path: Path) -> Sequence:
+        return load_vgg(path, HOUSE, "house")
+
+
+@dataclass
+class Merton(Recorded):
+    """Oxford VGG Merton College I: 3 frames, 717 tracks."""
+
+    folder: str = "merton-college-1"
+
+    def load(self, path: Path) -> Sequence:
+        return load_vgg(path, MERTON, "merton")
+
+
+@dataclass
+class Dino(Recorded):
+    """Buchanan-Fitzgibbon rotating dinosaur: 36 frames x 319 tracks, no camera, no truth."""
+
+    folder: str = "rotdino"
+    file: str = "rotdino.M_inliers.txt"
+    missing: float = 0.0
+
+    def load(self, path: Path) -> Sequence:
+        if isinstance(self.missing, bool) or not isinstance(self.missing, (int, float)):
+            raise ConfigError(f"dataset dino: missing={self.missing!r}; expected the number that "
+                              "marks a missing entry (e.g. 0.0, or .nan)")
+        tracks = load_measurement_matrix(path / self.file, float(self.missing))
+        try:
+            return Sequence("dino", tracks, meta={"source": path.name})
+        except InputError as exc:
+            raise InputError(f"{path / self.file}: {exc}") from None

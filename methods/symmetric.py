@@ -1,0 +1,186 @@
+"""Uncalibrated factorization with the variable symmetric affine camera (Kanatani, Sugaya
+and Ackermann 2007, IEICE E90-D(5), Sects. 4-5).
+
+Camera (Eq. 35): Pi_k Pi_k^T = (1/zeta_k^2) I + beta_k^2 t~_k t~_k^T (Eq. 40), with zeta_k and
+beta_k free per frame; orthographic, weak and paraperspective images are special cases
+(Eqs. 37-39), so all three are reconstructed exactly. Only the principal point is needed:
+the focal length is absorbed by zeta and beta (self-calibration). In the basis of the
+shared core, B_k = [(1, 1, 0), (t~x^2, t~y^2, t~x t~y)], h_k = 0, c_k = (1/zeta^2, beta^2);
+eliminating c_k leaves one constraint per frame, Eq. (41), which the core normalizes to
+unit length per frame (the paper's unweighted Eq. 41 weights frame k by t~x^4 + t~y^4,
+about |t~_k|^4, which lets the frames far from the principal point decide T alone).
+
+Units: pixels relative to the principal point divided by one scale, the RMS distance of
+all tracked points from the principal point (recorded in info["scale"]). It only
+conditions the numbers: every step is invariant to it (Eq. 41's row depends only on the
+centroid's direction, beta zeta t~ is unit-free), so results agree to rounding for any scale.
+
+Where the metric constraint is weak (the rule, and why). Eq. (41) for frame k says only
+that g_k = (u1.T u1, u2.T u2, u1.T u2) has no component along n(theta_k), theta_k the
+direction of the centroid t~_k from the principal point: one constraint instead of the two
+of weak perspective, because beta_k^2 is free. Its information vanishes with |t~_k| (the
+beta column of B_k goes to 0 and theta_k becomes noise) and is thin when theta_k stays
+fixed over the sequence (only the orthogonality of the rows rotated by theta is then
+constrained). But near the axis the beta term beta_k^2 t~ t~^T is also small: on the axis
+the camera *is* weak perspective and Eq. (40) still gives the two weak constraints. So
+per frame the question is whether the data can see the beta term, decided by a test:
+
+1. pilot: T from Eq. (41) in every frame (the paper's recipe, on the core);
+2. noise: sigma from the residual singular values of W (2F x N, centred):
+   sigma^2 = sum_{i>3} s_i^2 / ((2F - 3)(N - 4)), first-order covariance of the rows
+   m_k = A^T u_k, cov = sigma^2 A^T diag(1/s_1^2, 1/s_2^2, 1/s_3^2) A, hence of g_k;
+3. per frame, generalized least squares of Eq. (40) on the pilot's g_k gives beta_k^2 and
+   its standard error; the beta term is kept only where beta_k^2 is positive by more than
+   Z_BETA = 3 standard errors. Elsewhere its column is switched off (zeroed), so that frame
+   contributes the two weak-perspective constraints: the data cannot tell its beta term
+   from zero, and beta^2 < 0 is not a camera (this also enforces beta^2 >= 0 where the
+   unconstrained estimate violates it, the active constraint of the least squares);
+4. final factorization on the core with that per-frame model (the switched frames have
+   beta = 0 in info["beta"]; info["beta_frames"] lists the frames that kept the term).
+
+On noise-free images sigma is 0 and every frame with beta^2 > 0 keeps Eq. (41), so the
+result is the paper's exactly. "Truly cannot determine": the pilot's constraint matrix
+(rows P_k G_k) has T as its least singular vector; if the second-least singular value is
+within COND_MIN = 5 times the least (the second-best T fits the constraints less than 25
+times worse in squared residual, i.e. it is not distinguishable at the data's noise level),
+Eq. (41) does not determine T and DegenerateError is raised instead of testing beta against
+a meaningless pilot (e.g. all centroids on one image line through the principal point and
+rotation only about the perpendicular image axis: a stretch along the line is absorbed by
+beta, for any data, weak ones included). The core raises as well when the null space is
+exactly larger than one. t_z is NaN (Sect. 5, indeterminacy 4).
+"""
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+
+from bench.types import DegenerateError, Reconstruction, Sequence
+from methods import core
+from methods.core import AffineMethod
+
+log = logging.getLogger(__name__)
+
+Z_BETA = 3.0  # standard errors by which beta^2 must exceed 0 to keep a frame's beta term
+COND_MIN = 5.0  # least ratio of the two smallest singular values of the pilot's constraints
+
+
+class SymmetricModel:
+    """Pi Pi^T = c1 I + c2 t~ t~^T (Eq. 40), the c2 column zeroed where `beta_on` (F,) is
+    False. Records the frames whose least-squares c2 is negative (info["negative_beta2"])."""
+
+    def __init__(self, beta_on: np.ndarray):
+        self.beta_on = beta_on
+        self.info: dict = {}
+
+    def constraints(self, centroid):
+        tx, ty = centroid[:, 0], centroid[:, 1]
+        F = len(centroid)
+        b1 = np.tile([1.0, 1.0, 0.0], (F, 1))
+        b2 = np.stack([tx**2, ty**2, tx * ty], axis=1) * self.beta_on[:, None]
+        return np.stack([b1, b2], axis=2), np.zeros((F, 3))
+
+    def zeta_beta(self, c, centroid):
+        self.info["negative_beta2"] = np.flatnonzero(c[:, 1] < 0).tolist()
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return 1.0 / np.sqrt(c[:, 0]), np.sqrt(np.maximum(c[:, 1], 0.0))
+
+
+def noise_level(s: np.ndarray, frames: int, points: int) -> float:
+    """sigma per coordinate from the singular values s of the centred W (2F x N): the
+    residual of the rank-3 fit has (2F - 3)(N - 4) degrees of freedom; 0 when it has none."""
+    dof = (2 * frames - 3) * (points - 4)
+    return float(np.sqrt((s[3:] ** 2).sum() / dof)) if dof > 0 else 0.0
+
+
+def metric_values(M: np.ndarray) -> np.ndarray:
+    """g (F, 3) = (m1.m1, m2.m2, m1.m2) of the rows of the motion matrix M (2F, 3)."""
+    m1, m2 = M[0::2], M[1::2]
+    return np.stack([(m1**2).sum(1), (m2**2).sum(1), (m1 * m2).sum(1)], axis=1)
+
+
+def beta_scores(U: np.ndarray, s: np.ndarray, T: np.ndarray, centroid: np.ndarray,
+                sigma: float) -> np.ndarray:
+    """z (F,): beta_k^2 / its standard error, by generalized least squares of Eq. (40) on the
+    metric values of M = U A (T = A A^T), with their first-order covariance for noise sigma.
+
+    U (2F, 3), s: singular values of W, centroid (F, 2). NaN where the beta column is 0."""
+    A, _ = core.rectifier(T)
+    M = U @ A
+    g = metric_values(M)
+    # Row k of U moves by sigma e V diag(1/s): cov of m = A^T u is sigma^2 A^T diag(1/s^2) A.
+    S = A.T @ np.diag(1.0 / s[:3] ** 2) @ A
+    m1, m2 = M[0::2], M[1::2]
+    a11 = np.einsum("ki,ij,kj->k", m1, S, m1)
+    a22 = np.einsum("ki,ij,kj->k", m2, S, m2)
+    a12 = np.einsum("ki,ij,kj->k", m1, S, m2)
+    F = len(g)
+    C = np.zeros((F, 3, 3))  # cov of (2 m1.dm1, 2 m2.dm2, m1.dm2 + m2.dm1) / sigma^2
+    C[:, 0, 0], C[:, 1, 1], C[:, 2, 2] = 4 * a11, 4 * a22, a11 + a22
+    C[:, 0, 2] = C[:, 2, 0] = C[:, 1, 2] = C[:, 2, 1] = 2 * a12
+    B, _ = SymmetricModel(np.ones(F, bool)).constraints(centroid)
+    Ci = np.linalg.pinv(C)
+    V = np.linalg.pinv(B.transpose(0, 2, 1) @ Ci @ B)  # (F, 2, 2)
+    c = (V @ B.transpose(0, 2, 1) @ Ci @ g[..., None])[..., 0]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return c[:, 1] / (sigma * np.sqrt(V[:, 1, 1]))
+
+
+def constraint_conditioning(U: np.ndarray, B: np.ndarray) -> float:
+    """Ratio of the two smallest singular values of the stacked constraints P_k G_k on T."""
+    # Uses the core's private helpers until it exposes the constraint matrix (see report).
+    A = (core._complement(B) @ core._metric_rows(U)).reshape(-1, 6)
+    sv = np.linalg.svd(A, compute_uv=False)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return float(sv[-2] / sv[-1]) if len(sv) >= 6 else 0.0
+
+
+@dataclass
+class Symmetric(AffineMethod):
+    """Kanatani et al.'s symmetric affine camera: needs only the principal point."""
+
+    camera = "principal_point"
+    exact_model = "para"  # and weak and orthographic (special cases)
+
+    def units(self, sequence: Sequence):
+        c = sequence.principal_points()
+        r = np.sqrt(np.mean(np.sum((sequence.tracks - c[:, None, :]) ** 2, axis=2)))
+        return c, np.full((sequence.frames, 2), r if r > 0 else 1.0)
+
+    def model(self, sequence: Sequence) -> SymmetricModel:
+        """The per-frame model of the module docstring (pilot, noise, beta test)."""
+        c, scale = self.units(sequence)
+        W, centroid = core.measurement_matrix((sequence.tracks - c[:, None, :]) / scale[:, None, :])
+        U, s = core.subspace(W)
+        F, N = sequence.frames, sequence.points
+        pilot = SymmetricModel(np.ones(F, bool))
+        B, h = pilot.constraints(centroid)
+        cond = constraint_conditioning(U, B)
+        if not cond >= COND_MIN:
+            raise DegenerateError(f"symmetric: Eq. (41) does not determine the metric matrix "
+                                  f"(second-best solution within {cond:.2g}x of the best, "
+                                  f"need >= {COND_MIN:g}x): the centroids' directions and the "
+                                  "rotation leave T ambiguous")
+        sigma = noise_level(s, F, N)
+        z = beta_scores(U, s, core.metric_matrix(U, B, h), centroid, sigma)
+        # A column the core would drop as rounding (centroid on the axis) is off as well.
+        seen = np.hypot(*centroid.T) ** 2 > core.RANK_TOL * np.sqrt(2.0)
+        final = SymmetricModel((z > Z_BETA) & seen)
+        final.info = dict(scale=float(scale[0, 0]), sigma_px=sigma * float(scale[0, 0]),
+                          beta_z=z.tolist(), conditioning=cond,
+                          beta_frames=np.flatnonzero(final.beta_on).tolist())
+        log.debug("symmetric: beta kept in %d of %d frames", final.beta_on.sum(), F)
+        return final
+
+    def reconstruct(self, sequence: Sequence) -> Reconstruction:
+        # As AffineMethod.reconstruct, plus the model's diagnostics (see report: core hook).
+        x = core.checked_tracks(sequence, self)
+        c, scale = self.units(sequence)
+        W, centroid = core.measurement_matrix((x - c[:, None, :]) / scale[:, None, :])
+        model = self.model(sequence)
+        fac = core.factorize(W, centroid, model)
+        fitted = fac.fitted * scale[:, None, :] + c[:, None, :]
+        info = dict(zeta=fac.zeta.tolist(), beta=fac.beta.tolist(), clipped=fac.clipped,
+                    degenerate=fac.clipped > 0, **model.info)
+        return Reconstruction(points=fac.points, R=fac.R, t=fac.t, fitted=fitted, info=info)

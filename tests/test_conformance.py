@@ -1,0 +1,157 @@
+"""The conformance kit over every method config, and the kit's own ability to fail."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import ClassVar
+
+import hydra
+import numpy as np
+import pytest
+from omegaconf import OmegaConf
+
+import bench
+from bench.conformance import (CHECKS, ConformanceError, check_method, model_sequence,
+                               parametrize_with_checks)
+from bench.types import Sequence
+from methods.affine_iterative import AffineIterative
+from methods.weak import Weak
+
+METHOD_DIR = Path(bench.__file__).parent / "conf" / "method"
+
+
+def configured_methods() -> dict:
+    """{config name: method instance} for every YAML in bench/conf/method/."""
+    return {p.stem: hydra.utils.instantiate(OmegaConf.load(p))
+            for p in sorted(METHOD_DIR.glob("*.yaml"))}
+
+
+def test_every_method_config_is_found():
+    names = set(configured_methods())
+    assert {"orthographic", "weak", "para", "affine_iterative"} <= names
+
+
+@parametrize_with_checks(configured_methods())
+def test_method_conforms(method, check):
+    check(method)
+
+
+# --------------------------------------------------------------------------- broken methods
+@dataclass
+class Jittery(Weak):
+    """Gives a different answer on every call."""
+
+    calls: list = field(default_factory=list)
+
+    def reconstruct(self, sequence):
+        rec = super().reconstruct(sequence)
+        self.calls.append(None)
+        rec.points = rec.points + 1e-9 * len(self.calls)
+        return rec
+
+
+class OrderDependent(Weak):
+    """Treats the first point specially."""
+
+    def reconstruct(self, sequence):
+        rec = super().reconstruct(sequence)
+        rec.points[0] += 0.1
+        return rec
+
+
+class IgnoresBadValues(Weak):
+    """Replaces NaN and inf instead of refusing them."""
+
+    def reconstruct(self, sequence):
+        tracks = np.nan_to_num(sequence.tracks, posinf=0.0, neginf=0.0)
+        return super().reconstruct(Sequence(sequence.name, tracks, sequence.K))
+
+
+class ImproperRotations(Weak):
+    def reconstruct(self, sequence):
+        rec = super().reconstruct(sequence)
+        rec.R = rec.R * np.array([1.0, 1.0, -1.0])[:, None]
+        return rec
+
+
+class Mirrored(AffineIterative):
+    """Returns the reversed shape of a perspective method."""
+
+    def reconstruct(self, sequence):
+        rec = super().reconstruct(sequence)
+        rec.points = -rec.points
+        return rec
+
+
+class LooseTolerance(AffineIterative):
+    """The iterative method without its exactness parameters (default tol = 1e-4)."""
+
+    exact_params: ClassVar[dict] = {}
+
+
+class AnswersAnything(Weak):
+    """Returns a made-up shape when the data determine none."""
+
+    def reconstruct(self, sequence):
+        try:
+            return super().reconstruct(sequence)
+        except Exception:
+            rec = super().reconstruct(model_sequence("weak", np.random.default_rng(0)))
+            rec.points = rec.points[:sequence.points]
+            return rec
+
+
+def statuses(method) -> dict:
+    return {name: (status, msg) for name, status, msg in check_method(method)}
+
+
+@pytest.mark.parametrize("method, check, words", [
+    (Jittery(), "check_determinism", "different points"),
+    (OrderDependent(), "check_point_order", "permuted shape"),
+    (IgnoresBadValues(), "check_rejects_nan", "returned a result"),
+    (IgnoresBadValues(), "check_rejects_inf", "returned a result"),
+    (ImproperRotations(), "check_output", "proper rotation"),
+    (Mirrored(), "check_exact", "mirror image is not accepted"),
+    (LooseTolerance(), "check_exact", "shape error"),
+    (AnswersAnything(), "check_too_few", "identical frames"),
+])
+def test_kit_catches_broken_methods(method, check, words):
+    status, msg = statuses(method)[check]
+    assert status == "failed" and words in msg, msg
+
+
+def test_kit_passes_a_good_method_and_reports_every_check():
+    out = check_method(Weak())
+    assert [c for c, _, _ in out] == [c.name for c in CHECKS]
+    assert all(s == "passed" for _, s, _ in out), out
+
+
+def test_expected_failures_are_xfailed_or_xpassed():
+    class Known(Jittery):
+        expected_failures: ClassVar[dict] = {"check_determinism": "draws noise",
+                                             "check_output": "listed in error"}
+
+    st = statuses(Known())
+    assert st["check_determinism"][0] == "xfailed" and "draws noise" in st["check_determinism"][1]
+    assert st["check_output"][0] == "xpassed"
+
+
+def test_unknown_expected_failure_is_refused():
+    class Typo(Weak):
+        expected_failures: ClassVar[dict] = {"check_exactness": "typo"}
+
+    with pytest.raises(ConformanceError, match="unknown checks"):
+        check_method(Typo())
+
+
+def test_nan_check_skips_for_methods_accepting_missing_entries():
+    class Missing(Weak):
+        accepts_missing: ClassVar[bool] = True
+
+    assert statuses(Missing())["check_rejects_nan"][0] == "skipped"
+
+
+def test_parametrize_ids_name_method_and_check():
+    mark = parametrize_with_checks({"w": Weak()})
+    ids = [p.id for p in mark.args[1]]
+    assert ids == [f"w-{c.name}" for c in CHECKS]

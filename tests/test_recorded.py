@@ -1,0 +1,276 @@
+"""Loaders and datasets of the recorded sequences (datasets/recorded.py, vgg.py, matrix.py)."""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hydra.utils import instantiate
+from omegaconf import OmegaConf
+
+from bench.scoring import align_rms
+from bench.types import ConfigError, InputError
+from datasets.matrix import load_measurement_matrix
+from datasets.projection import depths, project
+from datasets.recorded import Dino, House, Merton, data_folder, frame_indices
+from datasets.vgg import HOUSE, REFLECTION, load_vgg
+
+CONF = Path(__file__).resolve().parents[1] / "bench" / "conf" / "dataset"
+
+
+@pytest.fixture(scope="session")
+def data_root() -> str:
+    """The recorded-data root: env BENCH_DATA_ROOT, else ../shared/data/recorded beside the
+    repository; skips the test (with the loader's own message) when it is absent."""
+    root = os.environ.get("BENCH_DATA_ROOT") or str(
+        Path(__file__).resolve().parents[2] / "shared" / "data" / "recorded")
+    try:
+        data_folder(root, "", "recorded")
+    except ConfigError as exc:
+        pytest.skip(str(exc))
+    return root
+
+
+def reprojection_px(seq) -> float:
+    """RMS pixel distance (per observed point) between the truth's projections and the corners."""
+    tr = seq.truth
+    d = (project(tr.points, tr.R, tr.t, seq.K) - seq.tracks)[seq.observed()]
+    return float(np.sqrt((d**2).sum(axis=1).mean()))
+
+
+# --------------------------------------------------------------------------- real data
+@pytest.mark.recorded
+@pytest.mark.parametrize("kwargs, frames, points, observed", [
+    (dict(), 5, 182, 1.0),
+    (dict(frames="0-6"), 7, 95, 1.0),
+    (dict(frames=None, complete=False), 10, 672, 0.4235),
+    (dict(frames=[0, 2, 4, 6]), 4, 95, 1.0),
+])
+def test_house_counts(data_root, kwargs, frames, points, observed):
+    seq = House(data_root, **kwargs).sequence(np.random.default_rng(0))
+    assert seq.tracks.shape == (frames, points, 2)
+    assert seq.observed().mean() == pytest.approx(observed, abs=1e-4)
+    assert seq.K.shape == (frames, 3, 3) and seq.truth.points.shape == (points, 3)
+    assert seq.meta["points_total"] == 672 and seq.meta["world_reflected"]
+
+
+@pytest.mark.recorded
+def test_merton_and_dino_counts(data_root):
+    merton = Merton(data_root).sequence(None)
+    assert merton.tracks.shape == (3, 717, 2)
+    assert Merton(data_root, complete=True).sequence(None).points == 241
+    assert not merton.meta["world_reflected"]
+    dino = Dino(data_root).sequence(None)
+    assert dino.tracks.shape == (36, 319, 2)
+    assert dino.observed().sum() * 2 == 5302
+    assert dino.K is None and dino.principal_point is None and dino.truth is None
+    assert np.nanmin(dino.tracks) > 0  # the 0.0 markers became NaN
+
+
+@pytest.mark.recorded
+@pytest.mark.parametrize("make, px", [
+    (lambda root: House(root, frames=None, complete=False), 0.6248),
+    (lambda root: Merton(root), 0.1676),
+])
+def test_truth_in_harness_convention(data_root, make, px):
+    seq = make(data_root).sequence(None)
+    tr = seq.truth
+    np.testing.assert_allclose(np.linalg.det(tr.R), 1.0, atol=1e-12)
+    np.testing.assert_allclose(tr.R @ tr.R.transpose(0, 2, 1), np.broadcast_to(np.eye(3), tr.R.shape),
+                               atol=1e-12)
+    assert (seq.K[:, 0, 0] > 0).all() and (seq.K[:, 1, 1] > 0).all()
+    assert (depths(tr.points, tr.R, tr.t)[seq.observed()] > 0).all()
+    # The corners are P's projections directly (no half-pixel shift): ~0.6 / ~0.2 px.
+    assert reprojection_px(seq) == pytest.approx(px, abs=2e-3)
+
+
+def two_view_points(seq, a: int, b: int) -> np.ndarray:
+    """Points (N, 3) reconstructed by the essential matrix of frames a, b (Hartley-Zisserman
+    Sect. 9.6; linear 8-point, cheirality, linear triangulation): right-handed by construction."""
+    Ks = seq.intrinsics()
+    x = [np.c_[seq.tracks[f], np.ones(seq.points)] @ np.linalg.inv(Ks[f]).T for f in (a, b)]
+    A = np.einsum("ni,nj->nij", x[1], x[0]).reshape(-1, 9)
+    E = np.linalg.svd(A)[2][-1].reshape(3, 3)
+    u, _, vt = np.linalg.svd(E)
+    W = np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]])
+    best = None
+    for R in (u @ W @ vt, u @ W.T @ vt):
+        R = R * np.sign(np.linalg.det(R))
+        for t in (u[:, 2], -u[:, 2]):
+            P0, P1 = np.eye(3, 4), np.c_[R, t]
+            X = np.array([np.linalg.svd(np.stack([p[0] * P0[2] - P0[0], p[1] * P0[2] - P0[1],
+                                                  q[0] * P1[2] - P1[0], q[1] * P1[2] - P1[1]]))[2][-1]
+                          for p, q in zip(x[0], x[1])])
+            X = X[:, :3] / X[:, 3:]
+            front = ((X[:, 2] > 0) & ((X @ R.T + t)[:, 2] > 0)).sum()
+            if best is None or front > best[0]:
+                best = (front, X)
+    return best[1]
+
+
+@pytest.mark.recorded
+@pytest.mark.parametrize("make, frames", [
+    (lambda root: House(root), (0, 4)),
+    (lambda root: Merton(root, complete=True), (0, 2)),
+])
+def test_correct_reconstruction_needs_no_mirror(data_root, make, frames):
+    """A perspective two-view reconstruction from the tracks (right-handed cameras) matches
+    the truth with a proper rotation; against the file's raw points it would need a mirror."""
+    seq = make(data_root).sequence(None)
+    rec = two_view_points(seq, *frames)
+    assert align_rms(seq.truth.points, rec) < 0.05
+    if seq.meta["world_reflected"]:
+        raw = seq.truth.points @ REFLECTION
+        assert align_rms(raw, rec) > 0.2  # measured 0.33 against 0.023 for the reflected truth
+        assert align_rms(raw, rec, mirror=True) < 0.05
+
+
+@pytest.mark.recorded
+@pytest.mark.parametrize("name, shape", [("house", (5, 182, 2)), ("merton", (3, 717, 2)),
+                                         ("dino", (36, 319, 2))])
+def test_yaml_configs_instantiate(data_root, name, shape):
+    cfg = OmegaConf.load(CONF / f"{name}.yaml")
+    cfg.root = data_root
+    dataset = instantiate(cfg)
+    assert type(dataset).stochastic is False
+    assert dataset.sequence(np.random.default_rng(1)).tracks.shape == shape
+
+
+def test_missing_data_root_is_one_line_config_error(tmp_path):
+    with pytest.raises(ConfigError) as err:
+        House(str(tmp_path / "nowhere")).sequence(None)
+    msg = str(err.value)
+    assert "\n" not in msg and str((tmp_path / "nowhere" / "model-house").resolve()) in msg
+    assert "data_root=PATH" in msg and "BENCH_DATA_ROOT" in msg
+    assert err.value.exit_code == 2
+
+
+@pytest.mark.parametrize("frames, expected", [
+    (None, [0, 1, 2, 3, 4, 5]), ("1-3", [1, 2, 3]), (" 2 - 5 ", [2, 3, 4, 5]), ([4, 0, 2], [0, 2, 4]),
+])
+def test_frame_indices(frames, expected):
+    assert frame_indices(frames, 6, "x").tolist() == expected
+
+
+@pytest.mark.parametrize("frames", ["a-b", "3-1", "0-9", [0, 0, 1], [0, 1, 6], ["0", "1", "2"],
+                                    [True, 1, 2], "0,1,2"])
+def test_frame_indices_rejects(frames):
+    with pytest.raises(ConfigError, match="dataset x: frames"):
+        frame_indices(frames, 6, "x")
+
+
+# --------------------------------------------------------------------------- synthetic VGG
+def scene(rng: np.random.Generator):
+    """Three cameras looking at 8 points: K, R (3,3,3), t (3,3), points (8,3)."""
+    K = np.array([[500.0, 0.5, 320], [0, 510, 240], [0, 0, 1]])
+    R = np.empty((3, 3, 3))
+    for m, a in enumerate((-0.2, 0.0, 0.25)):
+        c, s = np.cos(a), np.sin(a)
+        R[m] = [[c, 0, s], [0, 1, 0], [-s, 0, c]]
+    t = np.array([[0.3, -0.1, 10.0], [0.0, 0.2, 10.5], [-0.2, 0.0, 9.5]])
+    return K, R, t, rng.uniform(-2, 2, (8, 3))
+
+
+def write_vgg(folder: Path, K, R, t, points, *, world=np.eye(3), sign=(1, -1, 1)) -> None:
+    """Files in the house layout; the data's world is `world @ X`; P has the given signs."""
+    tracks = project(points, R, t, K)
+    for m in range(3):
+        P = sign[m] * K @ np.c_[R[m] @ world.T, t[m]]
+        np.savetxt(folder / f"house.{m:03d}.P", P, fmt="%.17g")
+        np.savetxt(folder / f"house.{m:03d}.corners", tracks[m][::-1], fmt="%.17g")  # reversed order
+    rows = [" ".join("*" if (m == 1 and n == 0) else str(7 - n) for m in range(3)) for n in range(8)]
+    (folder / "house.nview-corners").write_text("\n".join(rows) + "\n\n")
+    np.savetxt(folder / "house.p3d", points @ world.T, fmt="%.17g")
+
+
+@pytest.mark.parametrize("world", [np.eye(3), REFLECTION], ids=["right-handed", "reflected"])
+def test_vgg_loader_exact(tmp_path, world):
+    K, R, t, X = scene(np.random.default_rng(3))
+    write_vgg(tmp_path, K, R, t, X, world=world)
+    seq = load_vgg(tmp_path, HOUSE, "toy")
+    assert seq.meta["world_reflected"] == (np.linalg.det(world) < 0)
+    np.testing.assert_allclose(seq.truth.points, X, atol=1e-10)
+    np.testing.assert_allclose(seq.truth.R, R, atol=1e-10)
+    np.testing.assert_allclose(seq.truth.t, t, atol=1e-9)
+    np.testing.assert_allclose(seq.K, np.broadcast_to(K, (3, 3, 3)), atol=1e-9)
+    np.testing.assert_allclose(seq.tracks[[0, 2]], project(X, R, t, K)[[0, 2]], atol=1e-9)
+    assert np.isnan(seq.tracks[1, 0]).all() and seq.observed().sum() == 23
+
+
+# One case per kind of damage: (file, line to replace (1-based), new text, line in message, words).
+BROKEN = [
+    ("house.nview-corners", 3, "5 x 5", 3, "'x' in column 2 is not a corner index"),
+    ("house.nview-corners", 4, "4 4", 4, "expected 3 columns, found 2"),
+    ("house.nview-corners", 2, "6 -6 6", 2, "'-6' in column 2 is not a corner index"),
+    ("house.nview-corners", 5, "3 3 99", 5, "corner index 99 in column 3 is out of range"),
+    ("house.nview-corners", 1, "7 7 1.5", 1, "'1.5' in column 3 is not a corner index"),
+    ("house.001.corners", 2, "12.5 abc", 2, "'abc' is not a number"),
+    ("house.001.corners", 6, "12.5", 6, "expected 2 columns, found 1"),
+    ("house.002.corners", 1, "nan 3", 1, "'nan' is not a finite number"),
+    ("house.000.P", 2, "1 2 3", 2, "expected 4 columns, found 3"),
+    ("house.000.P", 3, "1 2 3 inf", 3, "'inf' is not a finite number"),
+    ("house.p3d", 8, "1 2", 8, "expected 3 columns, found 2"),
+]
+
+
+@pytest.mark.parametrize("name, line, text, at, words", BROKEN)
+def test_malformed_vgg_files(tmp_path, name, line, text, at, words):
+    K, R, t, X = scene(np.random.default_rng(4))
+    write_vgg(tmp_path, K, R, t, X)
+    path = tmp_path / name
+    lines = path.read_text().splitlines()
+    lines[line - 1] = text
+    path.write_text("\n".join(lines) + "\n")
+    with pytest.raises(InputError) as err:
+        load_vgg(tmp_path, HOUSE, "toy")
+    msg = str(err.value)
+    assert "\n" not in msg and msg.startswith(f"{path}:{at}: ") and words in msg
+
+
+@pytest.mark.parametrize("damage, words", [
+    (lambda d: (d / "house.p3d").write_text("1 2 3\n"), "1 points, but"),
+    (lambda d: (d / "house.001.P").write_text("1 0 0 0\n0 1 0 0\n"), "expected 3 rows"),
+    (lambda d: (d / "house.001.P").write_text("1 0 0 0\n1 0 0 0\n0 0 1 5\n"), "singular"),
+    (lambda d: (d / "house.002.corners").unlink(), "file not found"),
+    (lambda d: (d / "house.002.corners").write_bytes(b"1 2\n\xff\xfe\x00\n"), ":2: not a text file"),
+    (lambda d: (d / "house.nview-corners").write_text("\n \n"), "holds no matches"),
+    (lambda d: (d / "house.000.P").write_text("1 0 0 0\n0 1 0 0\n0 0 1 0\n"), "behind the camera"),
+])
+def test_malformed_vgg_folder(tmp_path, damage, words):
+    K, R, t, X = scene(np.random.default_rng(5))
+    write_vgg(tmp_path, K, R, t, X)
+    damage(tmp_path)
+    with pytest.raises(InputError, match=words) as err:
+        load_vgg(tmp_path, HOUSE, "toy")
+    assert "\n" not in str(err.value) and str(tmp_path) in str(err.value)
+
+
+# --------------------------------------------------------------------------- measurement matrix
+def test_measurement_matrix_round_trip(tmp_path):
+    rng = np.random.default_rng(6)
+    tracks = rng.uniform(10, 500, (4, 6, 2))
+    tracks[1, 2] = tracks[3, 0] = np.nan
+    W = np.nan_to_num(tracks).transpose(0, 2, 1).reshape(8, 6)
+    np.savetxt(tmp_path / "w.txt", W, fmt="%.17g")
+    np.testing.assert_array_equal(load_measurement_matrix(tmp_path / "w.txt"), tracks)
+    np.savetxt(tmp_path / "n.txt", np.where(W == 0, -1.0, W), fmt="%.17g")
+    np.testing.assert_array_equal(load_measurement_matrix(tmp_path / "n.txt", missing=-1.0), tracks)
+
+
+@pytest.mark.parametrize("text, at, words", [
+    ("1 2 3\n4 5 6\n7 8 9\n", None, "3 rows; a measurement matrix has two rows"),
+    ("1 2 3\n4 5\n", 2, "expected 3 columns, found 2"),
+    ("1 2 3\n4 five 6\n", 2, "'five' is not a number"),
+    ("1 0 3\n4 5 6\n", 1, "column 2 holds the missing marker 0.0 in only one"),
+    ("1 2 3\n\n4 5 0\n", 3, "column 3 holds the missing marker"),
+    ("", None, "holds no numbers"),
+])
+def test_malformed_measurement_matrix(tmp_path, text, at, words):
+    path = tmp_path / "m.txt"
+    path.write_text(text)
+    with pytest.raises(InputError) as err:
+        load_measurement_matrix(path)
+    msg = str(err.value)
+    prefix = f"{path}:{at}: " if at else f"{path}: "
+    assert "\n" not in msg and msg.startswith(prefix) and words in msg
