@@ -11,6 +11,10 @@ import sys
 
 # Raise Hydra's errors to us instead of printing them and exiting 1.
 os.environ.setdefault("HYDRA_FULL_ERROR", "1")
+# One BLAS thread per process: the trials are many small problems, and parallelism comes
+# from the launcher's processes (set these variables yourself to change it).
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import hydra  # noqa: E402
 from hydra.core.hydra_config import HydraConfig  # noqa: E402

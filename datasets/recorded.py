@@ -92,7 +92,8 @@ class Recorded:
         if not isinstance(self.complete, bool):
             raise ConfigError(f"dataset {name}: complete={self.complete!r}; expected true or false")
         need = len(frames) if self.complete else self.min_views
-        if isinstance(need, bool) or not isinstance(need, (int, np.integer)) or not 1 <= need <= len(frames):
+        if not isinstance(need, (int, np.integer)) or isinstance(need, bool) or not (
+                1 <= need <= len(frames)):
             raise ConfigError(f"dataset {name}: min_views={self.min_views!r}; expected an integer "
                               f"in 1..{len(frames)} (the number of chosen frames)")
         views = whole.observed()[frames].sum(axis=0)

@@ -77,13 +77,13 @@ def decompose_camera(P: np.ndarray, points: np.ndarray, path: str | Path = "P"
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """K (3, 3), R (3, 3), t (3,) with P ~ K [R | t], K[2, 2] = 1, positive focal lengths
     and the points (n, 3) in front (depth > 0). det R may be -1 (a left-handed world)."""
-    A = P[:, :3]
-    if abs(np.linalg.det(A)) <= 1e-12 * np.linalg.norm(A) ** 3:
+    scale = np.linalg.norm(P)  # P's scale is free: divide it out to avoid overflow
+    if not 0 < scale < np.inf or abs(np.linalg.det(P[:, :3] / scale)) <= 1e-12:
         raise InputError(f"{path}: the left 3x3 block of the camera matrix is singular")
-    K, R = scipy.linalg.rq(A)
+    K, R = scipy.linalg.rq(P[:, :3] / scale)
     S = np.diag(np.sign(np.diag(K)))  # K S S R = K R, with S K's diagonal made positive
     K, R = K @ S, S @ R
-    t = np.linalg.solve(K, P[:, 3])
+    t = np.linalg.solve(K, P[:, 3] / scale)
     K = K / K[2, 2]  # P = K[2, 2] * K_normalized [R | t]: t keeps its scale
     depth = points @ R[2] + t[2]
     if (depth < 0).sum() > len(depth) / 2:  # P and -P are one camera: keep points in front

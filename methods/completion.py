@@ -1,10 +1,11 @@
 """Filling missing track entries with a low-rank (affine) fit to the observed entries.
 
 The measurement matrix W (2M, N) stacks the tracks (M, N, 2) as rows 2m = x, 2m+1 = y of
-frame m. Under an affine camera it is W = U V^T + m0 1^T with U (2M, 3), V (N, 3) and a
-per-row translation m0 (2M,) (the image of the centroid; Tomasi-Kanade, Kanatani et al.
-Eq. (8)); the general mode fits W = U V^T of rank r, r = 4 being the relaxation used in
-the matrix-factorization literature (Buchanan-Fitzgibbon 2005).
+frame m. Under an affine camera every trajectory lies in a 3-D affine space, W = U V^T +
+m0 1^T with U (2M, 3), V (N, 3) and a per-row translation m0 (2M,) (the affine space
+constraint, Kanatani, Sugaya and Ackermann 2007, Eq. (10)); the general mode fits W = U V^T
+of rank r, r = 4 being the relaxation used in the matrix-factorization literature
+(Buchanan-Fitzgibbon 2005).
 
 Algorithm: damped Wiberg, i.e. Levenberg-Marquardt on the variable-projection cost
 (Okatani-Deguchi 2007; Okatani, Yoshida and Deguchi 2011; Hong and Fitzgibbon 2015,
@@ -16,9 +17,10 @@ Algorithm: damped Wiberg, i.e. Levenberg-Marquardt on the variable-projection co
 with U_j the observed rows of U. The Gauss-Newton matrix is
 J^T J = sum_j P_j (x) [v_j; 1][v_j; 1]^T and the gradient J^T r = -sum_j r_j [v_j; 1]^T.
 Why this algorithm: alternating least squares (the same two sub-problems in turn) crawls
-along the flat valleys of this cost and often stops far from the optimum on the dinosaur
-matrix, whereas damped Wiberg converges to the best known optimum from most starts in a
-few dozen iterations (Okatani et al. 2011, Table 2; Hong-Fitzgibbon 2015, Fig. 3). After
+along the flat valleys of this cost and can stop far from the optimum on the dinosaur
+matrix (Buchanan-Fitzgibbon 2005), whereas damped Wiberg reaches the best known optimum
+from most starts (Okatani et al. 2011; Hong-Fitzgibbon 2015); here the SVD start reaches
+1.08467 px (rank 4) on the dinosaur in 65 iterations, as do random starts. After
 each accepted step U is re-orthonormalized and m0 made orthogonal to U; the cost is
 invariant under both (the gauge U -> U G, m0 -> m0 + U c), so this only keeps the
 problem well conditioned.
@@ -32,6 +34,7 @@ from __future__ import annotations
 import logging
 import math
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 from scipy.sparse.csgraph import connected_components
@@ -74,10 +77,10 @@ def complete(tracks: np.ndarray, rank: int = 3, affine: bool = True, *,
     """
     tracks = check_array("tracks", tracks, (None, None, 2), allow_nan=True)
     M, N, _ = tracks.shape
-    if isinstance(rank, bool) or not isinstance(rank, (int, np.integer)) or not 1 <= rank < min(2 * M, N):
+    if not _is_int(rank) or not 1 <= rank < min(2 * M, N):
         raise ConfigError(f"completion rank: expected an integer in 1..{min(2 * M, N) - 1} "
                           f"for {M} frames x {N} points, found {rank!r}")
-    if not isinstance(starts, (int, np.integer)) or starts < 1:
+    if not _is_int(starts) or starts < 1:
         raise ConfigError(f"completion starts: expected an integer >= 1, found {starts!r}")
     if starts > 1 and rng is None:
         raise ConfigError("completion: random starts (starts > 1) need a numpy Generator rng")
@@ -88,7 +91,8 @@ def complete(tracks: np.ndarray, rank: int = 3, affine: bool = True, *,
 
     fits = []
     for s in range(starts):
-        U0, m0 = _svd_start(W, mask, rank, affine) if s == 0 else _random_start(W, mask, rank, affine, rng)
+        start = _svd_start if s == 0 else partial(_random_start, rng=rng)
+        U0, m0 = start(W, mask, rank, affine)
         fits.append(_damped_wiberg(W, mask, U0, m0, affine, max_iterations, tol))
     costs = np.array([f[2] for f in fits])
     U, m, cost, iterations, converged = fits[int(np.argmin(costs))]
@@ -137,20 +141,26 @@ def check_overlap(seen: np.ndarray, rank: int, affine: bool) -> None:
 
 
 # --------------------------------------------------------------------------- internals
+def _is_int(x) -> bool:
+    return isinstance(x, (int, np.integer)) and not isinstance(x, bool)
+
+
+def _row_means(W, mask):
+    return (W * mask).sum(axis=1) / mask.sum(axis=1)
+
+
 def _svd_start(W, mask, rank, affine):
     """U from the SVD of W with missing entries set to their row mean (m0 = row means)."""
-    counts = mask.sum(axis=1)
-    mean = (W * mask).sum(axis=1) / counts
-    filled = np.where(mask > 0, W, mean[:, None])
+    mean = _row_means(W, mask)
     m = mean if affine else np.zeros(len(W))
-    U = np.linalg.svd(filled - m[:, None], full_matrices=False)[0][:, :rank]
-    return U, m
+    filled = np.where(mask > 0, W, mean[:, None])
+    return np.linalg.svd(filled - m[:, None], full_matrices=False)[0][:, :rank], m
 
 
 def _random_start(W, mask, rank, affine, rng):
-    U = np.linalg.qr(rng.standard_normal((len(W), rank)))[0]
-    m = (W * mask).sum(axis=1) / mask.sum(axis=1) if affine else np.zeros(len(W))
-    return U, m
+    """A random orthonormal U drawn from rng; m0 = row means (affine) or 0."""
+    m = _row_means(W, mask) if affine else np.zeros(len(W))
+    return np.linalg.qr(rng.standard_normal((len(W), rank)))[0], m
 
 
 def _solve_points(W, mask, U, m):
@@ -192,13 +202,18 @@ def _normal_equations(mask, U, V, R, affine):
 def _damped_wiberg(W, mask, U, m, affine, max_iterations, tol):
     """Levenberg-Marquardt on f(U, m0); returns (U, m0, cost, iterations, converged)."""
     rows, r = U.shape
-    cost, (V, R) = _cost(W, mask, U, m)
-    lam, it, converged = 1e-3, 0, False
+    cost, parts = _cost(W, mask, U, m)
+    if parts is None:
+        raise DegenerateError("completion: the observed entries of some point do not determine "
+                              "its coordinates in the starting subspace (rank-deficient data)")
+    V, R = parts
+    lam, it = 1e-3, 0
     floor = 1e-24 * max(1.0, float((W * W * mask).sum()))
+    converged = cost <= floor
     while it < max_iterations and not converged:
         it += 1
         H, g = _normal_equations(mask, U, V, R, affine)
-        scale = np.trace(H) / len(H)
+        scale = np.trace(H) / len(H) or 1.0  # damping relative to the curvature
         while True:
             step = np.linalg.solve(H + lam * scale * np.eye(len(H)), -g).reshape(rows, -1)
             Un, mn = _retract(U + step[:, :r], m + step[:, r] if affine else m)

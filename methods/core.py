@@ -30,6 +30,7 @@ from typing import Protocol
 import numpy as np
 
 from bench.types import DegenerateError, InputError, Method, Reconstruction, Sequence
+from methods import lowrank
 
 # Index pairs of the 6 unique entries of a symmetric 3x3 T, and (g11, g22, g12) of Pi Pi^T.
 _TRI = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))
@@ -69,19 +70,35 @@ class Factorization:
     singular_values: np.ndarray = field(repr=False)
 
 
-def measurement_matrix(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def measurement_matrix(x: np.ndarray, origin: np.ndarray | None = None,
+                       scale: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Centred measurement matrix W (2F, N) (rows x_1, y_1, x_2, ...) and centroid (F, 2)
-    of image points x (F, N, 2) (Eqs. 9, 12, 13)."""
-    centroid = x.mean(axis=1)
-    W = (x - centroid[:, None, :]).transpose(0, 2, 1).reshape(2 * len(x), -1)
-    return W, centroid
+    of image points x (F, N, 2) (Eqs. 9, 12, 13), optionally of (x - origin) / scale
+    (origin, scale: (F, 2)) without forming that (F, N, 2) array.
+
+    W is the only array of its size made: one transposing copy, centred and scaled in place
+    (the mean is taken along W's contiguous rows, which is much faster than along x's N)."""
+    F, N, _ = x.shape
+    W = np.empty((F, 2, N))
+    np.copyto(W, x.transpose(0, 2, 1))
+    centroid = W.mean(axis=2)
+    W -= centroid[:, :, None]
+    if origin is not None:
+        centroid = centroid - origin
+    if scale is not None:
+        W /= scale[:, :, None]
+        centroid = centroid / scale
+    return W.reshape(2 * F, N), centroid
 
 
 def subspace(W: np.ndarray, rank: int = 3) -> tuple[np.ndarray, np.ndarray]:
-    """Orthonormal basis U (2F, rank) of the dominant column space of W and all singular
-    values (Sect. 5 step 1: the eigenvectors of C = W W^T, Eq. 14)."""
-    U, s, _ = np.linalg.svd(W, full_matrices=False)
-    return U[:, :rank], s
+    """Orthonormal basis U (2F, rank) of the dominant column space of W and the singular
+    values, descending (Sect. 5 step 1: the eigenvectors of C = W W^T, Eq. 14).
+
+    By the cheapest path for W's size (methods.lowrank: dense SVD, Gram matrix or
+    randomized subspace iteration); s holds all values on the dense path and at least the
+    top rank + 1 otherwise; methods.lowrank.residual_energy gives the energy beyond rank."""
+    return lowrank.subspace(W, rank)
 
 
 def _metric_rows(U: np.ndarray) -> np.ndarray:
@@ -246,12 +263,14 @@ class AffineMethod(Method):
     def reconstruct(self, sequence: Sequence) -> Reconstruction:
         x = checked_tracks(sequence, self)
         c, scale = self.units(sequence)
-        xm = (x - c[:, None, :]) / scale[:, None, :]
-        W, centroid = measurement_matrix(xm)
+        W, centroid = measurement_matrix(x, c, scale)  # of x_model = (x - c) / scale
         fac = factorize(W, centroid, self.model(sequence))
+        del W  # (2F, N): only the (F, N, 2) fitted images outlive this call
         t = fac.t.copy()
         t[:, 2] = self.depth(fac, sequence)
-        fitted = fac.fitted * scale[:, None, :] + c[:, None, :]
+        fitted = fac.fitted  # back to pixels in place: no second (F, N, 2) array
+        fitted *= scale[:, None, :]
+        fitted += c[:, None, :]
         info = dict(zeta=fac.zeta.tolist(), beta=fac.beta.tolist(), clipped=fac.clipped,
                     degenerate=fac.clipped > 0)
         return Reconstruction(points=fac.points, R=fac.R, t=t, fitted=fitted, info=info)

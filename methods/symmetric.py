@@ -27,8 +27,9 @@ per frame the question is whether the data can see the beta term, decided by a t
 
 1. pilot: T from Eq. (41) in every frame (the paper's recipe, on the core);
 2. noise: sigma from the residual singular values of W (2F x N, centred):
-   sigma^2 = sum_{i>3} s_i^2 / ((2F - 3)(N - 4)), first-order covariance of the rows
-   m_k = A^T u_k, cov = sigma^2 A^T diag(1/s_1^2, 1/s_2^2, 1/s_3^2) A, hence of g_k;
+   sigma^2 = sum_{i>3} s_i^2 / ((2F - 3)(N - 4)) (methods.lowrank.residual_energy);
+   first-order covariance of the rows m_k = A^T u_k,
+   cov = sigma^2 A^T diag(1/s_1^2, 1/s_2^2, 1/s_3^2) A, hence of g_k;
 3. per frame, generalized least squares of Eq. (40) on the pilot's g_k gives beta_k^2 and
    its standard error; the beta term is kept only where beta_k^2 is positive by more than
    Z_BETA = 3 standard errors. Elsewhere its column is switched off (zeroed), so that frame
@@ -38,16 +39,24 @@ per frame the question is whether the data can see the beta term, decided by a t
 4. final factorization on the core with that per-frame model (the switched frames have
    beta = 0 in info["beta"]; info["beta_frames"] lists the frames that kept the term).
 
-On noise-free images sigma is 0 and every frame with beta^2 > 0 keeps Eq. (41), so the
-result is the paper's exactly. "Truly cannot determine": the pilot's constraint matrix
-(rows P_k G_k) has T as its least singular vector; if the second-least singular value is
-within COND_MIN = 5 times the least (the second-best T fits the constraints less than 25
-times worse in squared residual, i.e. it is not distinguishable at the data's noise level),
-Eq. (41) does not determine T and DegenerateError is raised instead of testing beta against
-a meaningless pilot (e.g. all centroids on one image line through the principal point and
-rotation only about the perpendicular image axis: a stretch along the line is absorbed by
-beta, for any data, weak ones included). The core raises as well when the null space is
-exactly larger than one. t_z is NaN (Sect. 5, indeterminacy 4).
+On noise-free images sigma is at rounding level: every frame with beta^2 > 0 keeps
+Eq. (41), so the result is the paper's exactly (frames with beta = 0, e.g. weak images, may
+go either way; both are exact). With 1 px of noise the test keeps beta in the frames well
+off the axis and drops it near it; measured over seeded trials it brings `lateral` from
+1.8x to 1.25x the error of para at the true f, `approach` from 1.24x to 1.07x the best
+para, and the on-axis `axial` from 1.26x to 1.01x weak, against Eq. (41) in every frame.
+
+"Truly cannot determine": the pilot's constraint matrix (rows P_k G_k) has T as its least
+singular vector; if the second-least singular value is within COND_MIN = 5 times the least
+(the second-best T fits the constraints less than 25 times worse in squared residual, so
+the data's noise cannot tell them apart), Eq. (41) does not determine T, and
+DegenerateError is raised instead of testing beta against a meaningless pilot (e.g. all
+centroids on one image line through the principal point and rotation only about the
+perpendicular image axis: a stretch along the line is absorbed by beta, for any data, weak
+ones included). The core raises as well when the null space is exactly larger than one. The
+generated `orbit` sequence (the centroid fixed off the axis, rotation about one axis) is
+such a case at 1 px of noise: there Eq. (41) alone gives shapes several times worse than
+weak perspective, so the method refuses it. t_z is NaN (Sect. 5, indeterminacy 4).
 """
 from __future__ import annotations
 
@@ -57,7 +66,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from bench.types import DegenerateError, Reconstruction, Sequence
-from methods import core
+from methods import core, lowrank
 from methods.core import AffineMethod
 
 log = logging.getLogger(__name__)
@@ -87,11 +96,12 @@ class SymmetricModel:
             return 1.0 / np.sqrt(c[:, 0]), np.sqrt(np.maximum(c[:, 1], 0.0))
 
 
-def noise_level(s: np.ndarray, frames: int, points: int) -> float:
-    """sigma per coordinate from the singular values s of the centred W (2F x N): the
-    residual of the rank-3 fit has (2F - 3)(N - 4) degrees of freedom; 0 when it has none."""
-    dof = (2 * frames - 3) * (points - 4)
-    return float(np.sqrt((s[3:] ** 2).sum() / dof)) if dof > 0 else 0.0
+def noise_level(W: np.ndarray, s: np.ndarray) -> float:
+    """sigma per coordinate from the centred W (2F, N) and its singular values s (of
+    core.subspace): the residual of the rank-3 fit has (2F - 3)(N - 4) degrees of freedom;
+    0 when it has none."""
+    dof = (W.shape[0] - 3) * (W.shape[1] - 4)
+    return float(np.sqrt(lowrank.residual_energy(W, s) / dof)) if dof > 0 else 0.0
 
 
 def metric_values(M: np.ndarray) -> np.ndarray:
@@ -136,6 +146,30 @@ def constraint_conditioning(U: np.ndarray, B: np.ndarray) -> float:
         return float(sv[-2] / sv[-1]) if len(sv) >= 6 else 0.0
 
 
+def beta_model(W: np.ndarray, centroid: np.ndarray, scale: float) -> SymmetricModel:
+    """The per-frame model of the module docstring (pilot, noise, beta test) for the centred
+    measurements W (2F, N) and centroids (F, 2) in model units (`scale` px each)."""
+    U, s = core.subspace(W)
+    F = len(centroid)
+    pilot = SymmetricModel(np.ones(F, bool))
+    B, h = pilot.constraints(centroid)
+    cond = constraint_conditioning(U, B)
+    if not cond >= COND_MIN:
+        raise DegenerateError(f"symmetric: Eq. (41) does not determine the metric matrix "
+                              f"(second-best solution within {cond:.2g}x of the best, need "
+                              f">= {COND_MIN:g}x): the centroids' directions and the rotation "
+                              "leave T ambiguous")
+    sigma = noise_level(W, s)
+    z = beta_scores(U, s, core.metric_matrix(U, B, h), centroid, sigma)
+    # A column the core would drop as rounding (centroid on the axis) is off as well.
+    seen = np.hypot(*centroid.T) ** 2 > core.RANK_TOL * np.sqrt(2.0)
+    final = SymmetricModel((z > Z_BETA) & seen)
+    final.info = dict(scale=scale, sigma_px=sigma * scale, beta_z=z.tolist(),
+                      conditioning=cond, beta_frames=np.flatnonzero(final.beta_on).tolist())
+    log.debug("symmetric: beta kept in %d of %d frames", final.beta_on.sum(), F)
+    return final
+
+
 @dataclass
 class Symmetric(AffineMethod):
     """Kanatani et al.'s symmetric affine camera: needs only the principal point."""
@@ -149,29 +183,9 @@ class Symmetric(AffineMethod):
         return c, np.full((sequence.frames, 2), r if r > 0 else 1.0)
 
     def model(self, sequence: Sequence) -> SymmetricModel:
-        """The per-frame model of the module docstring (pilot, noise, beta test)."""
         c, scale = self.units(sequence)
         W, centroid = core.measurement_matrix((sequence.tracks - c[:, None, :]) / scale[:, None, :])
-        U, s = core.subspace(W)
-        F, N = sequence.frames, sequence.points
-        pilot = SymmetricModel(np.ones(F, bool))
-        B, h = pilot.constraints(centroid)
-        cond = constraint_conditioning(U, B)
-        if not cond >= COND_MIN:
-            raise DegenerateError(f"symmetric: Eq. (41) does not determine the metric matrix "
-                                  f"(second-best solution within {cond:.2g}x of the best, "
-                                  f"need >= {COND_MIN:g}x): the centroids' directions and the "
-                                  "rotation leave T ambiguous")
-        sigma = noise_level(s, F, N)
-        z = beta_scores(U, s, core.metric_matrix(U, B, h), centroid, sigma)
-        # A column the core would drop as rounding (centroid on the axis) is off as well.
-        seen = np.hypot(*centroid.T) ** 2 > core.RANK_TOL * np.sqrt(2.0)
-        final = SymmetricModel((z > Z_BETA) & seen)
-        final.info = dict(scale=float(scale[0, 0]), sigma_px=sigma * float(scale[0, 0]),
-                          beta_z=z.tolist(), conditioning=cond,
-                          beta_frames=np.flatnonzero(final.beta_on).tolist())
-        log.debug("symmetric: beta kept in %d of %d frames", final.beta_on.sum(), F)
-        return final
+        return beta_model(W, centroid, float(scale[0, 0]))
 
     def reconstruct(self, sequence: Sequence) -> Reconstruction:
         # As AffineMethod.reconstruct, plus the model's diagnostics (see report: core hook).

@@ -70,8 +70,8 @@ def test_multirun_runs_every_cell_and_combines_them(tmp_path):
     (["dataset=nosuch"], "unknown dataset 'nosuch'; valid: "),
     (["nosuchkey=1"], "nosuchkey"),
     (["missing=sometimes"], "missing='sometimes'; valid: block, complete, skip"),
-    (["dataset.frames=2"], "at least 3 frames"),
-    (["dataset.points=3"], "points"),
+    (["dataset.frames=2"], "`frames` must be an integer >= 3"),
+    (["dataset.points=3"], "`points` must be an integer >= 4"),
     (["trials=0"], "trials=0"),
     (["dataset=file", "dataset.path=nothere.npz"], "nothere.npz"),
 ])

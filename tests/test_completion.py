@@ -3,11 +3,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from bench.types import ConfigError, DegenerateError
 from datasets.recorded import Dino
 from methods.completion import complete
-from test_recorded import data_root  # noqa: F401  (the recorded-data fixture)
 
 #: Buchanan-Fitzgibbon's best known rank-4 RMS on the dinosaur (px per observed coordinate).
 DINO_RANK4 = 1.0847
@@ -110,7 +111,7 @@ def test_bad_parameters(kwargs, words):
 
 @pytest.mark.slow
 @pytest.mark.recorded
-def test_dino_rank4_optimum_and_affine_fit(data_root):  # noqa: F811
+def test_dino_rank4_optimum_and_affine_fit(data_root):
     tracks = Dino(data_root).sequence(None).tracks
     general = complete(tracks, rank=4, affine=False)
     assert general.converged
@@ -119,3 +120,16 @@ def test_dino_rank4_optimum_and_affine_fit(data_root):  # noqa: F811
     assert affine.converged
     # Rank 3 + centroid is a special case of rank 4: it cannot fit better.
     assert affine.rms_observed >= general.rms_observed - 1e-9
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), share=st.floats(0.0, 0.8), scale=st.sampled_from([0.0, 1e-3, 1.0, 1e6]))
+def test_any_mask_gives_a_fit_or_a_degenerate_error(seed, share, scale):
+    rng = np.random.default_rng(seed)
+    tracks = drop(affine_tracks(rng, M=5, N=12) * scale, rng, share)
+    try:
+        c = complete(tracks)
+    except DegenerateError as exc:
+        assert "\n" not in str(exc)
+    else:
+        assert np.isfinite(c.tracks).all() and np.isfinite(c.rms_observed)

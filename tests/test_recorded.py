@@ -1,35 +1,24 @@
 """Loaders and datasets of the recorded sequences (datasets/recorded.py, vgg.py, matrix.py)."""
 from __future__ import annotations
 
-import os
+import tempfile
 from pathlib import Path
 
 import numpy as np
 import pytest
 from hydra.utils import instantiate
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from omegaconf import OmegaConf
 
 from bench.scoring import align_rms
 from bench.types import ConfigError, InputError
 from datasets.matrix import load_measurement_matrix
 from datasets.projection import depths, project
-from datasets.recorded import Dino, House, Merton, data_folder, frame_indices
-from datasets.vgg import HOUSE, REFLECTION, load_vgg
+from datasets.recorded import Dino, House, Merton, frame_indices
+from datasets.vgg import HOUSE, REFLECTION, load_vgg, read_matches
 
 CONF = Path(__file__).resolve().parents[1] / "bench" / "conf" / "dataset"
-
-
-@pytest.fixture(scope="session")
-def data_root() -> str:
-    """The recorded-data root: env BENCH_DATA_ROOT, else ../shared/data/recorded beside the
-    repository; skips the test (with the loader's own message) when it is absent."""
-    root = os.environ.get("BENCH_DATA_ROOT") or str(
-        Path(__file__).resolve().parents[2] / "shared" / "data" / "recorded")
-    try:
-        data_folder(root, "", "recorded")
-    except ConfigError as exc:
-        pytest.skip(str(exc))
-    return root
 
 
 def reprojection_px(seq) -> float:
@@ -274,3 +263,49 @@ def test_malformed_measurement_matrix(tmp_path, text, at, words):
     msg = str(err.value)
     prefix = f"{path}:{at}: " if at else f"{path}: "
     assert "\n" not in msg and msg.startswith(prefix) and words in msg
+
+
+# --------------------------------------------------------------------------- fuzzing
+TOKENS = st.sampled_from(["0", "1", "7", "12.5", "-3", "*", "nan", "1e999", "x", " ", "\t", "\n",
+                          "\n\n", "-", "9" * 25, "\xff"])
+
+
+def only_input_errors(call) -> None:
+    """Run `call`; a loader may return or raise InputError, nothing else."""
+    try:
+        call()
+    except InputError as exc:
+        assert "\n" not in str(exc)
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.binary(max_size=300) | st.lists(TOKENS, max_size=60).map(lambda t: " ".join(t).encode("latin-1")))
+def test_loaders_survive_any_bytes(data):
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "f.txt"
+        path.write_bytes(data)
+        only_input_errors(lambda: load_measurement_matrix(path))
+        only_input_errors(lambda: read_matches(path))
+
+
+@settings(max_examples=60, deadline=None)
+@given(name=st.sampled_from(["house.nview-corners", "house.000.P", "house.001.corners", "house.p3d"]),
+       data=st.lists(TOKENS, max_size=40).map(lambda t: " ".join(t).encode("latin-1")))
+def test_vgg_loader_survives_any_file(name, data):
+    K, R, t, X = scene(np.random.default_rng(13))
+    with tempfile.TemporaryDirectory() as tmp:
+        write_vgg(Path(tmp), K, R, t, X)
+        (Path(tmp) / name).write_bytes(data)
+        only_input_errors(lambda: load_vgg(tmp, HOUSE, "toy"))
+
+
+@pytest.mark.recorded
+@pytest.mark.parametrize("make, words", [
+    (lambda root: Dino(root, complete=True), "keep 0 tracks seen in >= 36 of them"),
+    (lambda root: House(root, complete="yes"), "complete='yes'; expected true or false"),
+    (lambda root: House(root, complete=False, min_views=6), "min_views=6; expected an integer in 1..5"),
+    (lambda root: Dino(root, missing="zero"), "missing='zero'"),
+])
+def test_bad_dataset_parameters(data_root, make, words):
+    with pytest.raises(ConfigError, match=words):
+        make(data_root).sequence(None)

@@ -77,22 +77,12 @@ def paper_shape(seq):
     return core.shape(core.model_motion(Rk, zeta, beta, cen), W), T
 
 
-def exact_error(truth, est):
-    """The aligned RMS error of bench.scoring.align_rms (mirror allowed), computed from the
-    residuals themselves: align_rms's closed form sqrt(2 - 2 sum(s) / N) bottoms out at about
-    1e-8 from cancellation, too coarse to see 1e-10."""
-    g, e = (p - p.mean(0) for p in (truth, est))
-    g, e = g / np.sqrt((g**2).sum(1).mean()), e / np.sqrt((e**2).sum(1).mean())
-    u, _, vt = np.linalg.svd(e.T @ g)
-    return float(np.sqrt(((e @ u @ vt - g) ** 2).sum(1).mean()))
-
-
 # --------------------------------------------------------------------------- exactness
 @pytest.mark.parametrize("model", ["para", "weak", "orthographic"])
 def test_exact_on_affine_special_cases(model):
     seq = Approach(noise=0.0).sequence(np.random.default_rng(5), model=model)
     rec = Symmetric().reconstruct(seq)
-    assert exact_error(seq.truth.points, rec.points) < 1e-10
+    assert align_rms(seq.truth.points, rec.points, mirror=True) < 1e-10
     assert score(seq, rec)["fit_px"] < 1e-9
     assert rec.info["clipped"] == 0
     assert np.isnan(rec.t[:, 2]).all()
@@ -101,7 +91,7 @@ def test_exact_on_affine_special_cases(model):
 def test_exact_on_eq35_with_arbitrary_zeta_beta_per_frame():
     seq, zeta, beta = symmetric_sequence()
     rec = Symmetric().reconstruct(seq)
-    assert exact_error(seq.truth.points, rec.points) < 1e-10
+    assert align_rms(seq.truth.points, rec.points, mirror=True) < 1e-10
     assert score(seq, rec)["fit_px"] < 1e-9
     z = np.array(rec.info["zeta"])
     np.testing.assert_allclose(z / z[0], zeta / zeta[0], rtol=1e-9)
@@ -122,8 +112,8 @@ def test_noise_free_result_is_the_papers_eq41():
     seq, _, _ = symmetric_sequence(seed=3)
     ours = Symmetric().reconstruct(seq).points
     theirs, _ = paper_shape(seq)
-    assert exact_error(theirs, ours) < 1e-10
-    assert exact_error(seq.truth.points, theirs) < 1e-10
+    assert align_rms(theirs, ours) < 1e-10
+    assert align_rms(seq.truth.points, theirs, mirror=True) < 1e-10
 
 
 def test_noisy_result_is_close_to_the_papers_eq41():
@@ -149,7 +139,7 @@ def test_point_order_permutes_the_result():
     perm = np.random.default_rng(3).permutation(seq.points)
     a = Symmetric().reconstruct(seq)
     b = Symmetric().reconstruct(seq.subset(perm))
-    assert exact_error(a.points[perm], b.points) < 1e-10
+    assert align_rms(a.points[perm], b.points) < 1e-10
     assert a.info["beta_frames"] == b.info["beta_frames"]
 
 
@@ -168,7 +158,7 @@ class _Rescaled(Symmetric):
 def test_result_does_not_depend_on_the_coordinate_scale(factor):
     seq = Lateral().sequence(np.random.default_rng(4))
     a, b = Symmetric().reconstruct(seq), _Rescaled(factor=factor).reconstruct(seq)
-    assert exact_error(a.points, b.points) < 1e-9
+    assert align_rms(a.points, b.points) < 1e-9
     assert a.info["beta_frames"] == b.info["beta_frames"]
     np.testing.assert_allclose(b.info["beta_z"], a.info["beta_z"], rtol=1e-6)
 
@@ -179,7 +169,7 @@ def test_exact_with_the_centroid_on_the_principal_point(model):
     seq = Axial(noise=0.0).sequence(np.random.default_rng(6), model=model)
     assert np.abs(seq.tracks.mean(1) - PP).max() < 1e-9  # Eq. (41) is 0 = 0 in every frame
     rec = Symmetric().reconstruct(seq)
-    assert exact_error(seq.truth.points, rec.points) < 1e-10
+    assert align_rms(seq.truth.points, rec.points, mirror=True) < 1e-10
     assert rec.info["beta_frames"] == []
 
 
@@ -218,7 +208,7 @@ def test_not_ambiguous_once_the_rotation_has_a_second_axis():
     seq = ambiguous_sequence(0.0)
     x = symmetric_images(X, R, seq.truth.t, seq.truth.t[:, 2] / 600, 1 / seq.truth.t[:, 2])
     seq = Sequence("line", x, principal_point=PP, truth=Truth(X, R, seq.truth.t))
-    assert exact_error(seq.truth.points, Symmetric().reconstruct(seq).points) < 1e-10
+    assert align_rms(seq.truth.points, Symmetric().reconstruct(seq).points, mirror=True) < 1e-10
 
 
 # --------------------------------------------------------------------------- targets
@@ -239,13 +229,13 @@ def best_para_ratio(gen):
 
 @pytest.mark.slow
 def test_approach_within_15_percent_of_the_best_para():
-    assert best_para_ratio(Approach()) < 1.15  # measured 1.09 (60 trials)
+    assert best_para_ratio(Approach()) < 1.15  # measured 1.06 (60 trials; 1.07 over 200)
 
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="per-frame beta leaves one constraint per frame while "
-                   "the centroid keeps one direction: measured 1.25x the best para (f = 600), "
-                   "0.90x weak")
+                   "the centroid keeps one direction: measured 1.29x the best para (f = 600) over "
+                   "60 trials, 1.24x over 200; 0.90x weak")
 def test_lateral_within_15_percent_of_the_best_para():
     assert best_para_ratio(Lateral()) < 1.15
 
@@ -253,10 +243,10 @@ def test_lateral_within_15_percent_of_the_best_para():
 @pytest.mark.slow
 def test_lateral_beats_weak():
     e = mean_errors(Lateral(), {"symmetric": Symmetric(), "weak": Weak()})
-    assert e["symmetric"] < 0.95 * e["weak"]  # measured 0.90
+    assert e["symmetric"] < 0.95 * e["weak"]  # measured 0.90 (60 trials)
 
 
 @pytest.mark.slow
 def test_on_axis_approach_as_accurate_as_weak():
     e = mean_errors(Axial(), {"symmetric": Symmetric(), "weak": Weak()})
-    assert e["symmetric"] < 1.03 * e["weak"]  # measured 1.01
+    assert e["symmetric"] < 1.03 * e["weak"]  # measured 1.013 (60 trials)
