@@ -10,6 +10,7 @@ Enable in the config with::
 from __future__ import annotations
 
 import logging
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +28,11 @@ class CombineReport(Callback):
 
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
         sweep_dir = Path(config.hydra.sweep.dir)
+        if not any(sweep_dir.glob("*/results.csv")):
+            # every cell failed before its first trial (each said why): exit as bad input.
+            # SystemExit passes Hydra's callback guard, which turns exceptions into warnings.
+            print(f"error: no cell of the sweep {sweep_dir} produced results", file=sys.stderr)
+            raise SystemExit(2)
         report = combine(sweep_dir)
         # the command's answer for the user, like Hydra's own launch lines
         log.info("combined report: %s", report)

@@ -320,3 +320,41 @@ def _skipping(check: Check) -> Check:
             pytest.skip(str(exc))
 
     return Check(check.name, run)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """python -m bench.conformance CONFIG.yaml|package.module.Class ...: run the kit on each
+    method (a method YAML with `_target_`, or a class built with its defaults) and print one
+    line per check. Exit 0 when nothing failed, 1 when a check failed, 2 on bad arguments."""
+    import importlib
+    import sys
+    from pathlib import Path
+
+    from hydra.utils import instantiate
+    from omegaconf import OmegaConf
+
+    args = sys.argv[1:] if argv is None else argv
+    if not args:
+        print("usage: python -m bench.conformance CONFIG.yaml|package.module.Class ...",
+              file=sys.stderr)
+        return 2
+    failed = False
+    for arg in args:
+        try:
+            if arg.endswith((".yaml", ".yml")):
+                method = instantiate(OmegaConf.load(Path(arg)), _convert_="all")
+            else:
+                module, _, name = arg.rpartition(".")
+                method = getattr(importlib.import_module(module), name)()
+        except Exception as exc:  # noqa: BLE001 - reported as a bad argument
+            print(f"error: {arg}: {type(exc).__name__}: {' '.join(str(exc).split())}",
+                  file=sys.stderr)
+            return 2
+        for check, status, message in check_method(method):
+            failed |= status in ("failed", "xpassed")
+            print(f"{arg} {check}: {status}" + (f" ({message})" if message else ""))
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -106,6 +106,23 @@ def reversals(R: np.ndarray, t: np.ndarray, points: np.ndarray) -> dict:
     return {"given": (R, t, points), "mirrored": (Rm, t + R @ c - Rm @ c, 2 * c - points)}
 
 
+def without_skew(sequence: Sequence) -> Sequence:
+    """The sequence seen by zero-skew cameras with the same focal lengths and principal
+    points: u' = K0 K^-1 u, an exact affine change of image coordinates per frame that keeps
+    the normalized coordinates (so the poses and points are those of the original), since
+    COLMAP's pinhole models have no skew. Reprojection is then minimized in u' (distances
+    differ from u by about skew / f, e.g. 3% on Model House). Unchanged when K has no skew."""
+    Ks = sequence.intrinsics()
+    if Ks is None or not np.any(Ks[:, 0, 1]):
+        return sequence
+    K0 = Ks.copy()
+    K0[:, 0, 1] = 0.0
+    A = K0 @ np.linalg.inv(Ks)  # (M, 3, 3), last row (0, 0, 1)
+    tracks = np.einsum("mij,mnj->mni", A[:, :2, :2], sequence.tracks) + A[:, None, :2, 2]
+    K = K0[0] if np.ndim(sequence.K) == 2 else K0
+    return Sequence(sequence.name, tracks, K, None, sequence.truth, dict(sequence.meta))
+
+
 @dataclass
 class Colmap(Method):
     """COLMAP reference (modes mapper / refine / bound, see the module docstring).
@@ -135,6 +152,7 @@ class Colmap(Method):
         """tracks: (M, N, 2), K: (3, 3) or (M, 3, 3) -> R (M,3,3), t (M,3), points (N,3)."""
         self._check()
         check_array("tracks", sequence.tracks, (None, None, 2), allow_nan=True)
+        given, sequence = sequence, without_skew(sequence)
         quiet()
         pycolmap.set_random_seed(self.seed)
         if self.mode == "mapper":
@@ -150,7 +168,7 @@ class Colmap(Method):
             R, t, X, info = self._adjust(sequence, {"given": (truth.R, truth.t, truth.points)})
         else:
             R, t, X, info = self._refine(sequence)
-        return self._result(sequence, R, t, X, info)
+        return self._result(given, R, t, X, info)
 
     def _refine(self, sequence: Sequence) -> tuple:
         why = unmet_needs(self.init, sequence)

@@ -44,8 +44,8 @@ import numpy as np
 from bench.types import ConfigError
 
 PATHS = ("dense", "gram", "randomized")
-DENSE_MAX = 40_000   # entries of W up to which the dense SVD is the fastest
-GRAM_MAX = 200       # shorter side of W up to which the Gram matrix is the fastest
+DENSE_MAX = 5_000    # entries of W up to which the dense SVD is the fastest
+GRAM_MAX = 16        # shorter side of W up to which the Gram matrix is the fastest
 OVERSAMPLE = 5       # p: l = k + p columns (Halko et al. Sect. 4.2)
 POWER = 1            # q: power iterations (Halko et al. Alg. 4.4)
 SEED = 2011          # the sketch's fixed seed

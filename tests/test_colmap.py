@@ -198,3 +198,17 @@ def test_bound_needs_the_truth(clean):
     seq = Sequence("no truth", clean.tracks, K)
     with pytest.raises(InputError, match="needs the truth"):
         Colmap(mode="bound").reconstruct(seq)
+
+
+def test_skewed_intrinsics_are_handled_by_an_exact_change_of_image_coordinates():
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(5)
+    X = rng.uniform(-1, 1, (30, 3))
+    R = Rotation.from_rotvec(np.outer(np.linspace(0, 0.6, 6), [0.2, 1, 0.1])).as_matrix()
+    t = np.tile([0.2, -0.1, 6.0], (6, 1))
+    K = np.array([[600.0, -25.0, 300], [0, 610, 290], [0, 0, 1]])
+    seq = Sequence("skew", project(X, R, t, K), K=K, truth=Truth(X, R, t))
+    for mode in ("mapper", "bound"):
+        out = score(seq, Colmap(mode=mode).reconstruct(seq))
+        assert out["shape_rms"] < 1e-6 and out["reproj_px"] < 1e-6, (mode, out)

@@ -1,0 +1,313 @@
+"""The performance benchmark (issue 7): `python -m bench.perf [options]`.
+
+For each size (M frames, N points) it draws a complete synthetic perspective scene (the
+`approach` motion of datasets.synthetic, 1 px noise) and times every method's
+`reconstruct` (median of --repeats after one warm-up call) against two references timed
+in the same run on the same centred measurement matrix W (2M, N):
+
+- pass: `W @ G` with G a random (N, 8) matrix, one read of W, the memory-bound floor;
+- svd:  numpy.linalg.svd(W, full_matrices=False), the thin SVD a factorization needs
+  (skipped above --svd-max entries of W, e.g. at 1000 x 20000, where it takes minutes).
+
+Peak memory is tracemalloc's peak during one more call, as a multiple of W's bytes
+(2 M N 8). At the smallest size it also measures the runner's own per-trial overhead:
+bench.runner.run_trial minus the method's `seconds`, and dataset.sequence. Writes
+perf.md (tables, machine, library versions) and perf.png (log-log time vs M x N) to --out.
+With --check the exit status is 1 when a target of issue 7 is missed.
+"""
+from __future__ import annotations
+
+import argparse
+import io
+import logging
+import math
+import os
+import platform
+import statistics
+import sys
+import time
+import tracemalloc
+from contextlib import redirect_stdout
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import scipy
+from omegaconf import OmegaConf
+
+from bench.runner import build, run_trial
+from bench.types import Sequence, Truth
+from datasets.scenes import intrinsics, line_motion, random_object
+from datasets.synthetic import Approach
+from methods.core import measurement_matrix
+
+log = logging.getLogger(__name__)
+
+METHODS = ("orthographic", "weak", "para", "symmetric", "affine_iterative", "colmap")
+ITERATIVE = {"affine_iterative", "colmap"}
+CONF = Path(__file__).parent / "conf" / "method"
+
+
+def size_of(text: str) -> tuple[int, int]:
+    """'MxN' -> (M, N)."""
+    try:
+        m, n = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"size {text!r}: expected MxN, e.g. 100x2000") from None
+    return m, n
+
+
+def scene(frames: int, points: int, rng: np.random.Generator) -> Sequence:
+    """The `approach` scene (datasets.synthetic.Approach defaults) with tracks (M, N, 2).
+
+    Projected with batched matrix products: datasets.projection's einsum takes ~10 s at
+    1000 x 20000, these take well under one."""
+    d = Approach()
+    X = random_object(rng, points, d.radius)
+    R, t = line_motion(frames, np.r_[d.start_offset, d.start_distance],
+                       np.r_[d.end_offset, d.end_distance], np.asarray(d.rotation))
+    K = intrinsics(d.f, *d.image_size)
+    xc = X @ R.transpose(0, 2, 1) + t[:, None, :]  # (M, N, 3) camera coordinates
+    xy = xc[..., :2] / xc[..., 2:]
+    del xc
+    tracks = xy * d.f + K[:2, 2]
+    del xy
+    tracks += d.noise * rng.standard_normal(tracks.shape)
+    return Sequence("approach", tracks, K, truth=Truth(X, R, t))
+
+
+def median_seconds(fn, repeats: int) -> tuple[float, object]:
+    """Median wall seconds of fn() over `repeats` calls after one warm-up; its last value."""
+    value = fn()
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        value = fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times), value
+
+
+def peak_bytes(fn) -> int:
+    """tracemalloc's peak of the allocations fn() makes (numpy reports its buffers)."""
+    tracemalloc.start()
+    try:
+        fn()
+        return tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+
+
+@dataclass
+class Row:
+    size: tuple[int, int]
+    name: str
+    seconds: float = math.nan
+    peak: float = math.nan        # multiple of W's bytes
+    iterations: int | None = None
+    note: str = ""
+
+
+@dataclass
+class Result:
+    rows: list[Row] = field(default_factory=list)
+    overhead: dict = field(default_factory=dict)
+
+    def get(self, size, name) -> Row | None:
+        return next((r for r in self.rows if r.size == size and r.name == name), None)
+
+
+def method_of(name: str):
+    node = OmegaConf.load(CONF / f"{name}.yaml")
+    return build(node, f"method {name!r}")
+
+
+def measure_size(size, names, repeats, svd_max, colmap_max, rng) -> list[Row]:
+    M, N = size
+    seq = scene(M, N, rng)
+    W, _ = measurement_matrix(seq.tracks)
+    w_bytes = W.nbytes
+    G = rng.standard_normal((N, 8))
+    rows = [Row(size, "pass", median_seconds(lambda: W @ G, repeats)[0])]
+    if W.size <= svd_max:
+        rows.append(Row(size, "svd", median_seconds(
+            lambda: np.linalg.svd(W, full_matrices=False), max(1, min(repeats, 3)))[0]))
+    else:
+        rows.append(Row(size, "svd", note=f"skipped: W has {W.size} > --svd-max entries"))
+    del W
+    for name in names:
+        row = Row(size, name)
+        rows.append(row)
+        if name == "colmap" and M * N > colmap_max[0] * colmap_max[1]:
+            row.note = f"skipped: larger than --colmap-max {colmap_max[0]}x{colmap_max[1]}"
+            continue
+        try:
+            method = method_of(name)
+            reps = 1 if name == "colmap" else repeats
+            row.seconds, rec = median_seconds(lambda: method.reconstruct(seq), reps)
+            row.iterations = rec.info.get("iterations")
+            del rec
+            row.peak = peak_bytes(lambda: method.reconstruct(seq)) / w_bytes
+        except Exception as exc:  # noqa: BLE001 - a method that fails is a reported value
+            row.note = f"failed: {type(exc).__name__}: {' '.join(str(exc).split())}"[:160]
+        log.info("%dx%d %s: %.4g s %s", M, N, name, row.seconds, row.note)
+    return rows
+
+
+def runner_overhead(names, repeats, rng) -> dict:
+    """Per method at 11 x 50: run_trial's time minus the method's own seconds, and the
+    time of dataset.sequence (the `approach` dataset)."""
+    dataset = Approach(frames=11, points=50)
+    gen, seq = median_seconds(lambda: dataset.sequence(rng), repeats)
+    out = {"dataset.sequence": gen}
+    template = dict(method="m", dataset="approach", trial=0, seed=0)
+    for name in names:
+        if name in ITERATIVE:
+            continue
+        try:
+            method = method_of(name)
+        except Exception:  # noqa: BLE001 - reported in the timing table already
+            continue
+        extra = []
+        for _ in range(repeats + 1):
+            t0 = time.perf_counter()
+            record, _ = run_trial(method, seq, template, "block")
+            extra.append(time.perf_counter() - t0 - (record.seconds or 0.0))
+        out[name] = statistics.median(extra[1:])
+    return out
+
+
+def targets(res: Result, small, large) -> list[tuple[str, float, float, bool]]:
+    """(target, measured, limit, met) for the targets of issue 7 that this run measured."""
+    out = []
+    ref = res.get(large, "pass") if large else None
+    for name in ("orthographic", "weak", "para", "symmetric", "affine_iterative"):
+        row = res.get(large, name) if large else None
+        if row is None or ref is None or not math.isfinite(row.seconds):
+            continue
+        factor = 10.0 * ((row.iterations or 0) + 1 if name == "affine_iterative" else 1)
+        ratio = row.seconds / ref.seconds
+        out.append((f"{name} time / pass at {large[0]}x{large[1]}", ratio, factor,
+                    ratio <= factor))
+        if name != "affine_iterative":
+            out.append((f"{name} peak memory / W at {large[0]}x{large[1]}", row.peak, 2.0,
+                        row.peak <= 2.0))
+    svd = res.get(small, "svd")
+    for name in ("orthographic", "weak", "para", "symmetric"):
+        row = res.get(small, name)
+        if row is None or svd is None or not math.isfinite(row.seconds * svd.seconds):
+            continue
+        ratio = row.seconds / svd.seconds
+        out.append((f"{name} time / svd at {small[0]}x{small[1]}", ratio, 10.0, ratio <= 10))
+        if name in res.overhead:
+            over = res.overhead[name] / row.seconds
+            out.append((f"runner overhead / {name} time at {small[0]}x{small[1]}", over, 1.0,
+                        over <= 1.0))
+    return out
+
+
+def machine() -> list[str]:
+    buf = io.StringIO()
+    with redirect_stdout(buf):
+        np.show_config()
+    blas = [ln.strip() for ln in buf.getvalue().splitlines()
+            if any(k in ln for k in ("name:", "version:", "openblas configuration"))]
+    return [f"- platform: {platform.platform()}, Python {platform.python_version()}",
+            f"- CPUs: {os.cpu_count()}; processor: {platform.processor() or platform.machine()}",
+            f"- numpy {np.__version__}, scipy {scipy.__version__}",
+            f"- BLAS/LAPACK (numpy.show_config): {'; '.join(blas[:6])}"]
+
+
+def fmt(v: float, digits: int = 3) -> str:
+    return "" if v is None or not math.isfinite(v) else f"{v:.{digits}g}"
+
+
+def markdown(res: Result, sizes, small, large, command: str) -> str:
+    lines = ["# Performance (issue 7)", "", f"Command: `{command}`", "", *machine(), "",
+             "Times are medians after a warm-up; ratios are to the references of the same "
+             "size and run; peak is tracemalloc's peak during one call over W's bytes "
+             "(2 M N 8). Timings on a loaded machine are noisy: compare ratios.", "",
+             "| size (M x N) | what | seconds | / pass | / svd | peak / W | iterations | note |",
+             "|---|---|---|---|---|---|---|---|"]
+    for size in sizes:
+        p, s = res.get(size, "pass"), res.get(size, "svd")
+        for r in (x for x in res.rows if x.size == size):
+            lines.append(f"| {size[0]}x{size[1]} | {r.name} | {fmt(r.seconds, 4)} | "
+                         f"{fmt(r.seconds / p.seconds)} | {fmt(r.seconds / s.seconds)} | "
+                         f"{fmt(r.peak)} | {'' if r.iterations is None else r.iterations} | "
+                         f"{r.note} |")
+    if res.overhead:
+        lines += ["", f"Runner overhead per trial at {small[0]}x{small[1]} (seconds): " +
+                  ", ".join(f"{k} {v:.3g}" for k, v in res.overhead.items())]
+    found = targets(res, small, large)
+    if found:
+        lines += ["", "| target | measured | limit | met |", "|---|---|---|---|"]
+        lines += [f"| {t} | {fmt(v)} | {fmt(lim)} | {'yes' if ok else 'NO'} |"
+                  for t, v, lim, ok in found]
+    return "\n".join(lines) + "\n"
+
+
+def plot(res: Result, path: Path) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 5))
+    for name in dict.fromkeys(r.name for r in res.rows):
+        pts = sorted((r.size[0] * r.size[1], r.seconds) for r in res.rows
+                     if r.name == name and math.isfinite(r.seconds))
+        if pts:
+            style = {"pass": "k--", "svd": "k:"}.get(name, "-")
+            ax.loglog(*zip(*pts), style, marker="o", label=name)
+    ax.set_xlabel("M x N (frames x points)")
+    ax.set_ylabel("seconds")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m bench.perf", description=__doc__.split("\n")[0])
+    ap.add_argument("--sizes", type=lambda t: [size_of(v) for v in t.split(",")],
+                    default=[(11, 50), (100, 2000), (1000, 20000)])
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--methods", type=lambda t: t.split(","), default=list(METHODS),
+                    help=f"comma-separated, from {', '.join(METHODS)}")
+    ap.add_argument("--colmap-max", type=size_of, default=(100, 2000),
+                    help="largest size (by M x N) at which COLMAP runs")
+    ap.add_argument("--svd-max", type=int, default=4_000_000,
+                    help="most entries of W for the SVD reference")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", type=Path, default=Path("perf"))
+    ap.add_argument("--check", action="store_true", help="exit 1 when a target is missed")
+    args = ap.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(message)s")
+    bad = [m for m in args.methods if m not in METHODS]
+    if bad or args.repeats < 1:
+        log.error("bench.perf: --methods %s: valid are %s; --repeats must be >= 1", bad,
+                  ", ".join(METHODS))
+        return 2
+    rng = np.random.default_rng(args.seed)
+    sizes = sorted(args.sizes, key=lambda s: s[0] * s[1])
+    res = Result()
+    for size in sizes:
+        res.rows += measure_size(size, args.methods, args.repeats, args.svd_max,
+                                 args.colmap_max, rng)
+    small = sizes[0]
+    large = (1000, 20000) if (1000, 20000) in sizes else None
+    if small == (11, 50):
+        res.overhead = runner_overhead(args.methods, args.repeats, rng)
+    args.out.mkdir(parents=True, exist_ok=True)
+    command = "python -m bench.perf " + " ".join(argv if argv is not None else sys.argv[1:])
+    (args.out / "perf.md").write_text(markdown(res, sizes, small, large, command))
+    plot(res, args.out / "perf.png")
+    log.info("wrote %s and %s", args.out / "perf.md", args.out / "perf.png")
+    missed = [t for t in targets(res, small, large) if not t[3]]
+    for t, v, lim, _ in missed:
+        log.warning("target missed: %s = %.3g > %.3g", t, v, lim)
+    return 1 if args.check and missed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
