@@ -3,10 +3,12 @@
 Without a limit the call runs in this process. With one it runs in a child process (fork
 on Linux, spawn elsewhere) that starts its own process group, sends its result back
 through a pipe and is killed, with everything it started, when the limit passes; the
-parent always reaps it, so no process is left behind.
+parent always reaps it, so no process is left behind. On Linux the child also dies with
+the harness when that is killed outright (SIGKILL).
 """
 from __future__ import annotations
 
+import ctypes
 import math
 import multiprocessing
 import os
@@ -43,15 +45,19 @@ def call(fn, *args, timeout: float | None = None):
 
     With a timeout (seconds) fn runs in a child process; TrialTimeout is raised when it
     does not return in time. An exception raised by fn is raised here with its type and
-    message (as a HarnessError with its text when it cannot be pickled)."""
+    message (as a HarnessError with its text when it cannot be pickled); SystemExit becomes
+    a HarnessError; KeyboardInterrupt passes through."""
     timeout = check_timeout(timeout)
     if timeout is None:
         t0 = time.perf_counter()
-        value = fn(*args)
+        try:
+            value = fn(*args)
+        except SystemExit as exc:  # a method's sys.exit must not end the whole run
+            raise HarnessError(_raised(exc)[1]) from None
         return value, time.perf_counter() - t0
     ctx = multiprocessing.get_context("fork" if sys.platform.startswith("linux") else "spawn")
     receive, send = ctx.Pipe(duplex=False)
-    child = ctx.Process(target=_child, args=(send, fn, args), daemon=True)
+    child = ctx.Process(target=_child, args=(send, os.getpid(), fn, args), daemon=True)
     child.start()
     send.close()  # the child holds the only writing end: its death reads as EOF here
     _own_group(child.pid)
@@ -100,12 +106,13 @@ def _kill(child) -> None:
     child.close()
 
 
-def _child(send, fn, args) -> None:
+def _child(send, parent: int, fn, args) -> None:
     if hasattr(os, "setpgid"):
         try:
             os.setpgid(0, 0)
         except OSError:
             pass
+    _die_with(parent)
     try:
         t0 = time.perf_counter()
         value = fn(*args)
@@ -119,6 +126,19 @@ def _child(send, fn, args) -> None:
                                   f"({type(exc).__name__}: {exc})", None))
     finally:
         send.close()
+
+
+def _die_with(parent: int) -> None:
+    """Linux: have the kernel kill this child when the harness dies, even by SIGKILL (when
+    no `finally` runs). Elsewhere such an orphan ends only when its call returns."""
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # 1: PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        return
+    if os.getppid() != parent:  # the parent died before the request took effect
+        os._exit(1)
 
 
 def _raised(exc: BaseException) -> tuple:

@@ -35,6 +35,7 @@ import numpy as np
 import scipy
 from omegaconf import OmegaConf
 
+from bench.records import ResultsFile
 from bench.runner import build, run_trial
 from bench.types import Sequence, Truth
 from datasets.scenes import intrinsics, line_motion, random_object
@@ -153,11 +154,13 @@ def measure_size(size, names, repeats, svd_max, colmap_max, rng) -> list[Row]:
     return rows
 
 
-def runner_overhead(names, repeats, rng) -> dict:
-    """Per method at 11 x 50: run_trial's time minus the method's own seconds, and the
-    time of dataset.sequence (the `approach` dataset)."""
+def runner_overhead(names, repeats, rng, folder: Path) -> dict:
+    """The runner's own seconds per trial at 11 x 50, per method: dataset.sequence (the
+    `approach` dataset) + run_trial minus the method's `seconds` (checks, scoring, the
+    record) + ResultsFile.append (one CSV row, synced); and the three parts."""
     dataset = Approach(frames=11, points=50)
     gen, seq = median_seconds(lambda: dataset.sequence(rng), repeats)
+    results = ResultsFile(folder / "perf-records.csv")
     out = {"dataset.sequence": gen}
     template = dict(method="m", dataset="approach", trial=0, seed=0)
     for name in names:
@@ -167,12 +170,18 @@ def runner_overhead(names, repeats, rng) -> dict:
             method = method_of(name)
         except Exception:  # noqa: BLE001 - reported in the timing table already
             continue
-        extra = []
+        trial, record = [], []
         for _ in range(repeats + 1):
             t0 = time.perf_counter()
-            record, _ = run_trial(method, seq, template, "block")
-            extra.append(time.perf_counter() - t0 - (record.seconds or 0.0))
-        out[name] = statistics.median(extra[1:])
+            rec, _ = run_trial(method, seq, template, "block")
+            t1 = time.perf_counter()
+            results.append(rec)
+            record.append(time.perf_counter() - t1)
+            trial.append(t1 - t0 - (rec.seconds or 0.0))
+        out[f"{name}: run_trial - seconds"] = statistics.median(trial[1:])
+        out[f"{name}: append"] = statistics.median(record[1:])
+        out[name] = gen + out[f"{name}: run_trial - seconds"] + out[f"{name}: append"]
+    results.path.unlink(missing_ok=True)
     return out
 
 
@@ -236,7 +245,8 @@ def markdown(res: Result, sizes, small, large, command: str) -> str:
                          f"{fmt(r.peak)} | {'' if r.iterations is None else r.iterations} | "
                          f"{r.note} |")
     if res.overhead:
-        lines += ["", f"Runner overhead per trial at {small[0]}x{small[1]} (seconds): " +
+        lines += ["", f"Runner overhead per trial at {small[0]}x{small[1]} (seconds; a method's "
+                  "total is dataset.sequence + run_trial - seconds + append): " +
                   ", ".join(f"{k} {v:.3g}" for k, v in res.overhead.items())]
     found = targets(res, small, large)
     if found:
@@ -297,7 +307,8 @@ def main(argv: list[str] | None = None) -> int:
     small = sizes[0]
     large = (1000, 20000) if (1000, 20000) in sizes else None
     if small == (11, 50):
-        res.overhead = runner_overhead(args.methods, args.repeats, rng)
+        args.out.mkdir(parents=True, exist_ok=True)
+        res.overhead = runner_overhead(args.methods, args.repeats, rng, args.out)
     args.out.mkdir(parents=True, exist_ok=True)
     command = "python -m bench.perf " + " ".join(argv if argv is not None else sys.argv[1:])
     (args.out / "perf.md").write_text(markdown(res, sizes, small, large, command))

@@ -58,10 +58,10 @@ MIRROR = np.diag([-1.0, -1.0, 1.0])
 
 
 def quiet() -> None:
-    """COLMAP's log: errors only (minloglevel 2), to stderr (glog writes no files then).
+    """COLMAP's log: warnings and errors (minloglevel 1), to stderr (glog writes no files).
 
     Set before every run: pycolmap.bundle_adjustment() resets these flags."""
-    pycolmap.logging.minloglevel = 2
+    pycolmap.logging.minloglevel = 1
     pycolmap.logging.logtostderr = True
 
 

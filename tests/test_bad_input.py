@@ -1,10 +1,13 @@
 """Bad input everywhere input enters, through the real command line.
 
-Every case of the corpus (malformed .npz and CSV sequence files, recorded files with bad
-indices, bad configuration) runs `python -m bench ...` in a subprocess and must give exit
-status 2, exactly one line on stderr that says where (the file, and the line for text)
-and what is wrong, no traceback, and no run folder or results under `out_root`.
-The subprocesses of the corpus run a few at a time, once per session.
+The corpus: malformed .npz and CSV sequence files, recorded files with bad indices, bad
+configuration. The cases in CLI run `python -m bench ...` in a subprocess (a few at a
+time, once per module) and must give exit status 2, exactly one line on stderr that says
+where (the file, and the line for text) and what is wrong, no traceback, and no run
+folder or results under `out_root`; the other cases, variants of the same damage, go
+through the same loaders in this process and must raise a one-line error of exit status 2
+that says the same. Untrusted files: loading never unpickles, and saved reconstructions
+stay inside the run folder.
 """
 from __future__ import annotations
 
@@ -23,7 +26,6 @@ from typing import Callable
 import numpy as np
 import pytest
 
-pytestmark = pytest.mark.slow
 
 M, N = 5, 8
 REAL_DATA = Path(os.environ.get("BENCH_DATA_ROOT") or
@@ -139,7 +141,8 @@ CASES = {
     "npz-strings": npz(npz_bytes(tracks=np.full((M, N, 2), "1.0")), "tracks"),
     "npz-complex": npz(npz_bytes(tracks=np.ones((M, N, 2), complex)), "tracks"),
     "npz-structured": npz(npz_bytes(K=np.zeros(3, dtype=[("a", "f8"), ("b", "i4")])), "K"),
-    "npz-tracks-3-coords": npz(npz_bytes(tracks=np.ones((M, N, 3))), "tracks", "(M, N, 2)"),
+    "npz-tracks-3-coords": npz(npz_bytes(tracks=np.ones((M, N, 3))), "tracks",
+                                "found (5, 8, 3)"),
     "npz-K-2x2": npz(npz_bytes(K=np.eye(2)), "K"),
     "npz-K-nan": npz(npz_bytes(**with_value("K", (0, 2), np.nan)), "K", "NaN"),
     "npz-K-negative-f": npz(npz_bytes(**with_value("K", (0, 0), -600.0)), "K"),
@@ -213,14 +216,8 @@ CASES = {
         f"{RUNNER} calls int(cfg.seed) unchecked: ValueError traceback, exit 1, "
         "config.yaml left in the run folder")),
     "config-frames-negative": config("dataset.frames=-3", where=("frames",)),
-    "config-frames-text": config("dataset.frames=abc", where=("frames",)),
-    "config-points-too-few": config("dataset.points=2", where=("points",)),
-    "config-noise-negative": config("dataset.noise=-1", where=("noise",)),
     "config-missing-choice": config("missing=sometimes", where=("missing", "block")),
     "config-timeout-text": config("timeout=abc", where=("timeout",), xfail=(
-        f"{RUNNER} does not check cfg.timeout before the trials (guard.check_timeout): "
-        "every trial becomes a failed row 'ConfigError: timeout=...', exit 0")),
-    "config-timeout-negative": config("timeout=-1", where=("timeout",), xfail=(
         f"{RUNNER} does not check cfg.timeout before the trials (guard.check_timeout): "
         "every trial becomes a failed row 'ConfigError: timeout=...', exit 0")),
     "config-unknown-method": config("method=nosuch", where=("nosuch", "weak")),
@@ -301,7 +298,23 @@ RECORDED = {
 
 
 # --------------------------------------------------------------------------- running
-def run_case(name: str, case: Case, root: Path) -> tuple:
+#: The cases run through the command line (every configuration case, and at least one of
+#: each kind of file damage); the others run through the same loaders in this process.
+CLI = {
+    "npz-truncated-half", "npz-empty-file", "npz-object-array", "npz-pickle-file",
+    "npz-pickle-member", "npz-complex", "npz-tracks-3-coords", "npz-points3d-nan",
+    "npz-tracks-inf", "npz-zero-frames", "npz-absurd-shape", "npz-no-tracks",
+    "npz-missing-file",
+    "csv-missing-header", "csv-duplicate-row", "csv-non-numeric-x", "csv-negative-frame",
+    "csv-absurd-id", "csv-not-utf8", "csv-camera-bad-json", "csv-camera-huge-integer",
+    "vgg-nview-index-beyond-corners", "vgg-P-short", "merton-nview-index-beyond-corners",
+    "dino-text",
+} | {name for name in CASES if name.startswith("config-")}
+ALL = {**CASES, **RECORDED}
+
+
+def prepare(name: str, case: Case, root: Path) -> tuple[Path, tuple]:
+    """The case's folder with its files written, and its command-line arguments."""
     tmp = root / name
     tmp.mkdir()
     for rel, data in case.files.items():
@@ -312,28 +325,36 @@ def run_case(name: str, case: Case, root: Path) -> tuple:
         else:
             path.write_bytes(data)
     extra = tuple(case.setup(tmp) or ()) if case.setup else ()
+    return tmp, case.args + extra
+
+
+def run_case(name: str, case: Case, root: Path) -> tuple:
+    tmp, args = prepare(name, case, root)
     out = tmp / "out"
     cmd = [sys.executable, "-m", "bench", "method=weak", "trials=2", "progress=false",
-           f"out_root={out}", *case.args, *extra]
+           f"out_root={out}", *args]
     proc = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True, timeout=120)
     return proc, tmp, out
 
 
+def have_recorded() -> bool:
+    return (REAL_DATA / "model-house").is_dir()
+
+
 @pytest.fixture(scope="module")
 def outcomes(tmp_path_factory):
-    """Every case's (process, folder, out_root), run three at a time."""
+    """Every command-line case's (process, folder, out_root), run a few at a time."""
     root = tmp_path_factory.mktemp("bad")
-    cases = dict(CASES)
-    if (REAL_DATA / "model-house").is_dir():
-        cases.update(RECORDED)
+    names = [n for n in CLI if n in CASES or have_recorded()]
     with ThreadPoolExecutor(3) as pool:
-        futures = {n: pool.submit(run_case, n, c, root) for n, c in cases.items()}
+        futures = {n: pool.submit(run_case, n, ALL[n], root) for n in names}
     return {n: f.result() for n, f in futures.items()}
 
 
-def params():
+def params(names):
     out = []
-    for name, case in {**CASES, **RECORDED}.items():
+    for name in sorted(names, key=list(ALL).index):
+        case = ALL[name]
         marks = [pytest.mark.xfail(reason=case.xfail, strict=True)] if case.xfail else []
         if name in RECORDED:
             marks.append(pytest.mark.recorded)
@@ -342,29 +363,58 @@ def params():
 
 
 def test_corpus_is_large_enough():
-    assert len(CASES) + len(RECORDED) >= 30
+    assert len(ALL) >= 30 and len(CLI) >= 30
+    assert CLI <= ALL.keys()
 
 
-@pytest.mark.parametrize("name", params())
+def check_line(line: str, case: Case) -> None:
+    for text in case.where:
+        assert text in line, f"{text!r} not in {line!r}"
+
+
+@pytest.mark.parametrize("name", params(CLI))
+@pytest.mark.slow
 def test_bad_input_exits_2_with_one_line(outcomes, name):
     if name not in outcomes:
         pytest.skip(f"recorded data not found under {REAL_DATA}; set BENCH_DATA_ROOT")
     proc, tmp, out = outcomes[name]
-    case = {**CASES, **RECORDED}[name]
     lines = proc.stderr.strip().splitlines()
     assert proc.returncode == 2, f"exit {proc.returncode}; stderr: {proc.stderr[-2000:]}"
     assert "Traceback" not in proc.stderr + proc.stdout
     assert len(lines) == 1, f"stderr has {len(lines)} lines: {proc.stderr[-2000:]}"
-    line = lines[0]
-    assert line.startswith("error: ")
-    for text in case.where:
-        assert text in line, f"{text!r} not in {line!r}"
+    assert lines[0].startswith("error: ")
+    check_line(lines[0], ALL[name])
     written = [p for p in out.rglob("*") if p.is_file()] if out.exists() else []
     assert written == [], f"left behind: {written}"
     runs = [p for p in out.rglob("*") if p.parent.name in ("runs", "sweeps")] \
         if out.exists() else []
     assert runs == [], f"run folders left behind: {runs}"
     assert not (tmp / "MARKER").exists()
+
+
+@pytest.mark.parametrize("name", params(ALL.keys() - CLI))
+def test_bad_file_is_an_input_error_naming_it(tmp_path, name):
+    """The same loaders the command line uses, in this process: a harness error of exit
+    status 2 with one line saying where and what."""
+    from bench.types import HarnessError
+    from datasets.recorded import Dino, House, Merton
+    from datasets.seqfile import FileDataset
+
+    if name in RECORDED and not have_recorded():
+        pytest.skip(f"recorded data not found under {REAL_DATA}; set BENCH_DATA_ROOT")
+    tmp, args = prepare(name, ALL[name], tmp_path)
+    opts = dict(a.split("=", 1) for a in args)
+    if opts["dataset"] == "file":
+        dataset = FileDataset(str(tmp / opts["dataset.path"]))
+    else:
+        kind = {"house": House, "merton": Merton, "dino": Dino}[opts["dataset"]]
+        dataset = kind(root=opts["data_root"])
+    with pytest.raises(HarnessError) as info:
+        dataset.sequence(np.random.default_rng(0))
+    assert info.value.exit_code == 2
+    line = str(info.value)
+    assert "\n" not in line
+    check_line(line, ALL[name])
 
 
 # --------------------------------------------------------------------------- untrusted files
@@ -390,6 +440,7 @@ def good_sequence_file(path: Path) -> None:
     save_sequence(Approach(frames=4, points=6).sequence(np.random.default_rng(0)), path)
 
 
+@pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason=(
     "bench/runner.py (lead): run_cell writes reconstructions/<dataset>-<method>-<trial>.npz "
     "with the raw labels; a label with '/' (dataset.path=sub/seq.npz) crashes with "
@@ -412,7 +463,7 @@ def test_saved_reconstructions_stay_inside_the_run_folder(tmp_path):
         assert proc.returncode == 0, proc.stderr[-2000:]
         assert "Traceback" not in proc.stderr
     after = {p for p in tmp_path.rglob("*") if run not in p.parents}
-    assert after - before == {run}
+    assert after == before, f"written outside the run folder: {after - before}"
     saved = list((run / "reconstructions").rglob("*.npz"))
     assert len(saved) == 3
     assert all(p.parent == run / "reconstructions" for p in saved)

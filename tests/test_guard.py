@@ -121,6 +121,11 @@ def test_no_timeout_exception_passes_through():
         guard.call(raise_value_error)
 
 
+def test_no_timeout_sys_exit_becomes_harness_error():
+    with pytest.raises(HarnessError, match="^SystemExit: 3$"):
+        guard.call(call_exit)
+
+
 # --------------------------------------------------------------------------- with a limit
 def test_result_comes_back_from_the_child(no_leftovers):
     value, seconds = guard.call(reconstruction, 5, timeout=30)
@@ -151,7 +156,7 @@ def test_unpicklable_exception_becomes_harness_error(no_leftovers):
 
 
 def test_sys_exit_in_the_method_does_not_end_the_caller(no_leftovers):
-    with pytest.raises(HarnessError, match="SystemExit: 3"):
+    with pytest.raises(HarnessError, match="^SystemExit: 3$"):
         guard.call(call_exit, timeout=30)
 
 
@@ -202,3 +207,115 @@ def test_timeout_accepts_numbers_and_numeric_text():
     assert guard.check_timeout(None) is None
     assert guard.check_timeout(2) == 2.0
     assert guard.check_timeout("1.5") == 1.5
+
+
+# --------------------------------------------------------------------------- through the CLI
+BAD_METHODS = '''
+import sys, time
+import numpy as np
+from bench.types import Method, Reconstruction
+
+
+class Raises(Method):
+    def reconstruct(self, sequence):
+        raise RuntimeError("boom on purpose")
+
+
+class AllNaN(Method):
+    def reconstruct(self, sequence):
+        return Reconstruction(np.full((sequence.points, 3), np.nan))
+
+
+class InfPoints(Method):
+    def reconstruct(self, sequence):
+        points = np.zeros((sequence.points, 3))
+        points[2, 1] = np.inf
+        return Reconstruction(points)
+
+
+class WrongShape(Method):
+    def reconstruct(self, sequence):
+        return Reconstruction(np.zeros((sequence.points + 1, 3)))
+
+
+class WrongRotations(Method):
+    def reconstruct(self, sequence):
+        return Reconstruction(np.zeros((sequence.points, 3)), R=np.zeros((sequence.frames, 3)))
+
+
+class NotAReconstruction(Method):
+    def reconstruct(self, sequence):
+        return {"points": 1}
+
+
+class Exits(Method):
+    def reconstruct(self, sequence):
+        sys.exit(4)
+
+
+class Hangs(Method):
+    def reconstruct(self, sequence):
+        time.sleep(600)
+'''
+
+#: method -> what its failed rows' error must say
+FAILURES = {
+    "Raises": "RuntimeError: boom on purpose",
+    "AllNaN": "0 finite points",
+    "InfPoints": "InputError: reconstruction points: contains inf at index (2, 1)",
+    "WrongShape": "InputError: reconstruction points: expected shape (8, 3), found (9, 3)",
+    "WrongRotations": "InputError: reconstruction R: expected shape (5, 3, 3), found (5, 3)",
+    "NotAReconstruction": "reconstruct returned dict, expected a Reconstruction",
+    "Exits": "SystemExit: 4",
+    "Hangs": "TrialTimeout: reconstruct did not return within 1 s",
+}
+
+
+def bench_cli(tmp_path, *args):
+    (tmp_path / "mods").mkdir(exist_ok=True)
+    (tmp_path / "mods" / "badmethods.py").write_text(BAD_METHODS)
+    env = dict(os.environ, PYTHONPATH=str(tmp_path / "mods"))
+    head = [a for a in args if a == "-m"]  # Hydra wants -m before the overrides
+    rest = [a for a in args if a != "-m"]
+    return subprocess.run([sys.executable, "-m", "bench", *head, "method=weak",
+                           "dataset=approach", "dataset.frames=5", "dataset.points=8",
+                           "progress=false", *rest],
+                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+
+
+@pytest.mark.slow
+def test_failing_methods_give_failed_rows_and_the_sweep_goes_on(tmp_path):
+    import pandas as pd
+
+    targets = [f"badmethods.{name}" for name in FAILURES] + ["methods.weak.Weak"]
+    sweep = tmp_path / "sweep"
+    proc = bench_cli(tmp_path, "-m", f"method._target_={','.join(targets)}", "trials=2",
+                     "timeout=1", f"hydra.sweep.dir={sweep}")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "Traceback" not in proc.stderr
+    for num, target in enumerate(targets):
+        (cell,) = sweep.glob(f"{num}_*")
+        rows = pd.read_csv(cell / "results.csv", keep_default_na=False)
+        summary = pd.read_csv(cell / "summary.csv")
+        assert list(rows["trial"]) == [0, 1], target
+        if target == "methods.weak.Weak":  # after all the failures, a good cell still runs
+            assert (rows["status"] == "ok").all()
+            assert summary.loc[0, "failed"] == 0 and summary.loc[0, "mean"] < 1
+            continue
+        want = FAILURES[target.split(".")[1]]
+        assert (rows["status"] == "failed").all(), target
+        assert all(want in e and "\n" not in e for e in rows["error"]), (target, rows["error"][0])
+        assert (rows["shape_rms_mirror"] == "").all()
+        assert summary.loc[0, "failed"] == 2 and summary.loc[0, "ok"] == 0
+        assert summary.loc[0, "mean"] == float("inf")
+
+
+@pytest.mark.slow
+def test_hanging_single_run_exits_0_with_failed_rows(tmp_path):
+    run = tmp_path / "run"
+    proc = bench_cli(tmp_path, "method._target_=badmethods.Hangs", "trials=2", "timeout=0.5",
+                     f"hydra.run.dir={run}")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    text = (run / "results.csv").read_text()
+    assert text.count("TrialTimeout: reconstruct did not return within 0.5 s") == 2
+    assert "inf" in (run / "summary.md").read_text()
