@@ -90,6 +90,9 @@ def run_suite(cfg: DictConfig, out_dir: Path) -> int:
             if o.split("=", 1)[0].lstrip("+~") not in ("suite", "method", "dataset")
             and not o.startswith("suite.")]
     cells = suite_cells(suite)
+    shard = suite.get("shard")
+    if shard is not None:  # one job of a sharded suite: every shards-th cell
+        cells = cells[int(shard)::int(suite.get("shards", 1))]
     for i, (overrides, trials, recorded) in enumerate(cells, 1):
         cell_cfg = compose(config_name="config", overrides=base + overrides +
                            [f"trials={trials}"])
@@ -103,6 +106,8 @@ def run_suite(cfg: DictConfig, out_dir: Path) -> int:
                 raise
             log.warning("skipping %s on %s: %s", m, d, exc)
     df = write_outputs(out_dir, full=False)
+    if shard is not None:
+        return 0  # bench.callbacks finishes the suite on the combined table
     return finish_suite(suite, df, out_dir)
 
 

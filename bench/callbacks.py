@@ -34,5 +34,12 @@ class CombineReport(Callback):
             print(f"error: no cell of the sweep {sweep_dir} produced results", file=sys.stderr)
             raise SystemExit(2)
         report = combine(sweep_dir)
+        if config.get("suite") is not None:  # a sharded suite: its report and regression check
+            from bench.suite import finish_suite
+            from reports.results import load_results
+
+            code = finish_suite(config.suite, load_results(sweep_dir), sweep_dir)
+            if code:
+                raise SystemExit(code)
         # the command's answer for the user, like Hydra's own launch lines
         log.info("combined report: %s", report)

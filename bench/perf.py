@@ -284,8 +284,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--methods", type=lambda t: t.split(","), default=list(METHODS),
                     help=f"comma-separated, from {', '.join(METHODS)}")
-    ap.add_argument("--colmap-max", type=size_of, default=(100, 2000),
-                    help="largest size (by M x N) at which COLMAP runs")
+    ap.add_argument("--colmap-max", type=size_of, default=(11, 50),
+                    help="largest size (by M x N) at which COLMAP runs (at 100x2000 its "
+                    "mapper takes minutes)")
     ap.add_argument("--svd-max", type=int, default=4_000_000,
                     help="most entries of W for the SVD reference")
     ap.add_argument("--seed", type=int, default=0)

@@ -18,10 +18,11 @@ import numpy as np
 from hydra.errors import InstantiationException
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import MissingMandatoryValue
 from tqdm import tqdm
 
 from bench import guard, scoring
-from bench.records import Record, ResultsFile, one_line, scalar_info
+from bench.records import Record, ResultsFile, file_name, one_line, scalar_info
 from bench.types import (MIN_POINTS, ConfigError, HarnessError, InputError, Method,
                          Reconstruction, Sequence, unmet_camera, unmet_needs)
 
@@ -37,6 +38,9 @@ def build(node: DictConfig, what: str):
     """Instantiate a method or dataset config; bad parameters become a ConfigError."""
     try:
         return instantiate(node, _convert_="all")
+    except MissingMandatoryValue as exc:  # a `???` parameter left unset, e.g. file's path
+        key = exc.full_key or "?"
+        raise ConfigError(f"{what}: `{key}` must be given, e.g. {key}=...") from None
     except InstantiationException as exc:
         cause = exc.__cause__
         if isinstance(cause, HarnessError):
@@ -44,6 +48,14 @@ def build(node: DictConfig, what: str):
         target = node.get("_target_", "?")
         detail = one_line(cause) if cause is not None else " ".join(str(exc).split())
         raise ConfigError(f"{what} ({target}): {detail}") from None
+
+
+def whole_number(cfg: DictConfig, key: str, minimum: int) -> int:
+    """cfg[key] as an int >= minimum, or ConfigError naming the key."""
+    value = cfg.get(key)
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise ConfigError(f"{key}={value!r}; it must be an integer >= {minimum}")
+    return value
 
 
 def params_of(node: DictConfig) -> dict:
@@ -182,6 +194,8 @@ def run_cell(cfg: DictConfig, method_label: str, dataset_label: str, results: Re
     first sequence is invalid: nothing is written then."""
     if cfg.missing not in MISSING_CHOICES:
         raise ConfigError(f"missing={cfg.missing!r}; valid: {', '.join(MISSING_CHOICES)}")
+    wanted, seed = whole_number(cfg, "trials", 1), whole_number(cfg, "seed", 0)
+    timeout = guard.check_timeout(cfg.timeout)
     dataset = build(cfg.dataset, f"dataset {dataset_label!r}")
     method = resolve_init(build(cfg.method, f"method {method_label!r}"), compose_method)
     if not isinstance(method, Method):
@@ -192,13 +206,11 @@ def run_cell(cfg: DictConfig, method_label: str, dataset_label: str, results: Re
         from methods.colmap import Colmap
 
         bound = Colmap(mode="bound")
-    trials = int(cfg.trials) if getattr(dataset, "stochastic", True) else 1
-    if trials < 1:
-        raise ConfigError(f"trials={trials}; it must be at least 1")
-    template = dict(method=method_label, dataset=dataset_label, seed=int(cfg.seed),
+    trials = wanted if getattr(dataset, "stochastic", True) else 1
+    template = dict(method=method_label, dataset=dataset_label, seed=seed,
                     method_params=params_of(cfg.method), dataset_params=params_of(cfg.dataset),
                     ref_seconds=ref_seconds)
-    first = dataset.sequence(trial_rng(cfg.seed, 0))  # bad data fails here, before any output
+    first = dataset.sequence(trial_rng(seed, 0))  # bad data fails here, before any output
     done = results.done() if cfg.resume else set()
     todo = [k for k in range(trials) if (method_label, dataset_label, k) not in done]
     records = []
@@ -206,18 +218,18 @@ def run_cell(cfg: DictConfig, method_label: str, dataset_label: str, results: Re
                delay=2.0, disable=not cfg.progress, leave=False)
     for k in todo:
         try:
-            seq = first if k == 0 else dataset.sequence(trial_rng(cfg.seed, k))
+            seq = first if k == 0 else dataset.sequence(trial_rng(seed, k))
         except HarnessError as exc:
             record, result = Record(**template, trial=k, status="failed",
                                     error=one_line(exc)), None
         else:
             record, result = run_trial(method, seq, dict(template, trial=k), cfg.missing,
-                                       bound, cfg.timeout)
+                                       bound, timeout)
             if cfg.save and result is not None:
                 folder = out_dir / "reconstructions"
                 folder.mkdir(exist_ok=True)
-                save_reconstruction(folder / f"{dataset_label}-{method_label}-{k}.npz", seq,
-                                    result)
+                save_reconstruction(folder / file_name(f"{dataset_label}-{method_label}-{k}",
+                                                       ".npz"), seq, result)
         results.append(record)
         records.append(record)
         bar.update()

@@ -4,7 +4,10 @@ A suite config (bench/conf/suite/*.yaml) has `name`, `trials`, `blocks` (cross p
 methods x datasets x swept values, see bench.app.suite_cells) and optionally
 `paper` (kanatani2007 | christy1996: the paper's tables and figure), `baseline` (a file
 name under reports/baselines/: compare with it and exit 1 on a regression),
-`update_baseline` (write the baseline from this run instead), `accuracy_tol`, `speed_ratio`.
+`update_baseline` (write the baseline from this run instead), `accuracy_tol`, `speed_ratio`;
+and `shards` / `shard` to split the cells over the jobs of a multirun
+(`-m suite=nightly suite.shards=4 suite.shard=0,1,2,3`): job i runs every 4th cell from
+cell i, and the multirun's end (bench.callbacks) finishes the suite on the combined table.
 """
 from __future__ import annotations
 

@@ -64,8 +64,10 @@ def check_array(name: str, a: Any, shape: tuple, *, finite: bool = True,
     ``tracks: expected shape (M, N, 2), found (11, 50)``.
     """
     try:
+        if np.iscomplexobj(a):  # a cast to float64 would drop the imaginary part silently
+            raise InputError(f"{name}: expected real numbers, found a complex array")
         arr = np.asarray(a, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:
         raise InputError(f"{name}: expected a numeric array, found {type(a).__name__} ({exc})") from None
     expected = "(" + ", ".join("?" if s is None else str(s) for s in shape) + ")"
     if arr.ndim != len(shape) or any(s is not None and s != d for s, d in zip(shape, arr.shape)):
@@ -128,8 +130,11 @@ class Sequence:
             m, n = (int(i) for i in np.argwhere(half)[0])
             raise InputError(f"tracks: frame {m} point {n} has one coordinate NaN and one not")
         if self.K is not None:
-            K = np.asarray(self.K, dtype=np.float64)
-            self.K = check_array("K", K, (3, 3) if K.ndim == 2 else (M, 3, 3))
+            try:
+                ndim = np.asarray(self.K, dtype=np.float64).ndim
+            except (TypeError, ValueError, OverflowError):
+                ndim = 2  # check_array below says what is wrong
+            self.K = check_array("K", self.K, (3, 3) if ndim == 2 else (M, 3, 3))
             Ks = self.intrinsics()
             if np.any(Ks[:, 0, 0] <= 0) or np.any(Ks[:, 1, 1] <= 0) or np.any(
                     np.abs(Ks[:, 2] - [0, 0, 1]) > 1e-12):

@@ -106,24 +106,20 @@ class Case:
     args: tuple = ()
     where: tuple = ()
     setup: Callable | None = None  # setup(tmp) -> extra args, for recorded folders
-    xfail: str = ""
 
 
-def npz(data, *where, xfail="") -> Case:
+def npz(data, *where) -> Case:
     return Case({"bad.npz": data}, ("dataset=file", "dataset.path=bad.npz"),
-                ("bad.npz",) + where, xfail=xfail)
+                ("bad.npz",) + where)
 
 
-def csvcase(text, *where, extra: dict | None = None, xfail="") -> Case:
+def csvcase(text, *where, extra: dict | None = None) -> Case:
     files = {"seq/tracks.csv": text, **(extra or {})}
-    return Case(files, ("dataset=file", "dataset.path=seq"), where, xfail=xfail)
+    return Case(files, ("dataset=file", "dataset.path=seq"), where)
 
 
-def config(*args, where=(), xfail="") -> Case:
-    return Case({}, args, where, xfail=xfail)
-
-
-RUNNER = "bench/runner.py (lead): run_cell"
+def config(*args, where=()) -> Case:
+    return Case({}, args, where)
 
 
 GOOD = npz_bytes()
@@ -202,30 +198,19 @@ CASES = {
     "csv-camera-unknown-key": csvcase(TRACKS_OK, "camera.json", "focal",
                                       extra={"seq/camera.json": '{"focal": 600}'}),
     "csv-camera-huge-integer": csvcase(
-        TRACKS_OK, "camera.json", extra={"seq/camera.json": '{"K": %d}' % 10**400},
-        xfail="bench/types.py (lead): check_array lets OverflowError through (int too large "
-              "to convert to float): traceback, exit 1"),
+        TRACKS_OK, "camera.json", extra={"seq/camera.json": '{"K": %d}' % 10**400}),
     # --- configuration
     "config-unknown-key": config("foo=1", where=("foo",)),
     "config-unknown-method-key": config("method=weak", "method.nope=1", where=("nope",)),
-    "config-trials-text": config("trials=abc", where=("trials",), xfail=(
-        f"{RUNNER} calls int(cfg.trials) unchecked: ValueError traceback, exit 1, "
-        "config.yaml left in the run folder")),
+    "config-trials-text": config("trials=abc", where=("trials",)),
     "config-trials-zero": config("trials=0", where=("trials",)),
-    "config-seed-text": config("seed=abc", where=("seed",), xfail=(
-        f"{RUNNER} calls int(cfg.seed) unchecked: ValueError traceback, exit 1, "
-        "config.yaml left in the run folder")),
+    "config-seed-text": config("seed=abc", where=("seed",)),
     "config-frames-negative": config("dataset.frames=-3", where=("frames",)),
     "config-missing-choice": config("missing=sometimes", where=("missing", "block")),
-    "config-timeout-text": config("timeout=abc", where=("timeout",), xfail=(
-        f"{RUNNER} does not check cfg.timeout before the trials (guard.check_timeout): "
-        "every trial becomes a failed row 'ConfigError: timeout=...', exit 0")),
+    "config-timeout-text": config("timeout=abc", where=("timeout",)),
     "config-unknown-method": config("method=nosuch", where=("nosuch", "weak")),
     "config-unknown-dataset": config("dataset=nosuch", where=("nosuch", "approach")),
-    "config-file-without-path": config("dataset=file", where=("path",), xfail=(
-        "bench/runner.py (lead): build lets omegaconf's MissingMandatoryValue through; "
-        "Hydra then logs a second line 'Error executing job with overrides: [...]' and "
-        "config.yaml stays in the run folder")),
+    "config-file-without-path": config("dataset=file", where=("path",)),
 }
 
 
@@ -251,9 +236,8 @@ def drop_line(path: Path, index: int) -> None:
     path.write_text("\n".join(lines) + "\n")
 
 
-def recorded(damage, *where, folder="model-house", dataset="house", xfail="") -> Case:
-    return Case({}, (), where, setup=lambda tmp: recorded_copy(tmp, folder, dataset, damage),
-                xfail=xfail)
+def recorded(damage, *where, folder="model-house", dataset="house") -> Case:
+    return Case({}, (), where, setup=lambda tmp: recorded_copy(tmp, folder, dataset, damage))
 
 
 ROW = " ".join(["*"] * 9)
@@ -354,10 +338,7 @@ def outcomes(tmp_path_factory):
 def params(names):
     out = []
     for name in sorted(names, key=list(ALL).index):
-        case = ALL[name]
-        marks = [pytest.mark.xfail(reason=case.xfail, strict=True)] if case.xfail else []
-        if name in RECORDED:
-            marks.append(pytest.mark.recorded)
+        marks = [pytest.mark.recorded] if name in RECORDED else []
         out.append(pytest.param(name, marks=marks, id=name))
     return out
 
@@ -441,11 +422,6 @@ def good_sequence_file(path: Path) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=(
-    "bench/runner.py (lead): run_cell writes reconstructions/<dataset>-<method>-<trial>.npz "
-    "with the raw labels; a label with '/' (dataset.path=sub/seq.npz) crashes with "
-    "FileNotFoundError and a traceback, and with a planted folder named like the label's "
-    "first component the file lands outside the run folder"))
 def test_saved_reconstructions_stay_inside_the_run_folder(tmp_path):
     work = tmp_path / "a" / "b" / "c" / "d"
     good_sequence_file(work / "sub" / "seq.npz")

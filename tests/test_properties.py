@@ -21,7 +21,7 @@ from datasets.matrix import load_measurement_matrix, read_numbers
 from datasets.projection import project
 from datasets.recorded import Dino, House
 from datasets.seqfile import load_sequence, save_sequence
-from datasets.vgg import HOUSE, read_camera, read_matches
+from datasets.vgg import read_camera, read_matches
 
 SETTINGS = settings(max_examples=120, deadline=None,
                     suppress_health_check=[HealthCheck.too_slow])
@@ -91,9 +91,9 @@ def zip_of(members) -> bytes:
     return buf.getvalue()
 
 
-# 10**400 (an integer no float holds) is left out until check_array handles it: see
-# test_gap_huge_json_integer.
-JSON = st.recursive(st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=3),
+# 10**400: an integer no float holds.
+JSON = st.recursive(st.none() | st.booleans() | st.integers() | st.floats() | st.just(10**400)
+                    | st.text(max_size=3),
                     lambda inner: st.lists(inner, max_size=4) | st.dictionaries(
                         st.sampled_from(["K", "principal_point", "R", "t", "name", "f"]), inner,
                         max_size=4), max_leaves=30)
@@ -136,8 +136,7 @@ def test_random_csv_folder(rows, header, points, camera):
 
 # --------------------------------------------------------------------------- arrays
 @SETTINGS
-# "K" joins the keys when test_gap_non_numeric_K passes.
-@given(key=st.sampled_from(["tracks", "principal_point", "points3d", "R", "t"]),
+@given(key=st.sampled_from(["tracks", "K", "principal_point", "points3d", "R", "t"]),
        value=ANY_ARRAY | st.lists(st.floats() | st.text(max_size=2), max_size=5))
 def test_random_arrays_to_sequence(key, value):
     parts = {"tracks": np.zeros((4, 5, 2)), "K": None, "principal_point": None,
@@ -259,26 +258,15 @@ def test_random_measurement_matrix_dataset(rows):
                             (InputError, ConfigError))
 
 
-# --------------------------------------------------------------------------- known gaps
-TYPES_GAP = "bench/types.py (lead): "
-
-
-@pytest.mark.xfail(strict=True, raises=(ValueError, TypeError), reason=TYPES_GAP + (
-    "Sequence.validate calls np.asarray(K, float64) before check_array, so a non-numeric "
-    "or ragged K raises ValueError ('could not convert string to float') instead of "
-    "InputError"))
+# --------------------------------------------------------------------------- edge cases
 @pytest.mark.parametrize("K", [[""], np.array(["a"]), [[1.0, 2.0], [3.0]]],
                          ids=["empty-text", "strings", "ragged"])
-def test_gap_non_numeric_K(K):
+def test_non_numeric_K(K):
     with pytest.raises(InputError, match="^K: "):
         Sequence("s", np.zeros((4, 5, 2)), K)
 
 
-@pytest.mark.xfail(strict=True, raises=OverflowError, reason=TYPES_GAP + (
-    "check_array catches TypeError and ValueError but not OverflowError: a camera.json "
-    "holding an integer beyond float range (10**400) escapes as 'OverflowError: int too "
-    "large to convert to float'"))
-def test_gap_huge_json_integer(tmp_path):
+def test_huge_json_integer(tmp_path):
     (tmp_path / "tracks.csv").write_text("frame,point,x,y\n" + "".join(
         f"{m},{n},{m + n},{m * n}\n" for m in range(3) for n in range(4)))
     (tmp_path / "camera.json").write_text('{"K": %d}' % 10**400)
@@ -286,10 +274,7 @@ def test_gap_huge_json_integer(tmp_path):
         load_sequence(tmp_path)
 
 
-@pytest.mark.xfail(strict=True, reason=TYPES_GAP + (
-    "check_array casts complex arrays to float64, silently dropping the imaginary part "
-    "(only a ComplexWarning); a complex array should be an InputError"))
-def test_gap_complex_tracks():
+def test_complex_tracks():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         with pytest.raises(InputError, match="tracks"):

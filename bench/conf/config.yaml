@@ -29,4 +29,4 @@ hydra:
     dir: ${out_root}/runs/${now:%Y-%m-%d_%H-%M-%S}_${run_name:${hydra:runtime.choices.method},${hydra:runtime.choices.dataset},${hydra:runtime.choices.suite}}
   sweep:
     dir: ${out_root}/sweeps/${now:%Y-%m-%d_%H-%M-%S}
-    subdir: ${hydra.job.num}_${hydra:runtime.choices.method}_${hydra:runtime.choices.dataset}
+    subdir: ${hydra.job.num}_${run_name:${hydra:runtime.choices.method},${hydra:runtime.choices.dataset},${hydra:runtime.choices.suite}}

@@ -16,3 +16,5 @@ blocks:
     sweep:
       dataset.D: [3, 4, 5, 7, 10]
       dataset.motion: [parallel, toward]
+shards: 1           # with -m suite.shard=0,...,shards-1: the cells split over jobs
+shard: null

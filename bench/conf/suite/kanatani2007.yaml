@@ -11,3 +11,5 @@ blocks:
     datasets: [approach, lateral, orbit, deep]
     sweep:
       method.f: [300, 450, 600, 900, 1200, 2400]
+shards: 1           # with -m suite.shard=0,...,shards-1: the cells split over jobs
+shard: null

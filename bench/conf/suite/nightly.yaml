@@ -28,3 +28,5 @@ blocks:
     datasets: [dino]
     overrides: [missing=complete]
     recorded: true
+shards: 1           # with -m suite.shard=0,...,shards-1: the cells split over jobs
+shard: null
