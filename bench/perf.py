@@ -122,19 +122,24 @@ def method_of(name: str):
     return build(node, f"method {name!r}")
 
 
-def measure_size(size, names, repeats, svd_max, colmap_max, rng) -> list[Row]:
-    M, N = size
-    seq = scene(M, N, rng)
+def references(size, seq: Sequence, repeats, svd_max, rng) -> list[Row]:
+    """The pass (W @ G, G (N, 8)) and thin-SVD rows for the centred W (2M, N) of seq."""
     W, _ = measurement_matrix(seq.tracks)
-    w_bytes = W.nbytes
-    G = rng.standard_normal((N, 8))
+    G = rng.standard_normal((W.shape[1], 8))
     rows = [Row(size, "pass", median_seconds(lambda: W @ G, repeats)[0])]
     if W.size <= svd_max:
         rows.append(Row(size, "svd", median_seconds(
             lambda: np.linalg.svd(W, full_matrices=False), max(1, min(repeats, 3)))[0]))
     else:
         rows.append(Row(size, "svd", note=f"skipped: W has {W.size} > --svd-max entries"))
-    del W
+    return rows
+
+
+def measure_size(size, names, repeats, svd_max, colmap_max, rng) -> list[Row]:
+    M, N = size
+    seq = scene(M, N, rng)
+    w_bytes = 2 * M * N * 8
+    rows = references(size, seq, repeats, svd_max, rng)
     for name in names:
         row = Row(size, name)
         rows.append(row)

@@ -1,8 +1,9 @@
 """Result records and the results.csv they are appended to (DESIGN.md "Results").
 
 One row per (method, dataset, trial), long form, one schema (bench.types.SCHEMA_VERSION).
-Rows are appended as trials finish, each as one write of a whole line followed by fsync,
-so that an interrupted run keeps every row it finished and no partial one.
+Rows are appended as trials finish, each as one write(2) of a whole line: once it returns
+the row is the kernel's, so a killed run keeps every row it finished and no partial one
+(`sync` at the end of a cell also puts them on disk, against a power loss).
 """
 from __future__ import annotations
 
@@ -146,6 +147,14 @@ class ResultsFile:
         fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
         try:
             os.write(fd, buf.getvalue().encode())
-            os.fsync(fd)
         finally:
             os.close(fd)
+
+    def sync(self) -> None:
+        """Flush the file to disk (once per cell: an fsync per row costs more than a trial)."""
+        if self.path.exists():
+            fd = os.open(self.path, os.O_RDONLY)
+            try:
+                os.fsync(fd)
+            finally:
+                os.close(fd)

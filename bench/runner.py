@@ -234,4 +234,5 @@ def run_cell(cfg: DictConfig, method_label: str, dataset_label: str, results: Re
         records.append(record)
         bar.update()
     bar.close()
+    results.sync()
     return records

@@ -40,6 +40,13 @@ def align_rms(truth: np.ndarray, est: np.ndarray, mirror: bool = False) -> float
     NaN rows of `est` are left out. With mirror=True, the better of est and its mirror
     image is scored (the fair measure for methods that cannot resolve the reversal).
     """
+    proper, mirrored = aligned_rms_pair(truth, est)
+    return mirrored if mirror else proper
+
+
+def aligned_rms_pair(truth: np.ndarray, est: np.ndarray) -> tuple[float, float]:
+    """(proper rotations only, the better of est and its mirror) of `align_rms`, from one
+    normalization and one SVD."""
     truth = np.asarray(truth, dtype=np.float64)
     est = np.asarray(est, dtype=np.float64)
     if truth.shape != est.shape or truth.ndim != 2 or truth.shape[1] != 3:
@@ -53,12 +60,12 @@ def align_rms(truth: np.ndarray, est: np.ndarray, mirror: bool = False) -> float
     u, _, vt = np.linalg.svd(e.T @ g)
     d = np.sign(np.linalg.det(u @ vt)) or 1.0
     rms = []
-    for flip in ([1.0, 1.0, d], [1.0, 1.0, 1.0]) if mirror else ([1.0, 1.0, d],):
+    for flip in ([1.0, 1.0, d], [1.0, 1.0, 1.0]):
         # R = V D U^T maps e onto g; the residual is formed explicitly (not as
-        # sqrt(2 - 2 tr(S D) / n), which cancels below ~1e-8).
+        # sqrt(2 - 2 tr(S D) / n), which cancels below ~1e-8). D = I: any orthogonal map.
         R = (vt.T * flip) @ u.T
         rms.append(math.sqrt(((g - e @ R.T) ** 2).sum() / len(g)))
-    return min(rms)
+    return rms[0], min(rms)
 
 
 def rotation_error_deg(R_true: np.ndarray, R_est: np.ndarray) -> float:
@@ -89,8 +96,8 @@ def pixel_rms(predicted: np.ndarray, tracks: np.ndarray) -> float:
 def perspective_projection(points: np.ndarray, R: np.ndarray, t: np.ndarray,
                            K: np.ndarray) -> np.ndarray:
     """Pixels (M, N, 2) of points (N, 3) under x ~ K (R X + t); K (M, 3, 3)."""
-    Xc = np.einsum("mij,nj->mni", R, points) + t[:, None, :]
-    x = np.einsum("mij,mnj->mni", K, Xc)
+    x = points @ (K @ R).transpose(0, 2, 1)
+    x += (K @ t[..., None])[:, None, :, 0]
     with np.errstate(divide="ignore", invalid="ignore"):
         return x[..., :2] / x[..., 2:3]
 
@@ -105,8 +112,7 @@ def score(sequence: Sequence, rec: Reconstruction) -> dict:
     out["points"] = int(have.sum())
     truth = sequence.truth
     if truth is not None and truth.points is not None:
-        out["shape_rms"] = align_rms(truth.points, rec.points)
-        out["shape_rms_mirror"] = align_rms(truth.points, rec.points, mirror=True)
+        out["shape_rms"], out["shape_rms_mirror"] = aligned_rms_pair(truth.points, rec.points)
         out["mirror_ok"] = bool(out["shape_rms"] <= out["shape_rms_mirror"] + 1e-12)
     if truth is not None and truth.R is not None and rec.R is not None:
         out["rot_err_deg"] = rotation_error_deg(truth.R, rec.R)

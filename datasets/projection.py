@@ -20,7 +20,9 @@ MODELS = ("perspective", "orthographic", "weak", "para")
 
 def camera_points(points: np.ndarray, R: np.ndarray, t: np.ndarray) -> np.ndarray:
     """Camera coordinates (M, N, 3) of world points (N, 3) under poses R (M,3,3), t (M,3)."""
-    return np.einsum("mij,nj->mni", R, points) + t[:, None, :]
+    out = points @ R.transpose(0, 2, 1)  # matmul: much faster than einsum at large sizes
+    out += t[:, None, :]
+    return out
 
 
 def project(points: np.ndarray, R: np.ndarray, t: np.ndarray, K: np.ndarray,
@@ -40,7 +42,9 @@ def project(points: np.ndarray, R: np.ndarray, t: np.ndarray, K: np.ndarray,
         xy = Xc[..., :2] / cz
     else:
         xy = Xc[..., :2] / cz - c[..., :2] * (Xc[..., 2:3] - cz) / cz**2
-    return np.einsum("mij,mnj->mni", Ks[:, :2, :2], xy) + Ks[:, None, :2, 2]
+    out = xy @ Ks[:, :2, :2].transpose(0, 2, 1)
+    out += Ks[:, None, :2, 2]
+    return out
 
 
 def depths(points: np.ndarray, R: np.ndarray, t: np.ndarray) -> np.ndarray:

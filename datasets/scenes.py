@@ -7,6 +7,7 @@ object's orientation as the camera sees it.
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from bench.types import ConfigError, Sequence, Truth
 from datasets.projection import MODELS, depths, project
@@ -54,19 +55,16 @@ def random_object(rng: np.random.Generator, n: int, radius: float) -> np.ndarray
     return X - X.mean(axis=0)
 
 
-def axis_rotation(axis: np.ndarray, degrees: float) -> np.ndarray:
-    """Rotation (3, 3) by `degrees` about `axis` (3,) (Rodrigues' formula)."""
+def axis_rotation(axis: np.ndarray, degrees) -> np.ndarray:
+    """Rotations (..., 3, 3) by `degrees` (a number or an array (...)) about `axis` (3,)."""
     k = np.asarray(axis, dtype=np.float64) / np.linalg.norm(axis)
-    a = np.radians(degrees)
-    Kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-    return np.eye(3) + np.sin(a) * Kx + (1.0 - np.cos(a)) * (Kx @ Kx)
+    return Rotation.from_rotvec(np.multiply.outer(np.radians(degrees), k)).as_matrix()
 
 
 def euler_rotation(degrees: np.ndarray) -> np.ndarray:
-    """Rotation (3, 3) Rz(c) Ry(b) Rx(a) for degrees = (a, b, c) about x, y, z."""
-    a, b, c = degrees
-    return (axis_rotation([0, 0, 1], c) @ axis_rotation([0, 1, 0], b)
-            @ axis_rotation([1, 0, 0], a))
+    """Rotations (..., 3, 3) Rz(c) Ry(b) Rx(a) for degrees (..., 3) = (a, b, c) about x, y, z
+    (extrinsic x, then y, then z)."""
+    return Rotation.from_euler("xyz", degrees, degrees=True).as_matrix()
 
 
 def line_motion(frames: int, start: np.ndarray, end: np.ndarray,
@@ -77,7 +75,7 @@ def line_motion(frames: int, start: np.ndarray, end: np.ndarray,
     Returns R (M, 3, 3), t (M, 3).
     """
     s = np.linspace(0.0, 1.0, frames)
-    R = np.stack([euler_rotation(rotation * si) for si in s])
+    R = euler_rotation(s[:, None] * np.asarray(rotation, dtype=np.float64))
     t = start + s[:, None] * (end - start)
     return R, t
 

@@ -247,7 +247,7 @@ class Orbit(_Synthetic):
         arc = number(gen, "arc", self.arc)
         tilt = axis_rotation([1, 0, 0], number(gen, "elevation", self.elevation))
         s = np.linspace(-0.5, 0.5, frames)
-        R = np.stack([tilt @ axis_rotation([0, 1, 0], arc * si) for si in s])
+        R = tilt @ axis_rotation([0, 1, 0], arc * s)
         return R, np.tile(t, (frames, 1)), {}
 
 
@@ -323,5 +323,5 @@ class Christy(_Synthetic):
             z = np.sqrt(D**2 - lateral**2)
             t = np.column_stack([off[0] + lateral_travel * s, np.full(frames, off[1]),
                                  np.full(frames, z)])
-        R = np.stack([axis_rotation(axis, step * m) for m in range(frames)])
+        R = axis_rotation(axis, step * np.arange(frames))
         return R, t * diameter, {"diameter": diameter}

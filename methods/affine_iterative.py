@@ -21,7 +21,8 @@ shared core (para: ParaModel with reference x_0j; weak: WeakModel); t_zj = zeta_
 new eps by Eq. (20); stop when max |delta eps| < tol or after max_iterations.
 
 Reversal (Sect. 5): s = A S = (-A)(-S). The first factorization gives two branches, (M, S)
-and (-M, -S), the rotations of each from Eq. (42) of Kanatani et al. (methods.core.motion).
+and (-M, -S), the rotations of each from Eq. (42) of Kanatani et al. (methods.core.motion;
+for -M these are the first's followed by a half turn about (beta t_x, beta t_y, 1)).
 Each branch is iterated on its own; at every iteration its factorization again offers both
 signs and the branch keeps the child whose eps is closest to its previous eps. At the end the
 branch with the smaller full perspective reprojection error on the observed pixels wins.
@@ -87,10 +88,13 @@ def children(x: np.ndarray, eps: np.ndarray, base: str) -> tuple[Branch, Branch]
 
 def reprojection(branch: Branch, K: np.ndarray) -> np.ndarray:
     """Perspective pixels (F, N, 2) of the branch's points under K (F, 3, 3)."""
-    Xc = np.einsum("fij,nj->fni", branch.R, branch.points) + branch.t[:, None, :]
+    Xc = branch.points @ branch.R.transpose(0, 2, 1)  # (F, N, 3)
+    Xc += branch.t[:, None, :]
     with np.errstate(divide="ignore", invalid="ignore"):
         xn = Xc[..., :2] / Xc[..., 2:3]
-    return np.einsum("fij,fnj->fni", K[:, :2, :2], xn) + K[:, None, :2, 2]
+    out = xn @ K[:, :2, :2].transpose(0, 2, 1)
+    out += K[:, None, :2, 2]
+    return out
 
 
 @dataclass
@@ -161,8 +165,9 @@ class AffineIterative(Method):
         self._validate()
         u = checked_tracks(sequence, self)
         K = np.asarray(sequence.intrinsics())
-        uh = np.concatenate([u, np.ones(u.shape[:2] + (1,))], axis=2)
-        x = np.einsum("fij,fnj->fni", np.linalg.inv(K), uh)[..., :2]
+        Kinv = np.linalg.inv(K)
+        x = u @ Kinv[:, :2, :2].transpose(0, 2, 1)  # K^-1 (u, 1), first two rows
+        x += Kinv[:, None, :2, 2]
         start = np.zeros(u.shape[:2])
         branches = [self._iterate(x, b, start) for b in children(x, start, self.base)]
         fitted = [reprojection(b, K) for b in branches]
@@ -179,7 +184,7 @@ class AffineIterative(Method):
                     branch_iterations=[b.iterations for b in branches],
                     branch_converged=[b.converged for b in branches],
                     branch_failed=[b.failed for b in branches],
-                    t_z=best.t[:, 2].tolist(), eps=best.eps.tolist())
+                    t_z=best.t[:, 2].tolist(), eps=best.eps)  # eps: (F, N) array
         return Reconstruction(points=best.points, R=best.R, t=best.t, fitted=fitted[k],
                               perspective=True, info=info)
 

@@ -191,22 +191,27 @@ def model_motion(R: np.ndarray, zeta: np.ndarray, beta: np.ndarray,
 
 
 def shape(M: np.ndarray, W: np.ndarray) -> np.ndarray:
-    """Least-squares shape S^T (N, 3) with W ~ M S (Sect. 5 step 6: S = M^+ W)."""
-    return np.linalg.lstsq(M, W, rcond=None)[0].T
+    """Least-squares shape S^T (N, 3) with W ~ M S (Sect. 5 step 6: S = M^+ W).
+
+    M^+ is 3 x 2F, so this is one pass over W and no copy of it."""
+    return (np.linalg.pinv(M) @ W).T
 
 
 def images(M: np.ndarray, points: np.ndarray, centroid: np.ndarray) -> np.ndarray:
-    """Model images (F, N, 2): centroid + M S, back in (F, N, 2) layout."""
-    F = len(centroid)
-    return (M @ points.T).reshape(F, 2, -1).transpose(0, 2, 1) + centroid[:, None, :]
+    """Model images (F, N, 2): centroid + M S, built in one (F, N, 2) array."""
+    out = points @ M.reshape(len(centroid), 2, 3).transpose(0, 2, 1)
+    out += centroid[:, None, :]
+    return out
 
 
-def factorize(W: np.ndarray, centroid: np.ndarray, model: Model) -> Factorization:
+def factorize(W: np.ndarray, centroid: np.ndarray, model: Model,
+              basis: tuple[np.ndarray, np.ndarray] | None = None) -> Factorization:
     """Euclidean factorization of the centred measurements W (2F, N) under `model`.
 
     centroid (F, 2) is the reference image point t~ of every frame (the image centroid for
-    the plain methods; the corrected reference x_0j for the affine iterations)."""
-    U, s = subspace(W)
+    the plain methods; the corrected reference x_0j for the affine iterations); basis:
+    subspace(W) when the caller has it already."""
+    U, s = subspace(W) if basis is None else basis
     if len(s) < 3 or s[2] <= 1e-10 * s[0]:
         raise DegenerateError("the centred measurements have rank < 3: the points are "
                               "coplanar or the motion is degenerate; shape is not determined")
@@ -223,6 +228,8 @@ def factorize(W: np.ndarray, centroid: np.ndarray, model: Model) -> Factorizatio
     if bad.any():
         raise DegenerateError(f"frame {int(np.argmax(bad))}: the metric constraints give no "
                               "positive scale 1/zeta^2; the configuration is degenerate")
+    # A is known up to sign: -A gives the mirror solution (Sect. 5, indeterminacy 3), whose
+    # Eq. (42) rotations are these followed by a half turn about (beta t_x, beta t_y, 1).
     R = motion(M, zeta, beta, centroid)
     M = model_motion(R, zeta, beta, centroid)
     points = shape(M, W)
@@ -245,11 +252,14 @@ def checked_tracks(sequence: Sequence, method: Method) -> np.ndarray:
 class AffineMethod(Method):
     """An affine factorization method: its model, and how pixels map to model units.
 
-    Subclasses implement `model(sequence)` and `units(sequence)`; the latter returns the
-    per-frame origin c (F, 2) and scales (F, 2) with x_model = (u - c) / scale (e.g. the
-    principal point and the focal lengths, for normalized camera coordinates)."""
+    Subclasses implement `units(sequence)`, the per-frame origin c (F, 2) and scales (F, 2)
+    with x_model = (u - c) / scale (e.g. the principal point and the focal lengths, for
+    normalized camera coordinates), and `model(sequence, W, basis)`, the camera model; it
+    may depend on the data (the symmetric camera decides per frame from W and its subspace
+    basis = (U, s)). Diagnostics in the model's `info` dict join the result's info."""
 
-    def model(self, sequence: Sequence) -> Model:  # pragma: no cover
+    def model(self, sequence: Sequence, W: np.ndarray, centroid: np.ndarray,
+              basis: tuple[np.ndarray, np.ndarray]) -> Model:  # pragma: no cover
         raise NotImplementedError
 
     def units(self, sequence: Sequence) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover
@@ -263,7 +273,9 @@ class AffineMethod(Method):
         x = checked_tracks(sequence, self)
         c, scale = self.units(sequence)
         W, centroid = measurement_matrix(x, c, scale)  # of x_model = (x - c) / scale
-        fac = factorize(W, centroid, self.model(sequence))
+        basis = subspace(W)
+        model = self.model(sequence, W, centroid, basis)
+        fac = factorize(W, centroid, model, basis)
         del W  # (2F, N): only the (F, N, 2) fitted images outlive this call
         t = fac.t.copy()
         t[:, 2] = self.depth(fac, sequence)
@@ -271,5 +283,5 @@ class AffineMethod(Method):
         fitted *= scale[:, None, :]
         fitted += c[:, None, :]
         info = dict(zeta=fac.zeta.tolist(), beta=fac.beta.tolist(), clipped=fac.clipped,
-                    degenerate=fac.clipped > 0)
+                    degenerate=fac.clipped > 0, **getattr(model, "info", {}))
         return Reconstruction(points=fac.points, R=fac.R, t=t, fitted=fitted, info=info)

@@ -28,9 +28,10 @@ whose other residual is (I - P_V) W^T U_hat) then bounds the left subspace:
     sin theta_max(U_fast, U_dense) <= s_1 |E| / (s_hat_k - 2 s_{k+1}),
 
 and s_i / sqrt(1 + |E|^2) <= s_hat_i <= s_i for i <= k. On noise-free rank-3 data s_4 = 0,
-so both agree to rounding. On real data g is small (noise grows like sqrt(m) + sqrt(n),
-the signal like sqrt(m n)); perspective departures keep g near their depth ratio
-(about 0.1), where q = 1 leaves angles of about s_1/s_3 1e-2 |..|, below the noise's own.
+so both agree to rounding. Noise grows like sqrt(m) + sqrt(n), the signal like sqrt(m n),
+but perspective keeps g near the depth ratio: on the `approach` scene (1 px noise,
+g = 0.06-0.11) q = 1 gives sin theta = 3e-5 to 5e-4 against the dense path, and s_3 to
+2e-5 relative, while the dense subspace itself is off the affine one by about g.
 
 The size rule (`choose`; measured with `python -m bench.perf`, see the README): dense SVD
 while m n <= DENSE_MAX; else the Gram path while min(m, n) <= GRAM_MAX; else randomized.
@@ -132,7 +133,10 @@ def subspace(W: np.ndarray, rank: int = 3, path: str | None = None
 
 
 def residual_energy(W: np.ndarray, s: np.ndarray, rank: int = 3) -> float:
-    """|W - W_rank|_F^2 = |W|_F^2 - sum_{i<rank} s_i^2 (the squared singular values beyond
-    the top `rank`), for the s of `subspace` on any path; one pass over W."""
+    """|W - W_rank|_F^2, the squared singular values beyond the top `rank`: summed directly
+    when s holds them all (the dense path: no cancellation on noise-free data), else
+    |W|_F^2 - sum_{i<rank} s_i^2 in one pass over W."""
+    if len(s) == min(W.shape):
+        return float(np.sum(s[rank:] ** 2))
     total = float(np.einsum("ij,ij->", W, W))
     return max(total - float(np.sum(s[:rank] ** 2)), 0.0)

@@ -65,7 +65,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bench.types import DegenerateError, Reconstruction, Sequence
+from bench.types import DegenerateError, Sequence
 from methods import core, lowrank
 from methods.core import AffineMethod
 
@@ -146,10 +146,12 @@ def constraint_conditioning(U: np.ndarray, B: np.ndarray) -> float:
         return float(sv[-2] / sv[-1]) if len(sv) >= 6 else 0.0
 
 
-def beta_model(W: np.ndarray, centroid: np.ndarray, scale: float) -> SymmetricModel:
+def beta_model(W: np.ndarray, centroid: np.ndarray, scale: float,
+               basis: tuple[np.ndarray, np.ndarray]) -> SymmetricModel:
     """The per-frame model of the module docstring (pilot, noise, beta test) for the centred
-    measurements W (2F, N) and centroids (F, 2) in model units (`scale` px each)."""
-    U, s = core.subspace(W)
+    measurements W (2F, N) with basis = core.subspace(W) and centroids (F, 2) in model units
+    (`scale` px each)."""
+    U, s = basis
     F = len(centroid)
     pilot = SymmetricModel(np.ones(F, bool))
     B, h = pilot.constraints(centroid)
@@ -179,22 +181,13 @@ class Symmetric(AffineMethod):
 
     def units(self, sequence: Sequence):
         c = sequence.principal_points()
-        r = np.sqrt(np.mean(np.sum((sequence.tracks - c[:, None, :]) ** 2, axis=2)))
+        x = sequence.tracks
+        # RMS distance from the principal point, without an (F, N, 2) temporary
+        sq = np.einsum("fnk,fnk->", x, x) - 2 * np.einsum("fk,fk->", c, x.sum(axis=1)) \
+            + x.shape[1] * np.einsum("fk,fk->", c, c)
+        r = float(np.sqrt(max(sq, 0.0) / (x.shape[0] * x.shape[1])))
         return c, np.full((sequence.frames, 2), r if r > 0 else 1.0)
 
-    def model(self, sequence: Sequence) -> SymmetricModel:
+    def model(self, sequence: Sequence, W, centroid, basis) -> SymmetricModel:
         c, scale = self.units(sequence)
-        W, centroid = core.measurement_matrix((sequence.tracks - c[:, None, :]) / scale[:, None, :])
-        return beta_model(W, centroid, float(scale[0, 0]))
-
-    def reconstruct(self, sequence: Sequence) -> Reconstruction:
-        # As AffineMethod.reconstruct, plus the model's diagnostics (see report: core hook).
-        x = core.checked_tracks(sequence, self)
-        c, scale = self.units(sequence)
-        W, centroid = core.measurement_matrix((x - c[:, None, :]) / scale[:, None, :])
-        model = self.model(sequence)
-        fac = core.factorize(W, centroid, model)
-        fitted = fac.fitted * scale[:, None, :] + c[:, None, :]
-        info = dict(zeta=fac.zeta.tolist(), beta=fac.beta.tolist(), clipped=fac.clipped,
-                    degenerate=fac.clipped > 0, **model.info)
-        return Reconstruction(points=fac.points, R=fac.R, t=fac.t, fitted=fitted, info=info)
+        return beta_model(W, centroid, float(scale[0, 0]), basis)

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from bench.scoring import align_rms, score
+from bench.scoring import align_rms, rotation_error_deg, score
 from bench.types import DegenerateError, InputError, Sequence, Truth
 from datasets.projection import project
 from methods.orthographic import Orthographic
@@ -35,10 +35,22 @@ def test_exact_on_own_model(method, model):
     seq = sequence(model)
     rec = method.reconstruct(seq)
     out = score(seq, rec)
-    assert out["shape_rms"] < 1e-10
+    assert out["shape_rms_mirror"] < 1e-10  # an affine camera cannot tell the mirror image
     assert out["fit_px"] < 1e-9
-    assert out["rot_err_deg"] < 1e-8
+    truth_R = seq.truth.R if out["mirror_ok"] else mirrored_rotations(seq, model)
+    assert rotation_error_deg(truth_R, rec.R) < 1e-8
     assert rec.info["clipped"] == 0
+
+
+def mirrored_rotations(seq, model):
+    """The rotations of the mirror solution (Kanatani et al. 2007, Sect. 5): a half turn
+    about (beta t_x, beta t_y, 1) = (c_x/c_z, c_y/c_z, 1) for para (c: the centroid in camera
+    coordinates), about the optical axis for weak and orthographic (beta = 0)."""
+    tr = seq.truth
+    c = tr.R @ tr.points.mean(axis=0) + tr.t
+    n = c / c[:, 2:] if model == "para" else np.tile([0.0, 0.0, 1.0], (len(c), 1))
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    return (2 * n[:, :, None] * n[:, None, :] - np.eye(3)) @ tr.R
 
 
 def test_weak_and_para_recover_depth_up_to_the_global_scale():
@@ -59,7 +71,7 @@ def test_para_with_wrong_f_is_not_exact_and_orthographic_has_no_depth():
 
 def test_affine_methods_are_biased_on_perspective_data():
     seq = sequence("perspective")
-    errs = [score(seq, m.reconstruct(seq))["shape_rms"] for m in (Weak(), Para())]
+    errs = [score(seq, m.reconstruct(seq))["shape_rms_mirror"] for m in (Weak(), Para())]
     assert 0.01 < errs[1] < errs[0]  # para beats weak on an off-axis approach
 
 
