@@ -147,7 +147,8 @@ def sweep_plot(df: pd.DataFrame, param: str, path: Path) -> Path | None:
     log_y = _log_scale(finite)
     top = (finite.max() * 1.5 if log_y else finite.max() * 1.1) if finite.size else 1.0
 
-    fig = Figure(figsize=(6.4, 4.0), layout="constrained")
+    rows_of_legend = -(-table["series"].nunique() // 2)
+    fig = Figure(figsize=(6.4, 4.0 + 0.2 * rows_of_legend), layout="constrained")
     ax = fig.subplots()
     for label, s in table.groupby("series", sort=False):
         ok = np.isfinite(s["mean"])
@@ -168,7 +169,7 @@ def sweep_plot(df: pd.DataFrame, param: str, path: Path) -> Path | None:
     ax.set_title(f"{metric} against {param} (x on the top edge: failures, mean inf)",
                  fontsize=9)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
+    fig.legend(loc="outside lower center", ncols=2, fontsize=7)  # below: many series fit
     fig.savefig(path, dpi=100)
     return path
 

@@ -16,6 +16,7 @@ import pandas as pd
 import pytest
 
 from bench.records import COLUMNS
+from procs import is_running
 
 pytestmark = pytest.mark.slow
 
@@ -137,14 +138,6 @@ def test_resume_cuts_a_partial_last_row(tmp_path):
     assert len(whole_rows(run / "results.csv")) == 6
     pd.testing.assert_frame_equal(table(run / "results.csv"),
                                   table(reference / "results.csv"))
-
-
-def is_running(pid: int) -> bool:
-    try:
-        stat = Path(f"/proc/{pid}/stat").read_text()
-    except OSError:
-        return False
-    return stat.rsplit(")", 1)[1].split()[0] != "Z"
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="parent-death signal: Linux")
