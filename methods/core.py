@@ -55,7 +55,8 @@ class Factorization:
 
     R: (F, 3, 3); t: (F, 3) with t_z NaN (the core cannot know it); points: (N, 3);
     zeta, beta: (F,); M: (2F, 3) motion (rows Pi_k R_k); T: (3, 3) metric matrix as solved;
-    clipped: number of negative eigenvalues of T set to zero; fitted: (F, N, 2) model images.
+    clipped: number of negative eigenvalues of T set to zero. The model's images are
+    `images(M, points, centroid)`.
     """
 
     R: np.ndarray
@@ -66,7 +67,6 @@ class Factorization:
     M: np.ndarray
     T: np.ndarray
     clipped: int
-    fitted: np.ndarray
     singular_values: np.ndarray = field(repr=False)
 
 
@@ -235,8 +235,7 @@ def factorize(W: np.ndarray, centroid: np.ndarray, model: Model,
     points = shape(M, W)
     t = np.column_stack([zeta * centroid[:, 0], zeta * centroid[:, 1],
                          np.full(len(zeta), math.nan)])
-    return Factorization(R, t, points, zeta, beta, M, T, clipped,
-                         images(M, points, centroid), s)
+    return Factorization(R, t, points, zeta, beta, M, T, clipped, s)
 
 
 def checked_tracks(sequence: Sequence, method: Method) -> np.ndarray:
@@ -279,9 +278,8 @@ class AffineMethod(Method):
         del W  # (2F, N): only the (F, N, 2) fitted images outlive this call
         t = fac.t.copy()
         t[:, 2] = self.depth(fac, sequence)
-        fitted = fac.fitted  # back to pixels in place: no second (F, N, 2) array
-        fitted *= scale[:, None, :]
-        fitted += c[:, None, :]
+        # The model's images straight in pixels: u = c + scale * (t~ + M S), in one array.
+        fitted = images(fac.M * scale.reshape(-1, 1), fac.points, c + scale * centroid)
         info = dict(zeta=fac.zeta.tolist(), beta=fac.beta.tolist(), clipped=fac.clipped,
                     degenerate=fac.clipped > 0, **getattr(model, "info", {}))
         return Reconstruction(points=fac.points, R=fac.R, t=t, fitted=fitted, info=info)
