@@ -26,8 +26,8 @@ METRIC_VERSION = 1  # bump when a definition below changes
 def _normalized(points: np.ndarray, name: str) -> np.ndarray:
     """Centroid to the origin, RMS radius 1; raise when the set has rank < 2."""
     c = points - points.mean(axis=0)
-    s = np.linalg.svd(c, compute_uv=False)
-    if s[0] == 0 or s[1] <= 1e-12 * s[0]:
+    s = np.sqrt(np.clip(np.linalg.eigvalsh(c.T @ c), 0.0, None))[::-1]  # singular values of c
+    if s[0] == 0 or s[1] <= 1e-6 * s[0]:  # eigvalsh resolves s down to ~1e-8 s[0]
         raise DegenerateError(f"{name}: the point set has rank < 2 (collinear or coincident); "
                               "it cannot be aligned")
     return c / math.sqrt((c**2).sum() / len(c))
