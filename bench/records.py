@@ -15,7 +15,7 @@ import math
 import os
 import re
 import subprocess
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from importlib import metadata
 from pathlib import Path
 
@@ -80,7 +80,7 @@ class Record:
     def row(self) -> dict:
         """The CSV row: NaN and None are empty, dicts are JSON text."""
         out = {}
-        for k, v in asdict(self).items():
+        for k, v in vars(self).items():  # not asdict: it deep-copies the dicts on every row
             if isinstance(v, dict):
                 v = json.dumps(v, sort_keys=True, default=str)
             elif v is None or (isinstance(v, float) and math.isnan(v)):
