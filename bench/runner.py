@@ -145,9 +145,6 @@ def run_trial(method: Method, sequence: Sequence, rec_template: dict, missing: s
         if info.get("partial"):
             record.status = "partial"
             record.error = info.get("partial_reason", "part of the sequence not reconstructed")
-        if bound is not None and record.shape_rms is not None:
-            ref = scoring.score(prep.scored, bound.reconstruct(prep.scored))["shape_rms"]
-            record.ml_ratio = record.shape_rms / ref if ref > 0 else None
     except Exception as exc:  # noqa: BLE001 - any failure of a method is a recorded value
         log.debug("trial %s failed", rec_template["trial"], exc_info=True)
         record.status, record.error = "failed", one_line(exc)
@@ -155,7 +152,21 @@ def run_trial(method: Method, sequence: Sequence, rec_template: dict, missing: s
                   "reproj_px", "points", "ml_ratio"):
             setattr(record, k, None)
         result = None
+    if bound is not None and record.shape_rms_mirror is not None:
+        record.ml_ratio = ml_ratio(record.shape_rms_mirror, bound, prep.scored)
     return record, result
+
+
+def ml_ratio(error: float, bound: Method, sequence: Sequence) -> float | None:
+    """A method's shape_rms_mirror (mirror-fair, as in the summaries; mirror_ok tells the
+    reversal apart) over the shape_rms of the perspective ML bound on the same trial; None
+    when the bound cannot be had (no truth, or it failed: the method's own record stands)."""
+    try:
+        ref = scoring.score(sequence, bound.reconstruct(sequence))["shape_rms"]
+    except Exception as exc:  # noqa: BLE001 - the bound is an extra, not the trial
+        log.warning("ml_bound: no bound for this trial (%s)", one_line(exc))
+        return None
+    return error / ref if ref > 0 else None
 
 
 def save_reconstruction(path: Path, sequence: Sequence, result: Reconstruction) -> None:

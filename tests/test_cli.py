@@ -101,3 +101,14 @@ def test_a_method_that_cannot_run_is_skipped_with_the_reason(tmp_path):
     df = pd.read_csv(run_dirs(tmp_path)[0] / "results.csv")
     assert df["status"].tolist() == ["skipped"]
     assert "needs camera intrinsics K" in df["error"][0]
+
+
+def test_ml_bound_adds_the_ratio_to_the_bound_on_the_same_trial(tmp_path):
+    r = bench(tmp_path, "-m", "method=affine_iterative,para", "dataset=christy",
+              "dataset.D=3", "trials=6", "ml_bound=true")
+    assert r.returncode == 0, r.stderr
+    (sweep,) = run_dirs(tmp_path, "sweeps")
+    df = pd.read_csv(sweep / "results.csv")
+    ratio = df.groupby("method")["ml_ratio"].mean()
+    # the bound is the perspective ML estimate: nobody beats it by much on average
+    assert 0.95 < ratio["affine_iterative"] < 1.5 and ratio["para"] > 2.5, ratio
