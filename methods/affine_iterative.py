@@ -44,57 +44,164 @@ from methods.weak import WeakModel
 log = logging.getLogger(__name__)
 
 BASES = ("para", "weak")
+BLOCK = 1 << 18  # entries of a block (2 MiB): in cache, yet several frames per BLAS call
 
 
 @dataclass
 class Branch:
-    """One reversal branch: R (F, 3, 3), t (F, 3), points (N, 3), eps (F, N) (Eq. 20)."""
+    """One reversal branch: R (F, 3, 3), t (F, 3), points (N, 3), eps (F, N) (Eq. 20);
+    delta: max |eps - the eps of the step that gave it|, lowest: min eps."""
 
     R: np.ndarray
     t: np.ndarray
     points: np.ndarray
     eps: np.ndarray
+    delta: float
+    lowest: float
     iterations: int = 1
     converged: bool = False
     failed: str = ""
 
 
-def corrected(x: np.ndarray, eps: np.ndarray, base: str) -> tuple[np.ndarray, np.ndarray]:
+def blocks(frames: int, points: int) -> list[slice]:
+    """Slices of frames holding about BLOCK entries of (F, 2, N) each: the per-frame work
+    on a block stays in cache, so each W-sized array is read or written once."""
+    step = max(1, BLOCK // (2 * points))
+    return [slice(i, i + step) for i in range(0, frames, step)]
+
+
+def corrected(x: np.ndarray, eps: np.ndarray, base: str, out: np.ndarray | None = None
+              ) -> tuple[np.ndarray, np.ndarray]:
     """Corrected points s (F, N, 2) by Eq. (19) (para) or (18) (weak), and the reference
     x_0 (F, 2) = sum_i x_i (1 + eps_i) / sum_i (1 + eps_i) that centres them (module doc).
 
-    x: (F, N, 2) normalized image points; eps: (F, N)."""
-    w = 1.0 + eps
-    x0 = (x * w[..., None]).sum(axis=1) / w.sum(axis=1)[:, None]
-    if base == "para":
-        return (x - x0[:, None, :]) * w[..., None], x0
-    return x * w[..., None] - x0[:, None, :], x0
+    x: (F, N, 2) normalized image points, fastest as the transpose of an (F, 2, N) array;
+    eps: (F, N). s is the transpose of the (F, 2, N) array `out` (new when None), i.e. the
+    measurement matrix (2F, N) as `s.transpose(0, 2, 1).reshape(2 * F, N)` without a copy;
+    it is made block by block, the only array of its size (a reused `out` saves the page
+    faults of a new one, as costly as a pass over it)."""
+    F, N, _ = x.shape
+    x0 = np.empty((F, 2))
+    s = np.empty((F, 2, N)) if out is None else out
+    for b in blocks(F, N):
+        xb, wb, sb = x[b].transpose(0, 2, 1), 1.0 + eps[b], s[b]
+        x0[b] = (xb @ wb[:, :, None])[:, :, 0] / wb.sum(axis=1)[:, None]
+        if base == "para":
+            np.subtract(xb, x0[b, :, None], out=sb)
+            sb *= wb[:, None, :]
+        else:
+            np.multiply(xb, wb[:, None, :], out=sb)
+            sb -= x0[b, :, None]
+    return s.transpose(0, 2, 1), x0
 
 
-def children(x: np.ndarray, eps: np.ndarray, base: str) -> tuple[Branch, Branch]:
-    """Both reversal solutions (M, S) and (-M, -S) of one affine step from eps (F, N)."""
-    s, x0 = corrected(x, eps, base)
+@dataclass
+class Solutions:
+    """The two reversal solutions (M, S) and (-M, -S) of one affine step: t (F, 3), zeta
+    (F,), points S (N, 3) of the first (the second's are -S), rotations R (F, 3, 3) each."""
+
+    t: np.ndarray
+    zeta: np.ndarray
+    points: np.ndarray
+    R: tuple[np.ndarray, np.ndarray]
+
+    def branch(self, k: int, previous: np.ndarray, out: np.ndarray | None = None) -> Branch:
+        """Solution k (0 or 1) as a Branch, its eps (F, N) = D_k S_k^T (Eq. 20) into `out`
+        (new when None) block by block, with its change from `previous` (F, N)."""
+        S = self.points if k == 0 else -self.points
+        D, St = self.depths(k), S.T
+        F, N = previous.shape
+        eps = np.empty((F, N)) if out is None else out
+        top, low = [], []
+        for b in blocks(F, N):
+            e = np.matmul(D[b], St, out=eps[b])
+            top.append(np.abs(e - previous[b]).max())
+            low.append(e.min())
+        return Branch(self.R[k], self.t, S, eps, float(np.max(top)), float(np.min(low)))
+
+    def depths(self, k: int) -> np.ndarray:
+        """(F, 3): rows k_j / t_zj of solution k, so that its eps = depths @ S^T (Eq. 20)."""
+        return self.R[k][:, 2] / self.zeta[:, None]
+
+
+def solutions(x: np.ndarray, eps: np.ndarray, base: str,
+              work: np.ndarray | None = None) -> Solutions:
+    """Factorize the corrected points of one affine step from eps (F, N); x: (F, N, 2);
+    work: (F, 2, N) buffer for them (corrected)."""
+    s, x0 = corrected(x, eps, base, work)
     F = len(s)
-    W = s.transpose(0, 2, 1).reshape(2 * F, -1)
+    W = s.transpose(0, 2, 1).reshape(2 * F, -1)  # a view (corrected)
     fac = factorize(W, x0, ParaModel() if base == "para" else WeakModel())
     t = np.column_stack([fac.t[:, :2], fac.zeta])  # t_z = zeta with f = 1 (Eqs. 37, 38)
-    out = []
-    for sign in (1.0, -1.0):
-        R = fac.R if sign > 0 else motion(-fac.M, fac.zeta, fac.beta, x0)
-        S = sign * fac.points
-        out.append(Branch(R, t, S, (S @ R[:, 2].T).T / fac.zeta[:, None]))  # Eq. (20)
-    return out[0], out[1]
+    mirror = motion(-fac.M, fac.zeta, fac.beta, x0)
+    return Solutions(t, fac.zeta, fac.points, (fac.R, mirror))
+
+
+def children(x: np.ndarray, eps: np.ndarray, base: str,
+             work: np.ndarray | None = None) -> tuple[Branch, Branch]:
+    """Both reversal solutions (M, S) and (-M, -S) of one affine step from eps (F, N)."""
+    sol = solutions(x, eps, base, work)
+    return sol.branch(0, eps), sol.branch(1, eps)
+
+
+def closest_child(x: np.ndarray, eps: np.ndarray, base: str, work: np.ndarray | None = None,
+                  out: np.ndarray | None = None) -> Branch:
+    """The reversal solution of one affine step from eps (F, N) whose eps is closest to
+    eps (Sect. 5), the minimizer of |e_k - eps|^2 = |e_k|^2 - 2 <e_k, eps> + |eps|^2.
+    With e_k = D_k S_k^T (D_k = `depths`, S_1 = -S_0): |e_k|^2 = sum D_k (S^T S) * D_k
+    and <e_k, eps> = +-sum D_k * (eps S), so only the chosen child's eps is formed (into
+    `out`, (F, N), when given). work: as for `solutions`."""
+    sol = solutions(x, eps, base, work)
+    S = sol.points
+    gram, cross = S.T @ S, eps @ S  # (3, 3), (F, 3)
+    cost = []
+    for k, sign in ((0, 1.0), (1, -1.0)):
+        D = sol.depths(k)
+        cost.append(np.sum((D @ gram) * D) - 2.0 * sign * np.sum(D * cross))
+    return sol.branch(0 if cost[0] <= cost[1] else 1, eps, out)
+
+
+def cameras(branch: Branch, K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """P (F, 3, 4) = [K_xy; 0 0 1] [R | t] and the homogeneous points (4, N) of a branch:
+    its pixels are (P_1 X, P_2 X) / P_3 X, as K_xy (X_c,xy / X_c,z, 1) (K: (F, 3, 3))."""
+    Kxy = np.zeros_like(K)
+    Kxy[:, :2] = K[:, :2]
+    Kxy[:, 2, 2] = 1.0
+    P = Kxy @ np.concatenate([branch.R, branch.t[:, :, None]], axis=2)
+    return P, np.vstack([branch.points.T, np.ones(len(branch.points))])
+
+
+def projected(P: np.ndarray, X: np.ndarray, b: slice) -> np.ndarray:
+    """Perspective pixels (nb, 2, N) in frames b of cameras P (F, 3, 4), points X (4, N)."""
+    h = (P[b].reshape(-1, 4) @ X).reshape(-1, 3, X.shape[1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return h[:, :2] / h[:, 2:]
 
 
 def reprojection(branch: Branch, K: np.ndarray) -> np.ndarray:
     """Perspective pixels (F, N, 2) of the branch's points under K (F, 3, 3)."""
-    Xc = branch.points @ branch.R.transpose(0, 2, 1)  # (F, N, 3)
-    Xc += branch.t[:, None, :]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        xn = Xc[..., :2] / Xc[..., 2:3]
-    out = xn @ K[:, :2, :2].transpose(0, 2, 1)
-    out += K[:, None, :2, 2]
+    F, N = branch.eps.shape
+    P, X = cameras(branch, K)
+    out = np.empty((F, N, 2))
+    for b in blocks(F, N):
+        p = projected(P, X, b)
+        out[b, :, 0], out[b, :, 1] = p[:, 0], p[:, 1]  # 10x faster than one (2, N) transpose
     return out
+
+
+def reprojection_rms(branch: Branch, K: np.ndarray, u: np.ndarray) -> float:
+    """RMS over coordinates of reprojection(branch, K) - u (bench.scoring's pixel-score
+    definition), block by block; inf when not finite. u: (F, N, 2) pixels."""
+    F, N = branch.eps.shape
+    P, X = cameras(branch, K)
+    total = 0.0
+    for b in blocks(F, N):
+        r = projected(P, X, b)
+        r[:, 0] -= u[b, :, 0]
+        r[:, 1] -= u[b, :, 1]
+        total += float(np.vdot(r, r))
+    v = math.sqrt(total / (2 * F * N))
+    return v if math.isfinite(v) else math.inf
 
 
 @dataclass
@@ -134,28 +241,29 @@ class AffineIterative(Method):
             raise ConfigError("affine_iterative: `max_iterations` must be an integer >= 1, "
                               f"got {self.max_iterations!r}")
 
-    def _iterate(self, x: np.ndarray, branch: Branch, previous: np.ndarray) -> Branch:
-        """Iterate one branch, whose eps came from `previous` (F, N), until
-        max |delta eps| < tol, a failure, or max_iterations factorizations."""
+    def _iterate(self, x: np.ndarray, branch: Branch, work: np.ndarray,
+                 spare: np.ndarray | None) -> tuple[Branch, np.ndarray | None]:
+        """Iterate one branch of the first factorization (from eps = 0) until
+        max |delta eps| < tol, a failure, or max_iterations factorizations; and the (F, N)
+        array it no longer needs (new arrays cost page faults as much as passes over them).
+        work: the (F, 2, N) buffer of the corrected points (corrected); spare: an (F, N)
+        array to reuse, or None."""
         while True:
-            delta = float(np.max(np.abs(branch.eps - previous)))
-            if not np.isfinite(delta) or np.any(branch.eps <= -1.0):
+            if not np.isfinite(branch.delta) or branch.lowest <= -1.0:
                 branch.failed = "points behind the camera (1 + eps <= 0)"
-                return branch
-            if delta < self.tol:
+                return branch, spare
+            if branch.delta < self.tol:
                 branch.converged = True
-                return branch
+                return branch, spare
             if branch.iterations >= self.max_iterations:
-                return branch
+                return branch, spare
             try:
-                kids = children(x, branch.eps, self.base)
+                best = closest_child(x, branch.eps, self.base, work, spare)
             except DegenerateError as exc:
                 branch.failed = str(exc)
-                return branch
-            # The child most consistent with the previous iteration (Sect. 5).
-            best = min(kids, key=lambda b: float(np.sum((b.eps - branch.eps) ** 2)))
+                return branch, spare
             best.iterations = branch.iterations + 1
-            previous, branch = branch.eps, best
+            spare, branch = branch.eps, best
 
     def reconstruct(self, sequence: Sequence) -> Reconstruction:
         """Perspective shape (N, 3), R (M, 3, 3), t (M, 3) with t_z, in one scale; fitted
@@ -166,12 +274,18 @@ class AffineIterative(Method):
         u = checked_tracks(sequence, self)
         K = np.asarray(sequence.intrinsics())
         Kinv = np.linalg.inv(K)
-        x = u @ Kinv[:, :2, :2].transpose(0, 2, 1)  # K^-1 (u, 1), first two rows
-        x += Kinv[:, None, :2, 2]
-        start = np.zeros(u.shape[:2])
-        branches = [self._iterate(x, b, start) for b in children(x, start, self.base)]
-        fitted = [reprojection(b, K) for b in branches]
-        errors = [math.inf if b.failed else _rms(f - u) for b, f in zip(branches, fitted)]
+        # x = K^-1 (u, 1), first two rows, as the transpose of an (F, 2, N) array (corrected).
+        xt = Kinv[:, :2, :2] @ u.transpose(0, 2, 1)
+        xt += Kinv[:, :2, 2, None]
+        x = xt.transpose(0, 2, 1)
+        work = np.empty_like(xt)
+        first = children(x, np.broadcast_to(0.0, u.shape[:2]), self.base, work)
+        branches, spare = [], None
+        for b in first:
+            b, spare = self._iterate(x, b, work, spare)
+            branches.append(b)
+        del xt, x, work, first, spare
+        errors = [math.inf if b.failed else reprojection_rms(b, K, u) for b in branches]
         if not any(math.isfinite(e) for e in errors):
             raise DegenerateError(f"affine_iterative: both reversal branches failed "
                                   f"({branches[0].failed}; {branches[1].failed})")
@@ -185,11 +299,7 @@ class AffineIterative(Method):
                     branch_converged=[b.converged for b in branches],
                     branch_failed=[b.failed for b in branches],
                     t_z=best.t[:, 2].tolist(), eps=best.eps)  # eps: (F, N) array
-        return Reconstruction(points=best.points, R=best.R, t=best.t, fitted=fitted[k],
+        return Reconstruction(points=best.points, R=best.R, t=best.t,
+                              fitted=reprojection(best, K),
                               perspective=True, info=info)
 
-
-def _rms(r: np.ndarray) -> float:
-    """RMS over coordinates (bench.scoring's pixel-score definition); inf when not finite."""
-    v = float(np.sqrt(np.mean(r**2)))
-    return v if math.isfinite(v) else math.inf
