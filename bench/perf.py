@@ -37,8 +37,7 @@ from omegaconf import OmegaConf
 
 from bench.records import ResultsFile
 from bench.runner import build, run_trial
-from bench.types import Sequence, Truth
-from datasets.scenes import intrinsics, line_motion, random_object
+from bench.types import Sequence
 from datasets.synthetic import Approach
 from methods.core import measurement_matrix
 
@@ -59,22 +58,8 @@ def size_of(text: str) -> tuple[int, int]:
 
 
 def scene(frames: int, points: int, rng: np.random.Generator) -> Sequence:
-    """The `approach` scene (datasets.synthetic.Approach defaults) with tracks (M, N, 2).
-
-    Projected with batched matrix products: datasets.projection's einsum takes ~10 s at
-    1000 x 20000, these take well under one."""
-    d = Approach()
-    X = random_object(rng, points, d.radius)
-    R, t = line_motion(frames, np.r_[d.start_offset, d.start_distance],
-                       np.r_[d.end_offset, d.end_distance], np.asarray(d.rotation))
-    K = intrinsics(d.f, *d.image_size)
-    xc = X @ R.transpose(0, 2, 1) + t[:, None, :]  # (M, N, 3) camera coordinates
-    xy = xc[..., :2] / xc[..., 2:]
-    del xc
-    tracks = xy * d.f + K[:2, 2]
-    del xy
-    tracks += d.noise * rng.standard_normal(tracks.shape)
-    return Sequence("approach", tracks, K, truth=Truth(X, R, t))
+    """The `approach` sequence (datasets.synthetic.Approach defaults) at this size."""
+    return Approach(frames=frames, points=points).sequence(rng)
 
 
 def median_seconds(fn, repeats: int) -> tuple[float, object]:
