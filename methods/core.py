@@ -241,7 +241,9 @@ def factorize(W: np.ndarray, centroid: np.ndarray, model: Model,
 def checked_tracks(sequence: Sequence, method: Method) -> np.ndarray:
     """The sequence's tracks (M, N, 2), refused with InputError unless complete and finite."""
     x = sequence.tracks
-    if not np.isfinite(x).all():
+    # One pass and no temporary: any NaN or inf makes the sum non-finite (pixel values
+    # cannot overflow it).
+    if not np.isfinite(x.sum()):
         raise InputError(f"{type(method).__name__}: tracks have missing or non-finite "
                          "entries; this method needs complete tracks (use missing=block or "
                          "missing=complete)")
