@@ -18,7 +18,8 @@ import math
 
 import numpy as np
 
-from bench.types import DegenerateError, InputError, Reconstruction, Sequence
+from bench.types import (DegenerateError, InputError, Reconstruction, Sequence,
+                         perspective_projection)
 
 METRIC_VERSION = 1  # bump when a definition below changes
 
@@ -91,15 +92,6 @@ def pixel_rms(predicted: np.ndarray, tracks: np.ndarray) -> float:
     r = predicted - tracks
     r = r[np.isfinite(r)]
     return float(math.sqrt(np.mean(r**2))) if r.size else math.nan
-
-
-def perspective_projection(points: np.ndarray, R: np.ndarray, t: np.ndarray,
-                           K: np.ndarray) -> np.ndarray:
-    """Pixels (M, N, 2) of points (N, 3) under x ~ K (R X + t); K (M, 3, 3)."""
-    x = points @ (K @ R).transpose(0, 2, 1)
-    x += (K @ t[..., None])[:, None, :, 0]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return x[..., :2] / x[..., 2:3]
 
 
 def score(sequence: Sequence, rec: Reconstruction) -> dict:

@@ -81,6 +81,17 @@ def check_array(name: str, a: Any, shape: tuple, *, finite: bool = True,
     return arr
 
 
+# --------------------------------------------------------------------------- geometry
+def perspective_projection(points: np.ndarray, R: np.ndarray, t: np.ndarray,
+                           K: np.ndarray) -> np.ndarray:
+    """Pixels (M, N, 2) of points (N, 3) under x ~ K (R X + t), R (M, 3, 3), t (M, 3),
+    K (M, 3, 3); NaN propagates (shared by the scoring and the methods)."""
+    x = points @ (K @ R).transpose(0, 2, 1)
+    x += (K @ t[..., None])[:, None, :, 0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return x[..., :2] / x[..., 2:3]
+
+
 # --------------------------------------------------------------------------- data
 @dataclass
 class Truth:

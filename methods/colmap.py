@@ -47,8 +47,8 @@ if int(pycolmap.__version__.split(".")[0]) != 4:  # pragma: no cover
                       "pip install 'pycolmap>=4,<5'")
 
 from bench.types import (ConfigError, DegenerateError, InputError, Method, Reconstruction,
-                         Sequence, check_array, unmet_needs)
-from methods.colmap_ba import bundle_adjust, project
+                         Sequence, check_array, perspective_projection, unmet_needs)
+from methods.colmap_ba import bundle_adjust
 from methods.colmap_db import run_mapper
 
 log = logging.getLogger(__name__)
@@ -210,7 +210,7 @@ class Colmap(Method):
                 f"colmap {self.mode}: {len(unregistered)} of {sequence.frames} frames not "
                 f"registered, {len(untriangulated)} of {sequence.points} tracks not triangulated")
             log.warning("%s (sequence %s)", info["partial_reason"], sequence.name)
-        fitted = project(X, R, t, sequence.intrinsics())
+        fitted = perspective_projection(X, R, t, sequence.intrinsics())
         return Reconstruction(points=X, R=R, t=t, fitted=fitted, perspective=True, info=info)
 
     def _check(self) -> None:

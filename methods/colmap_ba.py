@@ -103,14 +103,6 @@ def read_reconstruction(rec: pycolmap.Reconstruction, observed: np.ndarray
     return R, t, points
 
 
-def project(points: np.ndarray, R: np.ndarray, t: np.ndarray, Ks: np.ndarray) -> np.ndarray:
-    """Pixels (M, N, 2) of points (N, 3) under x ~ K (R X + t), Ks (M, 3, 3); NaN propagates."""
-    Xc = np.einsum("mij,nj->mni", R, points) + t[:, None, :]
-    x = np.einsum("mij,mnj->mni", Ks, Xc)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return x[..., :2] / x[..., 2:3]
-
-
 def check_determined(sequence: Sequence, R: np.ndarray, t: np.ndarray,
                      points: np.ndarray) -> None:
     """Raise DegenerateError when the start cannot determine a shape: the posed frames
