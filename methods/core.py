@@ -123,15 +123,22 @@ def _complement(B: np.ndarray) -> np.ndarray:
     return uc @ uc.transpose(0, 2, 1)
 
 
-def metric_matrix(U: np.ndarray, B: np.ndarray, h: np.ndarray) -> np.ndarray:
-    """T (3, 3) minimizing sum_k |P_k (G_k tau - h_k)|^2 (Eq. 23 with c_k eliminated).
+def metric_system(U: np.ndarray, B: np.ndarray, h: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """The stacked metric constraints A (3F, 6), b (3F,) on T's 6 unique entries tau:
+    A tau = b is P_k G_k tau = P_k h_k for every frame (Eq. 23 with c_k eliminated)."""
+    P = _complement(B)
+    return (P @ _metric_rows(U)).reshape(-1, 6), (P @ h[..., None]).reshape(-1)
+
+
+def metric_matrix(U: np.ndarray, B: np.ndarray, h: np.ndarray,
+                  system: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+    """T (3, 3) minimizing sum_k |P_k (G_k tau - h_k)|^2 (Eq. 23 with c_k eliminated);
+    system: metric_system(U, B, h) when the caller has it already.
 
     When every h_k is 0 the constraint is homogeneous and T is the unit-norm minimizer
     (its scale is the free scale of the reconstruction), signed to have positive trace."""
-    G = _metric_rows(U)
-    P = _complement(B)
-    A = (P @ G).reshape(-1, 6)
-    b = (P @ h[..., None]).reshape(-1)
+    A, b = metric_system(U, B, h) if system is None else system
     if np.abs(b).max(initial=0.0) == 0.0:
         _, s, vt = np.linalg.svd(A, full_matrices=False)
         if len(s) < 6 or s[-2] <= 1e-10 * s[0]:

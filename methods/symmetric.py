@@ -137,10 +137,9 @@ def beta_scores(U: np.ndarray, s: np.ndarray, T: np.ndarray, centroid: np.ndarra
         return c[:, 1] / (sigma * np.sqrt(V[:, 1, 1]))
 
 
-def constraint_conditioning(U: np.ndarray, B: np.ndarray) -> float:
-    """Ratio of the two smallest singular values of the stacked constraints P_k G_k on T."""
-    # Uses the core's private helpers until it exposes the constraint matrix (see report).
-    A = (core._complement(B) @ core._metric_rows(U)).reshape(-1, 6)
+def constraint_conditioning(A: np.ndarray) -> float:
+    """Ratio of the two smallest singular values of the stacked constraints A (3F, 6) on T
+    (core.metric_system)."""
     sv = np.linalg.svd(A, compute_uv=False)
     with np.errstate(divide="ignore", invalid="ignore"):
         return float(sv[-2] / sv[-1]) if len(sv) >= 6 else 0.0
@@ -155,14 +154,15 @@ def beta_model(W: np.ndarray, centroid: np.ndarray, scale: float,
     F = len(centroid)
     pilot = SymmetricModel(np.ones(F, bool))
     B, h = pilot.constraints(centroid)
-    cond = constraint_conditioning(U, B)
+    system = core.metric_system(U, B, h)
+    cond = constraint_conditioning(system[0])
     if not cond >= COND_MIN:
         raise DegenerateError(f"symmetric: Eq. (41) does not determine the metric matrix "
                               f"(second-best solution within {cond:.2g}x of the best, need "
                               f">= {COND_MIN:g}x): the centroids' directions and the rotation "
                               "leave T ambiguous")
     sigma = noise_level(W, s)
-    z = beta_scores(U, s, core.metric_matrix(U, B, h), centroid, sigma)
+    z = beta_scores(U, s, core.metric_matrix(U, B, h, system), centroid, sigma)
     # A column the core would drop as rounding (centroid on the axis) is off as well.
     seen = np.hypot(*centroid.T) ** 2 > core.RANK_TOL * np.sqrt(2.0)
     final = SymmetricModel((z > Z_BETA) & seen)
