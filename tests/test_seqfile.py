@@ -203,18 +203,10 @@ def mirrored_rotation(folder):
     return npz(R=R)(folder)
 
 
-def with_nan(key, index):
+def with_value(key, index, value):
     def make(folder):
         a = good()[key].copy()
-        a[index] = np.nan
-        return npz(**{key: a})(folder)
-    return make
-
-
-def with_inf(key, index):
-    def make(folder):
-        a = good()[key].copy()
-        a[index] = np.inf
+        a[index] = value
         return npz(**{key: a})(folder)
     return make
 
@@ -274,10 +266,10 @@ CORPUS = [
     ("npz-R-without-t", npz(t=None), "R and t", None),
     ("npz-R-not-rotation", not_rotation, "rotation", None),
     ("npz-R-mirror", mirrored_rotation, "rotation", None),
-    ("npz-nan-K", with_nan("K", (0, 0)), "NaN", None),
-    ("npz-nan-points", with_nan("points3d", (3, 1)), "NaN", None),
-    ("npz-inf-tracks", with_inf("tracks", (0, 0, 0)), "inf", None),
-    ("npz-inf-t", with_inf("t", (2, 2)), "inf", None),
+    ("npz-nan-K", with_value("K", (0, 0), np.nan), "NaN", None),
+    ("npz-nan-points", with_value("points3d", (3, 1), np.nan), "NaN", None),
+    ("npz-inf-tracks", with_value("tracks", (0, 0, 0), np.inf), "inf", None),
+    ("npz-inf-t", with_value("t", (2, 2), np.inf), "inf", None),
     ("npz-half-nan", half_nan, "one coordinate", None),
     ("npz-zero-frames", npz(tracks=np.zeros((0, 50, 2)), K=None, points3d=None, R=None,
                             t=None), "0 frames", None),
