@@ -262,12 +262,14 @@ class AffineMethod(Method):
 
     Subclasses implement `units(sequence)`, the per-frame origin c (F, 2) and scales (F, 2)
     with x_model = (u - c) / scale (e.g. the principal point and the focal lengths, for
-    normalized camera coordinates), and `model(sequence, W, basis)`, the camera model; it
-    may depend on the data (the symmetric camera decides per frame from W and its subspace
-    basis = (U, s)). Diagnostics in the model's `info` dict join the result's info."""
+    normalized camera coordinates), and `model(sequence, W, centroid, basis, scale)`, the
+    camera model; it may depend on the data (the symmetric camera decides per frame from W,
+    its subspace basis = (U, s) and the units' scale). Diagnostics in the model's `info`
+    dict join the result's info."""
 
     def model(self, sequence: Sequence, W: np.ndarray, centroid: np.ndarray,
-              basis: tuple[np.ndarray, np.ndarray]) -> Model:  # pragma: no cover
+              basis: tuple[np.ndarray, np.ndarray],
+              scale: np.ndarray) -> Model:  # pragma: no cover
         raise NotImplementedError
 
     def units(self, sequence: Sequence) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover
@@ -282,7 +284,7 @@ class AffineMethod(Method):
         c, scale = self.units(sequence)
         W, centroid = measurement_matrix(x, c, scale)  # of x_model = (x - c) / scale
         basis = subspace(W)
-        model = self.model(sequence, W, centroid, basis)
+        model = self.model(sequence, W, centroid, basis, scale)
         fac = factorize(W, centroid, model, basis)
         del W  # (2F, N): only the (F, N, 2) fitted images outlive this call
         t = fac.t.copy()

@@ -29,7 +29,7 @@ class Orthographic(AffineMethod):
     camera = "none"
     exact_model = "orthographic"
 
-    def model(self, sequence: Sequence, W, centroid, basis) -> OrthographicModel:
+    def model(self, sequence: Sequence, W, centroid, basis, scale) -> OrthographicModel:
         return OrthographicModel()
 
     def units(self, sequence: Sequence):

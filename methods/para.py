@@ -39,7 +39,7 @@ class Para(AffineMethod):
     def camera(self):
         return "intrinsics" if self.f is None else "principal_point"
 
-    def model(self, sequence: Sequence, W, centroid, basis) -> ParaModel:
+    def model(self, sequence: Sequence, W, centroid, basis, scale) -> ParaModel:
         return ParaModel()
 
     def units(self, sequence: Sequence):

@@ -189,6 +189,5 @@ class Symmetric(AffineMethod):
         r = float(np.sqrt(max(sq, 0.0) / (x.shape[0] * x.shape[1])))
         return c, np.full((sequence.frames, 2), r if r > 0 else 1.0)
 
-    def model(self, sequence: Sequence, W, centroid, basis) -> SymmetricModel:
-        c, scale = self.units(sequence)
+    def model(self, sequence: Sequence, W, centroid, basis, scale) -> SymmetricModel:
         return beta_model(W, centroid, float(scale[0, 0]), basis)

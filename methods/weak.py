@@ -30,7 +30,7 @@ class Weak(AffineMethod):
     camera = "principal_point"
     exact_model = "weak"
 
-    def model(self, sequence: Sequence, W, centroid, basis) -> WeakModel:
+    def model(self, sequence: Sequence, W, centroid, basis, scale) -> WeakModel:
         return WeakModel()
 
     def units(self, sequence: Sequence):
