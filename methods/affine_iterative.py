@@ -37,6 +37,7 @@ from typing import ClassVar
 import numpy as np
 
 from bench.types import ConfigError, DegenerateError, Method, Reconstruction, Sequence
+from methods import lowrank
 from methods.core import checked_tracks, factorize, motion
 from methods.para import ParaModel
 from methods.weak import WeakModel
@@ -48,16 +49,45 @@ BLOCK = 1 << 18  # entries of a block (2 MiB): in cache, yet several frames per 
 
 
 @dataclass
+class Eps:
+    """eps (F, N) = D S^T (Eq. 20: eps_ij = (k_j / t_zj) . P_i) kept as its factors D (F, 3)
+    and S (N, 3): every use needs only a block of frames (`eps[b]`, made in cache) or
+    products with it, so the iterations never write or read an (F, N) array."""
+
+    D: np.ndarray
+    S: np.ndarray
+
+    @classmethod
+    def zero(cls, frames: int, points: int) -> "Eps":
+        return cls(np.zeros((frames, 3)), np.zeros((points, 3)))
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return len(self.D), len(self.S)
+
+    def __getitem__(self, b: slice) -> np.ndarray:
+        return self.D[b] @ self.S.T
+
+    def __matmul__(self, other: np.ndarray) -> np.ndarray:
+        return self.D @ (self.S.T @ other)
+
+    def __array__(self, dtype=None, copy=None) -> np.ndarray:
+        return self.D @ self.S.T
+
+
+@dataclass
 class Branch:
-    """One reversal branch: R (F, 3, 3), t (F, 3), points (N, 3), eps (F, N) (Eq. 20);
-    delta: max |eps - the eps of the step that gave it|, lowest: min eps."""
+    """One reversal branch: R (F, 3, 3), t (F, 3), points (N, 3), eps (Eq. 20);
+    delta: max |eps - the eps of the step that gave it|, lowest: min eps; right: the right
+    basis of its factorization's subspace, the start of the next (methods.lowrank.tracked)."""
 
     R: np.ndarray
     t: np.ndarray
     points: np.ndarray
-    eps: np.ndarray
+    eps: Eps
     delta: float
     lowest: float
+    right: np.ndarray | None = None
     iterations: int = 1
     converged: bool = False
     failed: str = ""
@@ -70,13 +100,13 @@ def blocks(frames: int, points: int) -> list[slice]:
     return [slice(i, i + step) for i in range(0, frames, step)]
 
 
-def corrected(x: np.ndarray, eps: np.ndarray, base: str, out: np.ndarray | None = None
+def corrected(x: np.ndarray, eps: "np.ndarray | Eps", base: str, out: np.ndarray | None = None
               ) -> tuple[np.ndarray, np.ndarray]:
     """Corrected points s (F, N, 2) by Eq. (19) (para) or (18) (weak), and the reference
     x_0 (F, 2) = sum_i x_i (1 + eps_i) / sum_i (1 + eps_i) that centres them (module doc).
 
     x: (F, N, 2) normalized image points, fastest as the transpose of an (F, 2, N) array;
-    eps: (F, N). s is the transpose of the (F, 2, N) array `out` (new when None), i.e. the
+    eps: (F, N) array or Eps. s is the transpose of the (F, 2, N) array `out` (new when None), i.e. the
     measurement matrix (2F, N) as `s.transpose(0, 2, 1).reshape(2 * F, N)` without a copy;
     it is made block by block, the only array of its size (a reused `out` saves the page
     faults of a new one, as costly as a pass over it)."""
@@ -98,67 +128,73 @@ def corrected(x: np.ndarray, eps: np.ndarray, base: str, out: np.ndarray | None 
 @dataclass
 class Solutions:
     """The two reversal solutions (M, S) and (-M, -S) of one affine step: t (F, 3), zeta
-    (F,), points S (N, 3) of the first (the second's are -S), rotations R (F, 3, 3) each."""
+    (F,), points S (N, 3) of the first (the second's are -S), rotations R (F, 3, 3) each;
+    right: the subspace's right basis (methods.lowrank.tracked)."""
 
     t: np.ndarray
     zeta: np.ndarray
     points: np.ndarray
     R: tuple[np.ndarray, np.ndarray]
+    right: np.ndarray | None
 
-    def branch(self, k: int, previous: np.ndarray, out: np.ndarray | None = None) -> Branch:
-        """Solution k (0 or 1) as a Branch, its eps (F, N) = D_k S_k^T (Eq. 20) into `out`
-        (new when None) block by block, with its change from `previous` (F, N)."""
+    def branch(self, k: int, previous: np.ndarray | Eps) -> Branch:
+        """Solution k (0 or 1) as a Branch, its eps = D_k S_k^T (Eq. 20), with its change
+        from `previous` ((F, N) array or Eps) found block by block."""
         S = self.points if k == 0 else -self.points
-        D, St = self.depths(k), S.T
-        F, N = previous.shape
-        eps = np.empty((F, N)) if out is None else out
+        eps = Eps(self.depths(k), S)
+        # eps - previous as one product with the stacked factors when previous is an Eps
+        change = Eps(np.hstack([eps.D, -previous.D]), np.hstack([S, previous.S])) \
+            if isinstance(previous, Eps) else None
         top, low = [], []
-        for b in blocks(F, N):
-            e = np.matmul(D[b], St, out=eps[b])
-            top.append(np.abs(e - previous[b]).max())
-            low.append(e.min())
-        return Branch(self.R[k], self.t, S, eps, float(np.max(top)), float(np.min(low)))
+        for b in blocks(*eps.shape):
+            low.append(eps[b].min())
+            d = change[b] if change is not None else eps[b] - previous[b]
+            top.append(np.abs(d, out=d).max())
+        return Branch(self.R[k], self.t, S, eps, float(np.max(top)), float(np.min(low)),
+                      self.right)
 
     def depths(self, k: int) -> np.ndarray:
         """(F, 3): rows k_j / t_zj of solution k, so that its eps = depths @ S^T (Eq. 20)."""
         return self.R[k][:, 2] / self.zeta[:, None]
 
 
-def solutions(x: np.ndarray, eps: np.ndarray, base: str,
-              work: np.ndarray | None = None) -> Solutions:
+def solutions(x: np.ndarray, eps: np.ndarray | Eps, base: str, work: np.ndarray | None = None,
+              start: np.ndarray | None = None) -> Solutions:
     """Factorize the corrected points of one affine step from eps (F, N); x: (F, N, 2);
-    work: (F, 2, N) buffer for them (corrected)."""
+    work: (F, 2, N) buffer for them (corrected); start: the right basis of the previous
+    step's subspace (methods.lowrank.tracked)."""
     s, x0 = corrected(x, eps, base, work)
     F = len(s)
     W = s.transpose(0, 2, 1).reshape(2 * F, -1)  # a view (corrected)
-    fac = factorize(W, x0, ParaModel() if base == "para" else WeakModel())
+    U, sv, right = lowrank.tracked(W, 3, start)
+    fac = factorize(W, x0, ParaModel() if base == "para" else WeakModel(), (U, sv))
     t = np.column_stack([fac.t[:, :2], fac.zeta])  # t_z = zeta with f = 1 (Eqs. 37, 38)
     mirror = motion(-fac.M, fac.zeta, fac.beta, x0)
-    return Solutions(t, fac.zeta, fac.points, (fac.R, mirror))
+    return Solutions(t, fac.zeta, fac.points, (fac.R, mirror), right)
 
 
-def children(x: np.ndarray, eps: np.ndarray, base: str,
+def children(x: np.ndarray, eps: np.ndarray | Eps, base: str,
              work: np.ndarray | None = None) -> tuple[Branch, Branch]:
     """Both reversal solutions (M, S) and (-M, -S) of one affine step from eps (F, N)."""
     sol = solutions(x, eps, base, work)
     return sol.branch(0, eps), sol.branch(1, eps)
 
 
-def closest_child(x: np.ndarray, eps: np.ndarray, base: str, work: np.ndarray | None = None,
-                  out: np.ndarray | None = None) -> Branch:
-    """The reversal solution of one affine step from eps (F, N) whose eps is closest to
-    eps (Sect. 5), the minimizer of |e_k - eps|^2 = |e_k|^2 - 2 <e_k, eps> + |eps|^2.
+def closest_child(x: np.ndarray, eps: np.ndarray | Eps, base: str,
+                  work: np.ndarray | None = None, start: np.ndarray | None = None) -> Branch:
+    """The reversal solution of one affine step from eps whose eps is closest to eps
+    (Sect. 5), the minimizer of |e_k - eps|^2 = |e_k|^2 - 2 <e_k, eps> + |eps|^2.
     With e_k = D_k S_k^T (D_k = `depths`, S_1 = -S_0): |e_k|^2 = sum D_k (S^T S) * D_k
-    and <e_k, eps> = +-sum D_k * (eps S), so only the chosen child's eps is formed (into
-    `out`, (F, N), when given). work: as for `solutions`."""
-    sol = solutions(x, eps, base, work)
+    and <e_k, eps> = +-sum D_k * (eps S), small products when eps is an Eps.
+    work, start: as for `solutions`."""
+    sol = solutions(x, eps, base, work, start)
     S = sol.points
     gram, cross = S.T @ S, eps @ S  # (3, 3), (F, 3)
     cost = []
     for k, sign in ((0, 1.0), (1, -1.0)):
         D = sol.depths(k)
         cost.append(np.sum((D @ gram) * D) - 2.0 * sign * np.sum(D * cross))
-    return sol.branch(0 if cost[0] <= cost[1] else 1, eps, out)
+    return sol.branch(0 if cost[0] <= cost[1] else 1, eps)
 
 
 def cameras(branch: Branch, K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -241,29 +277,26 @@ class AffineIterative(Method):
             raise ConfigError("affine_iterative: `max_iterations` must be an integer >= 1, "
                               f"got {self.max_iterations!r}")
 
-    def _iterate(self, x: np.ndarray, branch: Branch, work: np.ndarray,
-                 spare: np.ndarray | None) -> tuple[Branch, np.ndarray | None]:
+    def _iterate(self, x: np.ndarray, branch: Branch, work: np.ndarray) -> Branch:
         """Iterate one branch of the first factorization (from eps = 0) until
-        max |delta eps| < tol, a failure, or max_iterations factorizations; and the (F, N)
-        array it no longer needs (new arrays cost page faults as much as passes over them).
-        work: the (F, 2, N) buffer of the corrected points (corrected); spare: an (F, N)
-        array to reuse, or None."""
+        max |delta eps| < tol, a failure, or max_iterations factorizations.
+        work: the (F, 2, N) buffer of the corrected points (corrected)."""
         while True:
             if not np.isfinite(branch.delta) or branch.lowest <= -1.0:
                 branch.failed = "points behind the camera (1 + eps <= 0)"
-                return branch, spare
+                return branch
             if branch.delta < self.tol:
                 branch.converged = True
-                return branch, spare
+                return branch
             if branch.iterations >= self.max_iterations:
-                return branch, spare
+                return branch
             try:
-                best = closest_child(x, branch.eps, self.base, work, spare)
+                best = closest_child(x, branch.eps, self.base, work, branch.right)
             except DegenerateError as exc:
                 branch.failed = str(exc)
-                return branch, spare
+                return branch
             best.iterations = branch.iterations + 1
-            spare, branch = branch.eps, best
+            branch = best
 
     def reconstruct(self, sequence: Sequence) -> Reconstruction:
         """Perspective shape (N, 3), R (M, 3, 3), t (M, 3) with t_z, in one scale; fitted
@@ -279,12 +312,9 @@ class AffineIterative(Method):
         xt += Kinv[:, :2, 2, None]
         x = xt.transpose(0, 2, 1)
         work = np.empty_like(xt)
-        first = children(x, np.broadcast_to(0.0, u.shape[:2]), self.base, work)
-        branches, spare = [], None
-        for b in first:
-            b, spare = self._iterate(x, b, work, spare)
-            branches.append(b)
-        del xt, x, work, first, spare
+        first = children(x, Eps.zero(*u.shape[:2]), self.base, work)
+        branches = [self._iterate(x, b, work) for b in first]
+        del xt, x, work, first
         errors = [math.inf if b.failed else reprojection_rms(b, K, u) for b in branches]
         if not any(math.isfinite(e) for e in errors):
             raise DegenerateError(f"affine_iterative: both reversal branches failed "
@@ -298,7 +328,7 @@ class AffineIterative(Method):
                     branch_iterations=[b.iterations for b in branches],
                     branch_converged=[b.converged for b in branches],
                     branch_failed=[b.failed for b in branches],
-                    t_z=best.t[:, 2].tolist(), eps=best.eps)  # eps: (F, N) array
+                    t_z=best.t[:, 2].tolist(), eps=np.asarray(best.eps))  # (F, N)
         return Reconstruction(points=best.points, R=best.R, t=best.t,
                               fitted=reprojection(best, K),
                               perspective=True, info=info)

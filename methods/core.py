@@ -70,16 +70,25 @@ class Factorization:
     singular_values: np.ndarray = field(repr=False)
 
 
+def centroids(x: np.ndarray) -> np.ndarray:
+    """Image centroids (F, 2) of points x (F, N, 2) (Eq. 12): a BLAS product, ~10x faster
+    than x.mean(axis=1). Non-finite exactly where a frame has a NaN or inf entry (pixel
+    values cannot overflow the sum), so it doubles as the completeness check."""
+    return (np.ones((1, x.shape[1])) @ x)[:, 0] / x.shape[1]
+
+
 def measurement_matrix(x: np.ndarray, origin: np.ndarray | None = None,
-                       scale: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+                       scale: np.ndarray | None = None, centroid: np.ndarray | None = None
+                       ) -> tuple[np.ndarray, np.ndarray]:
     """Centred measurement matrix W (2F, N) (rows x_1, y_1, x_2, ...) and centroid (F, 2)
     of image points x (F, N, 2) (Eqs. 9, 12, 13), optionally of (x - origin) / scale
-    (origin, scale: (F, 2)) without forming that (F, N, 2) array.
+    (origin, scale: (F, 2)) without forming that (F, N, 2) array; centroid: centroids(x)
+    when the caller has it already.
 
     W is the only array of its size made, by one centring transposed copy and one in-place
-    scaling; the centroid is a BLAS product, ~10x faster than x.mean(axis=1) on (F, N, 2)."""
+    scaling."""
     F, N, _ = x.shape
-    centroid = (np.ones((1, N)) @ x)[:, 0] / N
+    centroid = centroids(x) if centroid is None else centroid
     W = np.empty((F, 2, N))
     np.subtract(x.transpose(0, 2, 1), centroid[:, :, None], out=W)
     if origin is not None:
@@ -100,17 +109,17 @@ def subspace(W: np.ndarray, rank: int = 3) -> tuple[np.ndarray, np.ndarray]:
     return lowrank.subspace(W, rank)
 
 
+_I, _J = (np.array(v) for v in zip(*_TRI))
+_TWICE_OFF = np.where(_I == _J, 1.0, 2.0)  # T's off-diagonal entries appear twice
+
+
 def _metric_rows(U: np.ndarray) -> np.ndarray:
     """G (F, 3, 6): (u1.T u1, u2.T u2, u1.T u2) as linear maps of T's 6 unique entries."""
     u1, u2 = U[0::2], U[1::2]
-    cols = []
-    for i, j in _TRI:
-        k = 1.0 if i == j else 2.0
-        cols.append(np.stack([k * u1[:, i] * u1[:, j],
-                              k * u2[:, i] * u2[:, j],
-                              (u1[:, i] * u2[:, j] + u1[:, j] * u2[:, i]) if i != j
-                              else u1[:, i] * u2[:, i]], axis=1))
-    return np.stack(cols, axis=2)
+    o12 = u1[:, :, None] * u2[:, None, :]
+    return np.stack([(u1[:, :, None] * u1[:, None, :])[:, _I, _J] * _TWICE_OFF,
+                     (u2[:, :, None] * u2[:, None, :])[:, _I, _J] * _TWICE_OFF,
+                     (o12 + o12.transpose(0, 2, 1))[:, _I, _J] * (_TWICE_OFF / 2)], axis=1)
 
 
 def _complement(B: np.ndarray) -> np.ndarray:
@@ -134,11 +143,16 @@ def metric_system(U: np.ndarray, B: np.ndarray, h: np.ndarray
 def metric_matrix(U: np.ndarray, B: np.ndarray, h: np.ndarray,
                   system: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """T (3, 3) minimizing sum_k |P_k (G_k tau - h_k)|^2 (Eq. 23 with c_k eliminated);
-    system: metric_system(U, B, h) when the caller has it already.
+    system: metric_system(U, B, h) when the caller has it already."""
+    return metric_solution(*(metric_system(U, B, h) if system is None else system))[0]
 
-    When every h_k is 0 the constraint is homogeneous and T is the unit-norm minimizer
-    (its scale is the free scale of the reconstruction), signed to have positive trace."""
-    A, b = metric_system(U, B, h) if system is None else system
+
+def metric_solution(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """T (3, 3) minimizing |A tau - b| over T's unique entries tau (metric_system), and the
+    singular values of A (descending).
+
+    When b is 0 the constraint is homogeneous and T is the unit-norm minimizer (its scale
+    is the free scale of the reconstruction), signed to have positive trace."""
     if np.abs(b).max(initial=0.0) == 0.0:
         _, s, vt = np.linalg.svd(A, full_matrices=False)
         if len(s) < 6 or s[-2] <= 1e-10 * s[0]:
@@ -153,7 +167,7 @@ def metric_matrix(U: np.ndarray, B: np.ndarray, h: np.ndarray,
     T = np.zeros((3, 3))
     for v, (i, j) in zip(tau, _TRI):
         T[i, j] = T[j, i] = v
-    return T if np.trace(T) >= 0 else -T
+    return (T if np.trace(T) >= 0 else -T), s
 
 
 def rectifier(T: np.ndarray) -> tuple[np.ndarray, int]:
@@ -205,10 +219,18 @@ def shape(M: np.ndarray, W: np.ndarray) -> np.ndarray:
 
 
 def images(M: np.ndarray, points: np.ndarray, centroid: np.ndarray) -> np.ndarray:
-    """Model images (F, N, 2): centroid + M S, built in one (F, N, 2) array."""
-    out = points @ M.reshape(len(centroid), 2, 3).transpose(0, 2, 1)
-    out += centroid[:, None, :]
-    return out
+    """Model images (F, N, 2): centroid + M S, as one product (F, 8) @ (8, 2N) whose
+    output is the (F, N, 2) array itself (F small products of (N, 3) by (3, 2) take 3x
+    as long): row k holds (M_k, t~_k) by coordinate, the right factor S^T and ones
+    interleaved by coordinate, zero where the coordinates differ."""
+    F, N = len(centroid), len(points)
+    left = np.empty((F, 4, 2))
+    left[:, :3] = M.reshape(F, 2, 3).transpose(0, 2, 1)
+    left[:, 3] = centroid
+    right = np.zeros((4, 2, N, 2))
+    right[:3, 0, :, 0] = right[:3, 1, :, 1] = points.T
+    right[3, 0, :, 0] = right[3, 1, :, 1] = 1.0
+    return (left.reshape(F, 8) @ right.reshape(8, 2 * N)).reshape(F, N, 2)
 
 
 def factorize(W: np.ndarray, centroid: np.ndarray, model: Model,
@@ -245,23 +267,27 @@ def factorize(W: np.ndarray, centroid: np.ndarray, model: Model,
     return Factorization(R, t, points, zeta, beta, M, T, clipped, s)
 
 
-def checked_tracks(sequence: Sequence, method: Method) -> np.ndarray:
-    """The sequence's tracks (M, N, 2), refused with InputError unless complete and finite."""
-    x = sequence.tracks
-    # One pass and no temporary: any NaN or inf makes the sum non-finite (pixel values
-    # cannot overflow it).
-    if not np.isfinite(x.sum()):
+def check_complete(values: np.ndarray, method: Method) -> None:
+    """InputError unless `values` (the tracks, or a sum of them) are all finite."""
+    if not np.isfinite(values).all():
         raise InputError(f"{type(method).__name__}: tracks have missing or non-finite "
                          "entries; this method needs complete tracks (use missing=block or "
                          "missing=complete)")
+
+
+def checked_tracks(sequence: Sequence, method: Method) -> np.ndarray:
+    """The sequence's tracks (M, N, 2), refused with InputError unless complete and finite."""
+    x = sequence.tracks
+    check_complete(centroids(x), method)  # one pass and no (M, N, 2) temporary
     return x
 
 
 class AffineMethod(Method):
     """An affine factorization method: its model, and how pixels map to model units.
 
-    Subclasses implement `units(sequence)`, the per-frame origin c (F, 2) and scales (F, 2)
-    with x_model = (u - c) / scale (e.g. the principal point and the focal lengths, for
+    Subclasses implement `units(sequence, centroid)`, the per-frame origin c (F, 2) and
+    scales (F, 2) with x_model = (u - c) / scale (centroid: the image centroids (F, 2) in
+    pixels) (e.g. the principal point and the focal lengths, for
     normalized camera coordinates), and `model(sequence, W, centroid, basis, scale)`, the
     camera model; it may depend on the data (the symmetric camera decides per frame from W,
     its subspace basis = (U, s) and the units' scale). Diagnostics in the model's `info`
@@ -272,7 +298,8 @@ class AffineMethod(Method):
               scale: np.ndarray) -> Model:  # pragma: no cover
         raise NotImplementedError
 
-    def units(self, sequence: Sequence) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover
+    def units(self, sequence: Sequence,
+              centroid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover
         raise NotImplementedError
 
     def depth(self, fac: Factorization, sequence: Sequence) -> np.ndarray:
@@ -280,9 +307,11 @@ class AffineMethod(Method):
         return np.full(len(fac.zeta), math.nan)
 
     def reconstruct(self, sequence: Sequence) -> Reconstruction:
-        x = checked_tracks(sequence, self)
-        c, scale = self.units(sequence)
-        W, centroid = measurement_matrix(x, c, scale)  # of x_model = (x - c) / scale
+        x = sequence.tracks
+        raw = centroids(x)
+        check_complete(raw, self)
+        c, scale = self.units(sequence, raw)
+        W, centroid = measurement_matrix(x, c, scale, raw)  # of x_model = (x - c) / scale
         basis = subspace(W)
         model = self.model(sequence, W, centroid, basis, scale)
         fac = factorize(W, centroid, model, basis)

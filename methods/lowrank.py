@@ -104,15 +104,35 @@ def gram(W: np.ndarray, rank: int) -> tuple[np.ndarray, np.ndarray]:
     return _ritz_right(W, E, rank)
 
 
-def randomized(W: np.ndarray, rank: int, power: int = POWER) -> tuple[np.ndarray, np.ndarray]:
-    """U (m, rank) and the top l singular values by randomized subspace iteration
-    (module docstring); power >= 1."""
+def randomized(W: np.ndarray, rank: int, power: int = POWER
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """U (m, rank), the top l singular values by randomized subspace iteration (module
+    docstring; power >= 1) and the right basis V (n, l) of the last Rayleigh-Ritz step."""
     m, n = W.shape
     V = sketch(n, min(rank + OVERSAMPLE, m, n))
     for _ in range(power):
         Q = _orth(W @ V)
         V = _orth((Q.T @ W).T)  # Q^T W is faster than W^T Q for a C-ordered W
-    return _ritz_right(W, V, rank)
+    return (*_ritz_right(W, V, rank), V)
+
+
+def tracked(W: np.ndarray, rank: int = 3, start: np.ndarray | None = None
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """`subspace` for a sequence of nearby matrices (the affine iterations): U, s and a right
+    basis V (n, l) to pass as `start` for the next matrix (None off the randomized path).
+
+    With a start: one step of subspace iteration from it, Q = orth(W V), then Rayleigh-Ritz
+    on Q, the SVD of Q^T W = U_b s V_b^T: U = Q U_b, next V = V_b^T. Two products with W
+    instead of three; over the iterations this continues the power iteration while W
+    converges (and is exact on rank-3 W, like every path)."""
+    if choose(W.shape) != "randomized":
+        return (*subspace(W, rank), None)
+    if start is None:
+        U, s, V = randomized(W, rank)
+        return _canonical(U), s, V
+    Q = _orth(W @ start)
+    V, s, Ubt = np.linalg.svd((Q.T @ W).T, full_matrices=False)  # tall: 2x faster than wide
+    return _canonical(Q @ Ubt.T[:, :rank]), s, V
 
 
 def subspace(W: np.ndarray, rank: int = 3, path: str | None = None
@@ -126,7 +146,7 @@ def subspace(W: np.ndarray, rank: int = 3, path: str | None = None
     elif path == "gram":
         U, s = gram(W, rank)
     elif path == "randomized":
-        U, s = randomized(W, rank)
+        U, s, _ = randomized(W, rank)
     else:
         raise ConfigError(f"subspace path {path!r}; valid: {', '.join(PATHS)}")
     return _canonical(U), s
@@ -138,5 +158,5 @@ def residual_energy(W: np.ndarray, s: np.ndarray, rank: int = 3) -> float:
     |W|_F^2 - sum_{i<rank} s_i^2 in one pass over W."""
     if len(s) == min(W.shape):
         return float(np.sum(s[rank:] ** 2))
-    total = float(np.einsum("ij,ij->", W, W))
+    total = float(np.vdot(W, W))  # 3x faster than einsum on a contiguous W
     return max(total - float(np.sum(s[:rank] ** 2)), 0.0)

@@ -32,7 +32,7 @@ class Orthographic(AffineMethod):
     def model(self, sequence: Sequence, W, centroid, basis, scale) -> OrthographicModel:
         return OrthographicModel()
 
-    def units(self, sequence: Sequence):
+    def units(self, sequence: Sequence, centroid):
         c = sequence.principal_points()
         F = sequence.frames
         return (np.zeros((F, 2)) if c is None else c), np.ones((F, 2))

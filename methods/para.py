@@ -42,7 +42,7 @@ class Para(AffineMethod):
     def model(self, sequence: Sequence, W, centroid, basis, scale) -> ParaModel:
         return ParaModel()
 
-    def units(self, sequence: Sequence):
+    def units(self, sequence: Sequence, centroid):
         if self.f is not None:
             return sequence.principal_points(), np.full((sequence.frames, 2), float(self.f))
         K = sequence.intrinsics()

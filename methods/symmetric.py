@@ -137,14 +137,6 @@ def beta_scores(U: np.ndarray, s: np.ndarray, T: np.ndarray, centroid: np.ndarra
         return c[:, 1] / (sigma * np.sqrt(V[:, 1, 1]))
 
 
-def constraint_conditioning(A: np.ndarray) -> float:
-    """Ratio of the two smallest singular values of the stacked constraints A (3F, 6) on T
-    (core.metric_system)."""
-    sv = np.linalg.svd(A, compute_uv=False)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return float(sv[-2] / sv[-1]) if len(sv) >= 6 else 0.0
-
-
 def beta_model(W: np.ndarray, centroid: np.ndarray, scale: float,
                basis: tuple[np.ndarray, np.ndarray]) -> SymmetricModel:
     """The per-frame model of the module docstring (pilot, noise, beta test) for the centred
@@ -154,15 +146,19 @@ def beta_model(W: np.ndarray, centroid: np.ndarray, scale: float,
     F = len(centroid)
     pilot = SymmetricModel(np.ones(F, bool))
     B, h = pilot.constraints(centroid)
-    system = core.metric_system(U, B, h)
-    cond = constraint_conditioning(system[0])
+    try:
+        T, sv = core.metric_solution(*core.metric_system(U, B, h))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            cond = float(sv[-2] / sv[-1])
+    except DegenerateError:  # the constraints' null space is larger than one
+        cond = 1.0
     if not cond >= COND_MIN:
         raise DegenerateError(f"symmetric: Eq. (41) does not determine the metric matrix "
                               f"(second-best solution within {cond:.2g}x of the best, need "
                               f">= {COND_MIN:g}x): the centroids' directions and the rotation "
                               "leave T ambiguous")
     sigma = noise_level(W, s)
-    z = beta_scores(U, s, core.metric_matrix(U, B, h, system), centroid, sigma)
+    z = beta_scores(U, s, T, centroid, sigma)
     # A column the core would drop as rounding (centroid on the axis) is off as well.
     seen = np.hypot(*centroid.T) ** 2 > core.RANK_TOL * np.sqrt(2.0)
     final = SymmetricModel((z > Z_BETA) & seen)
@@ -179,14 +175,14 @@ class Symmetric(AffineMethod):
     camera = "principal_point"
     exact_model = "para"  # and weak and orthographic (special cases)
 
-    def units(self, sequence: Sequence):
+    def units(self, sequence: Sequence, centroid):
         c = sequence.principal_points()
         x = sequence.tracks
-        # RMS distance from the principal point, without an (F, N, 2) temporary
-        sums = (np.ones((1, x.shape[1])) @ x)[:, 0]  # (F, 2); x.sum(axis=1) is 10x slower
-        sq = np.einsum("fnk,fnk->", x, x) - 2 * np.einsum("fk,fk->", c, sums) \
-            + x.shape[1] * np.einsum("fk,fk->", c, c)
-        r = float(np.sqrt(max(sq, 0.0) / (x.shape[0] * x.shape[1])))
+        # RMS distance from the principal point, from sum |x|^2 (vdot: a third of a pass;
+        # einsum takes 3x as long) and the centroids; no (F, N, 2) temporary.
+        N = x.shape[1]
+        sq = np.vdot(x, x) - N * np.einsum("fk,fk->", c, 2 * centroid - c)
+        r = float(np.sqrt(max(sq, 0.0) / (x.shape[0] * N)))
         return c, np.full((sequence.frames, 2), r if r > 0 else 1.0)
 
     def model(self, sequence: Sequence, W, centroid, basis, scale) -> SymmetricModel:

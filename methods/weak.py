@@ -33,7 +33,7 @@ class Weak(AffineMethod):
     def model(self, sequence: Sequence, W, centroid, basis, scale) -> WeakModel:
         return WeakModel()
 
-    def units(self, sequence: Sequence):
+    def units(self, sequence: Sequence, centroid):
         K = sequence.intrinsics()
         scale = np.ones((sequence.frames, 2)) if K is None else K[:, [0, 1], [0, 1]]
         return sequence.principal_points(), scale

@@ -72,7 +72,7 @@ def test_both_branches_are_the_two_reversal_solutions(base):
     for br in (a, b):
         assert np.allclose(br.R @ br.R.transpose(0, 2, 1), np.eye(3), atol=1e-12)
         assert np.all(np.linalg.det(br.R) > 0)
-        assert np.abs(br.eps.sum(axis=1)).max() < 1e-12  # centred shape (module doc)
+        assert np.abs(np.asarray(br.eps).sum(axis=1)).max() < 1e-12  # centred shape (module doc)
     # Both give the same affine images Pi_j R_j P_i (Eq. 17), the fit of s_ij (Eq. 18/19).
     s, _ = corrected(x, eps, base)
     images = []

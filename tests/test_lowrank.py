@@ -153,3 +153,44 @@ def test_methods_give_one_reconstruction_whichever_path(method, model, monkeypat
         assert np.abs(rec.points - ref.points).max() < 1e-8 * scale
         assert np.abs(rec.R - ref.R).max() < 1e-8
         assert np.abs(rec.fitted - ref.fitted).max() < 1e-8 * np.abs(ref.fitted).max()
+
+
+def test_tracked_warm_start_exact_on_rank3_data():
+    W = affine_W(40, 300)
+    _, _, V = lowrank.tracked(W)
+    W2 = affine_W(40, 300, seed=1)  # another rank-3 matrix: any start with full-rank V1^T V
+    U, s, _ = lowrank.tracked(W2, 3, V)
+    Ud, sd = lowrank.subspace(W2, 3, "dense")
+    assert np.abs(projector(U) - projector(Ud)).max() < 1e-12
+    assert np.allclose(s[:3], sd[:3], rtol=1e-12)
+
+
+def test_tracked_warm_start_follows_a_converging_sequence():
+    # Noisy W_k approaching W: each warm step continues the power iteration, so the
+    # subspace ends closer to the dense one than the cold randomized path's (one power step).
+    W = affine_W(40, 300, noise=0.3)  # s_4 / s_3 = 0.06; cold: sin 3.4e-4, warm: 1.7e-6
+    rng = np.random.default_rng(2)
+    Ud, _ = lowrank.subspace(W, 3, "dense")
+    U, _, V = lowrank.tracked(W + 0.01 * rng.standard_normal(W.shape))
+    cold = np.sin(subspace_angles(lowrank.subspace(W, 3, "randomized")[0], Ud)).max()
+    for k in range(1, 6):
+        U, _, V = lowrank.tracked(W + 0.01 * 0.3**k * rng.standard_normal(W.shape), 3, V)
+    assert np.sin(subspace_angles(U, Ud)).max() < 0.5 * cold
+
+
+def test_small_matrices_are_not_tracked():
+    assert lowrank.tracked(affine_W(11, 50))[2] is None
+
+
+def test_affine_iterations_with_the_warm_subspace_agree_with_the_dense_path(monkeypatch):
+    # Christy D = 3, 1 px: 30 x 300 takes the randomized path; measured agreement 1e-7 to
+    # 2e-6 of the shape's size, 10x below what the limits allow.
+    from datasets.synthetic import Christy
+
+    seq = Christy(D=3.0, frames=30, points=300).sequence(np.random.default_rng(7))
+    assert lowrank.choose((60, 300)) == "randomized"
+    fast = AffineIterative().reconstruct(seq)
+    monkeypatch.setattr(lowrank, "choose", lambda shape: "dense")
+    dense = AffineIterative().reconstruct(seq)
+    assert fast.info["iterations"] == dense.info["iterations"]
+    assert np.abs(fast.points - dense.points).max() < 2e-5 * np.abs(dense.points).max()

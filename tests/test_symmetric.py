@@ -149,8 +149,8 @@ class _Rescaled(Symmetric):
 
     factor: float = 1.0
 
-    def units(self, sequence):
-        c, scale = super().units(sequence)
+    def units(self, sequence, centroid):
+        c, scale = super().units(sequence, centroid)
         return c, scale * self.factor
 
 
@@ -233,11 +233,36 @@ def test_approach_within_15_percent_of_the_best_para():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="per-frame beta leaves one constraint per frame while "
-                   "the centroid keeps one direction: measured 1.29x the best para (f = 600) over "
-                   "60 trials, 1.24x over 200; 0.90x weak")
+@pytest.mark.xfail(strict=True, reason="per-frame beta leaves one constraint per frame on T: "
+                   "measured 1.29x the best para (f = 600) over 60 trials, 1.24x over 200; "
+                   "0.90x weak. A maximum-likelihood fit of the symmetric camera (bundle "
+                   "adjustment of all zeta, beta, R, S from this answer) gives 1.22x over 30, "
+                   "so the target is beyond what the model's data determine here (README)")
 def test_lateral_within_15_percent_of_the_best_para():
     assert best_para_ratio(Lateral()) < 1.15
+
+
+@pytest.mark.slow
+def test_with_paras_metric_matrix_the_symmetric_steps_lose_nothing(monkeypatch):
+    # Where the lateral gap comes from: given para's T (true f) on the same subspace, the
+    # rest of the symmetric recipe (zeta, beta free per frame by Eq. 40, Eq. 42, S = M^+ W)
+    # is as accurate as para: measured 0.9998x over 60 trials. So the whole gap is the
+    # variance of T from Eq. (41)'s one constraint per frame.
+    from methods.para import ParaModel
+
+    solve, errors = core.metric_solution, {"symmetric": [], "para": []}
+    for k in range(20):
+        seq = Lateral().sequence(np.random.default_rng([2024, k]))
+        W, cen = core.measurement_matrix(seq.tracks, seq.principal_points(),
+                                         np.full((seq.frames, 2), 600.0))
+        Tp = core.metric_matrix(core.subspace(W)[0], *ParaModel().constraints(cen))
+        monkeypatch.setattr(core, "metric_solution", lambda A, b: (Tp, solve(A, b)[1]))
+        errors["symmetric"].append(align_rms(seq.truth.points,
+                                             Symmetric().reconstruct(seq).points, mirror=True))
+        monkeypatch.setattr(core, "metric_solution", solve)
+        errors["para"].append(align_rms(seq.truth.points,
+                                        Para(f=600.0).reconstruct(seq).points, mirror=True))
+    assert np.mean(errors["symmetric"]) == pytest.approx(np.mean(errors["para"]), rel=0.02)
 
 
 @pytest.mark.slow
