@@ -235,9 +235,9 @@ def test_approach_within_15_percent_of_the_best_para():
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="per-frame beta leaves one constraint per frame on T: "
                    "measured 1.29x the best para (f = 600) over 60 trials, 1.24x over 200; "
-                   "0.90x weak. A maximum-likelihood fit of the symmetric camera (bundle "
-                   "adjustment of all zeta, beta, R, S from this answer) gives 1.22x over 30, "
-                   "so the target is beyond what the model's data determine here (README)")
+                   "0.90x weak. The least-squares fit of the symmetric camera model itself "
+                   "(all zeta, beta, R, S) gives 1.25-1.30x (a test below), so the target is "
+                   "beyond what this model determines here (README)")
 def test_lateral_within_15_percent_of_the_best_para():
     assert best_para_ratio(Lateral()) < 1.15
 
@@ -263,6 +263,53 @@ def test_with_paras_metric_matrix_the_symmetric_steps_lose_nothing(monkeypatch):
         errors["para"].append(align_rms(seq.truth.points,
                                         Para(f=600.0).reconstruct(seq).points, mirror=True))
     assert np.mean(errors["symmetric"]) == pytest.approx(np.mean(errors["para"]), rel=0.02)
+
+
+def symmetric_least_squares(seq, rec):
+    """Points (N, 3) of the least-squares fit of the symmetric camera (Eq. 36: R, zeta, beta
+    per frame and every point, the maximum-likelihood estimate for Gaussian noise) to the
+    images in the method's units, started from Symmetric's answer `rec`."""
+    from scipy.optimize import least_squares
+    from scipy.sparse import lil_matrix
+
+    F, N = seq.frames, seq.points
+    origin, scale = Symmetric().units(seq, core.centroids(seq.tracks))
+    W, cen = core.measurement_matrix(seq.tracks, origin, scale)
+
+    def unpack(p):
+        return (Rotation.from_rotvec(p[:3 * F].reshape(F, 3)).as_matrix(),
+                np.exp(p[3 * F:4 * F]), p[4 * F:5 * F], p[5 * F:].reshape(N, 3))
+
+    def residual(p):
+        R, zeta, beta, S = unpack(p)
+        return (W - core.model_motion(R, zeta, beta, cen) @ S.T).ravel()
+
+    J = lil_matrix((2 * F * N, 5 * F + 3 * N), dtype=int)  # residual (2f + c) N + n
+    for f in range(F):
+        J[2 * f * N:2 * (f + 1) * N, [3 * f, 3 * f + 1, 3 * f + 2, 3 * F + f, 4 * F + f]] = 1
+    for n in range(N):
+        J[[r * N + n for r in range(2 * F)], 5 * F + 3 * n:5 * F + 3 * n + 3] = 1
+    p0 = np.r_[Rotation.from_matrix(rec.R).as_rotvec().ravel(), np.log(rec.info["zeta"]),
+               rec.info["beta"], rec.points.ravel()]
+    fit = least_squares(residual, p0, jac_sparsity=J, x_scale="jac")
+    assert fit.cost < 0.5 * (residual(p0) ** 2).sum()  # it did fit better than the start
+    return unpack(fit.x)[3]
+
+
+@pytest.mark.slow
+def test_even_the_least_squares_symmetric_camera_misses_the_lateral_target():
+    # Why the 1.15 target above stays an expected failure: the statistically best fit of
+    # the symmetric camera model itself is no closer to para. Measured 1.25x over these 20
+    # trials (1.30x over 60) against 1.35x (1.29x) for the linear method.
+    fit, para = [], []
+    for k in range(20):
+        seq = Lateral().sequence(np.random.default_rng([2024, k]))
+        fit.append(align_rms(seq.truth.points,
+                             symmetric_least_squares(seq, Symmetric().reconstruct(seq)),
+                             mirror=True))
+        para.append(align_rms(seq.truth.points, Para(f=600.0).reconstruct(seq).points,
+                              mirror=True))
+    assert np.mean(fit) / np.mean(para) > 1.15
 
 
 @pytest.mark.slow
