@@ -24,6 +24,8 @@ from bench.types import RESULT_COLUMNS, SCHEMA_VERSION, ConfigError, InputError
 EXTRA_COLUMNS = ("points_total", "ml_ratio", "completion_px", "ref_seconds", "method_params",
                  "dataset_params", "info", "version", "commit", "schema")
 COLUMNS = RESULT_COLUMNS + EXTRA_COLUMNS
+_HEADER = (",".join(COLUMNS) + "\n").encode()  # what csv.DictWriter.writeheader writes
+_json = json.JSONEncoder(sort_keys=True, default=str).encode  # json.dumps makes one per call
 
 
 @functools.cache
@@ -82,7 +84,7 @@ class Record:
         out = {}
         for k, v in vars(self).items():  # not asdict: it deep-copies the dicts on every row
             if isinstance(v, dict):
-                v = json.dumps(v, sort_keys=True, default=str)
+                v = _json(v) if v else "{}"  # what the encoder gives, for free
             elif v is None or (isinstance(v, float) and math.isnan(v)):
                 v = ""
             elif isinstance(v, float):
@@ -138,15 +140,17 @@ class ResultsFile:
         return {(r["method"], r["dataset"], int(r["trial"])) for r in rows}
 
     def append(self, record: Record) -> None:
-        buf = io.StringIO()
-        writer = csv.DictWriter(buf, fieldnames=COLUMNS, lineterminator="\n")
-        new = not self.path.exists() or self.path.stat().st_size == 0
-        if new:
-            writer.writeheader()
-        writer.writerow(record.row())
+        row, buf = record.row(), io.StringIO()
+        if tuple(row) == COLUMNS:  # the usual case: a csv.writer costs half a DictWriter
+            csv.writer(buf, lineterminator="\n").writerow(row.values())
+        else:  # e.g. an attribute added to the record: DictWriter rejects it as before
+            csv.DictWriter(buf, fieldnames=COLUMNS, lineterminator="\n").writerow(row)
+        line = buf.getvalue().encode()
         fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
         try:
-            os.write(fd, buf.getvalue().encode())
+            if os.fstat(fd).st_size == 0:  # a new or empty file: the header, in the same write
+                line = _HEADER + line
+            os.write(fd, line)
         finally:
             os.close(fd)
 

@@ -24,14 +24,38 @@ from bench.types import (DegenerateError, InputError, Reconstruction, Sequence,
 METRIC_VERSION = 1  # bump when a definition below changes
 
 
-def _normalized(points: np.ndarray, name: str) -> np.ndarray:
-    """Centroid to the origin, RMS radius 1; raise when the set has rank < 2."""
-    c = points - points.mean(axis=0)
-    s = np.sqrt(np.clip(np.linalg.eigvalsh(c.T @ c), 0.0, None))[::-1]  # singular values of c
-    if s[0] == 0 or s[1] <= 1e-6 * s[0]:  # eigvalsh resolves s down to ~1e-8 s[0]
-        raise DegenerateError(f"{name}: the point set has rank < 2 (collinear or coincident); "
-                              "it cannot be aligned")
-    return c / math.sqrt((c**2).sum() / len(c))
+def _rank_2(gram: list) -> bool:
+    """Whether a centred point set with Gram matrix `gram` (3 x 3, nested lists) has singular
+    values s[1] > 1e-6 s[0]. Its invariants answer for every set far from that limit; only
+    near it does eigvalsh decide (its call costs as much as ten array operations)."""
+    (a, b, c), (_, d, e), (_, _, f) = gram
+    trace = a + d + f  # s0^2 + s1^2 + s2^2 >= s0^2
+    minors = a * d - b * b + a * f - c * c + d * f - e * e  # sum of s_i^2 s_j^2 <= 3 s0^2 s1^2
+    if minors > 1e-9 * trace * trace:  # so s1^2 / s0^2 > 3e-10 >> 1e-12, rounding included
+        return True
+    s = np.sqrt(np.clip(np.linalg.eigvalsh(gram), 0.0, None))[::-1]
+    return not (s[0] == 0 or s[1] <= 1e-6 * s[0])  # eigvalsh resolves s down to ~1e-8 s[0]
+
+
+def _normalized(truth: np.ndarray, est: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Both point sets (N, 3) with centroid at the origin and RMS radius 1; raise when
+    either has rank < 2 (truth checked first)."""
+    c = np.array((truth, est))
+    c -= c.sum(axis=1, keepdims=True) / c.shape[1]
+    grams = (c.transpose(0, 2, 1) @ c).tolist()
+    for gram, name in zip(grams, ("truth", "reconstruction")):
+        if not _rank_2(gram):
+            raise DegenerateError(f"{name}: the point set has rank < 2 (collinear or "
+                                  "coincident); it cannot be aligned")
+    n = c.shape[1]
+    radii = [math.sqrt((m[0][0] + m[1][1] + m[2][2]) / n) for m in grams]  # trace = n r^2
+    return c[0] / radii[0], c[1] / radii[1]
+
+
+def _det3(m: np.ndarray) -> float:
+    """Determinant of a 3 x 3 matrix (np.linalg.det costs more than the whole formula)."""
+    (a, b, c), (d, e, f), (g, h, i) = m.tolist()
+    return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
 
 
 def align_rms(truth: np.ndarray, est: np.ndarray, mirror: bool = False) -> float:
@@ -54,19 +78,24 @@ def aligned_rms_pair(truth: np.ndarray, est: np.ndarray) -> tuple[float, float]:
         raise InputError(f"align_rms: expected truth and est of one shape (N, 3), found "
                          f"{truth.shape} and {est.shape}")
     keep = np.isfinite(est).all(axis=1) & np.isfinite(truth).all(axis=1)
-    if keep.sum() < 3:
-        raise DegenerateError(f"align_rms: {int(keep.sum())} finite points; at least 3 needed")
-    g = _normalized(truth[keep], "truth")
-    e = _normalized(est[keep], "reconstruction")
+    n = int(np.count_nonzero(keep))
+    if n < 3:
+        raise DegenerateError(f"align_rms: {n} finite points; at least 3 needed")
+    if n < len(keep):
+        truth, est = truth[keep], est[keep]
+    g, e = _normalized(truth, est)
     u, _, vt = np.linalg.svd(e.T @ g)
-    d = np.sign(np.linalg.det(u @ vt)) or 1.0
-    rms = []
-    for flip in ([1.0, 1.0, d], [1.0, 1.0, 1.0]):
-        # R = V D U^T maps e onto g; the residual is formed explicitly (not as
-        # sqrt(2 - 2 tr(S D) / n), which cancels below ~1e-8). D = I: any orthogonal map.
-        R = (vt.T * flip) @ u.T
-        rms.append(math.sqrt(((g - e @ R.T) ** 2).sum() / len(g)))
-    return rms[0], min(rms)
+    # R = V D U^T maps e onto g: D = I for any orthogonal map, D = diag(1, 1, det(V U^T))
+    # for rotations only. The residuals are formed explicitly (not as sqrt(2 - 2 tr(S D) / n),
+    # which cancels below ~1e-8).
+    Rt = u @ vt  # R^T for D = I
+    r = g - e @ Rt
+    mirrored = math.sqrt((r * r).sum() / n)
+    if _det3(Rt) >= 0:  # a rotation already: the same map for both
+        return mirrored, mirrored
+    r = g - e @ ((u * (1.0, 1.0, -1.0)) @ vt)
+    proper = math.sqrt((r * r).sum() / n)
+    return proper, min(proper, mirrored)
 
 
 def rotation_error_deg(R_true: np.ndarray, R_est: np.ndarray) -> float:
@@ -74,14 +103,16 @@ def rotation_error_deg(R_true: np.ndarray, R_est: np.ndarray) -> float:
 
     Frames with NaN rotations are left out (frame 0 must be known)."""
     ok = np.isfinite(R_est).all(axis=(1, 2))
-    if not ok[0] or ok.sum() < 2:
+    known = np.count_nonzero(ok)
+    if not ok[0] or known < 2:
         return math.nan
-    rel_est = R_est[ok] @ R_est[0].T
-    rel_true = R_true[ok] @ R_true[0].T
+    if known < len(ok):
+        R_true, R_est = R_true[ok], R_est[ok]
+    diff = R_est @ R_est[0].T - R_true @ R_true[0].T
     # |A - B|_F = 2 sqrt(2) sin(theta / 2): accurate near 0, unlike arccos of the trace.
-    chord = np.linalg.norm(rel_est - rel_true, axis=(1, 2)) / (2 * math.sqrt(2))
-    ang = np.degrees(2 * np.arcsin(np.clip(chord, 0.0, 1.0)))[1:]
-    return float(math.sqrt(np.mean(ang**2)))
+    chord = np.sqrt((diff * diff).sum(axis=(1, 2))[1:]) / (2 * math.sqrt(2))
+    half = np.arcsin(np.minimum(chord, 1.0))  # chord >= 0; half the angles, radians
+    return math.degrees(2 * math.sqrt((half * half).sum() / len(half)))
 
 
 def pixel_rms(predicted: np.ndarray, tracks: np.ndarray) -> float:
@@ -91,7 +122,7 @@ def pixel_rms(predicted: np.ndarray, tracks: np.ndarray) -> float:
     is not scored either (the record's `points` says how many were)."""
     r = predicted - tracks
     r = r[np.isfinite(r)]
-    return float(math.sqrt(np.mean(r**2))) if r.size else math.nan
+    return math.sqrt((r * r).sum() / r.size) if r.size else math.nan
 
 
 def score(sequence: Sequence, rec: Reconstruction) -> dict:
@@ -100,8 +131,7 @@ def score(sequence: Sequence, rec: Reconstruction) -> dict:
     rec.validate(sequence.frames, sequence.points)
     out = dict(shape_rms=math.nan, shape_rms_mirror=math.nan, mirror_ok=None,
                rot_err_deg=math.nan, fit_px=math.nan, reproj_px=math.nan)
-    have = np.isfinite(rec.points).all(axis=1)
-    out["points"] = int(have.sum())
+    out["points"] = int(np.count_nonzero(np.isfinite(rec.points).all(axis=1)))
     truth = sequence.truth
     if truth is not None and truth.points is not None:
         out["shape_rms"], out["shape_rms_mirror"] = aligned_rms_pair(truth.points, rec.points)

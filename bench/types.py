@@ -63,16 +63,21 @@ def check_array(name: str, a: Any, shape: tuple, *, finite: bool = True,
     The message names the array, the expected and the found shape, e.g.
     ``tracks: expected shape (M, N, 2), found (11, 50)``.
     """
-    try:
-        if np.iscomplexobj(a):  # a cast to float64 would drop the imaginary part silently
-            raise InputError(f"{name}: expected real numbers, found a complex array")
-        arr = np.asarray(a, dtype=np.float64)
-    except (TypeError, ValueError, OverflowError) as exc:
-        raise InputError(f"{name}: expected a numeric array, found {type(a).__name__} ({exc})") from None
-    expected = "(" + ", ".join("?" if s is None else str(s) for s in shape) + ")"
-    if arr.ndim != len(shape) or any(s is not None and s != d for s, d in zip(shape, arr.shape)):
+    if type(a) is np.ndarray and a.dtype == np.float64:
+        arr = a  # nothing to convert (the usual case)
+    else:
+        try:
+            if np.iscomplexobj(a):  # a cast to float64 would drop the imaginary part silently
+                raise InputError(f"{name}: expected real numbers, found a complex array")
+            arr = np.asarray(a, dtype=np.float64)
+        except (TypeError, ValueError, OverflowError) as exc:
+            raise InputError(f"{name}: expected a numeric array, found {type(a).__name__} "
+                             f"({exc})") from None
+    if arr.shape != shape and (arr.ndim != len(shape) or any(
+            s is not None and s != d for s, d in zip(shape, arr.shape))):
+        expected = "(" + ", ".join("?" if s is None else str(s) for s in shape) + ")"
         raise InputError(f"{name}: expected shape {expected}, found {tuple(arr.shape)}")
-    if finite:
+    if finite and not np.isfinite(arr).all():  # one pass when all is finite (the usual case)
         bad = np.isinf(arr) if allow_nan else ~np.isfinite(arr)
         if bad.any():
             what = "inf" if allow_nan or np.isinf(arr).any() else "NaN"
@@ -136,19 +141,21 @@ class Sequence:
             raise InputError(f"tracks: {M} frames x {N} points; at least {MIN_FRAMES} frames "
                              f"and {MIN_POINTS} points are needed")
         # A point is either seen (both coordinates) or not (both NaN).
-        half = np.isnan(self.tracks[..., 0]) != np.isnan(self.tracks[..., 1])
-        if half.any():
-            m, n = (int(i) for i in np.argwhere(half)[0])
-            raise InputError(f"tracks: frame {m} point {n} has one coordinate NaN and one not")
+        nan = np.isnan(self.tracks)
+        if nan.any():
+            half = nan[..., 0] != nan[..., 1]
+            if half.any():
+                m, n = (int(i) for i in np.argwhere(half)[0])
+                raise InputError(f"tracks: frame {m} point {n} has one coordinate NaN and "
+                                 "one not")
         if self.K is not None:
             try:
                 ndim = np.asarray(self.K, dtype=np.float64).ndim
             except (TypeError, ValueError, OverflowError):
                 ndim = 2  # check_array below says what is wrong
-            self.K = check_array("K", self.K, (3, 3) if ndim == 2 else (M, 3, 3))
-            Ks = self.intrinsics()
-            if np.any(Ks[:, 0, 0] <= 0) or np.any(Ks[:, 1, 1] <= 0) or np.any(
-                    np.abs(Ks[:, 2] - [0, 0, 1]) > 1e-12):
+            K = self.K = check_array("K", self.K, (3, 3) if ndim == 2 else (M, 3, 3))
+            focal = K.diagonal(0, -2, -1)[..., :2]
+            if focal.min() <= 0 or np.abs(K[..., 2, :] - (0.0, 0.0, 1.0)).max() > 1e-12:
                 raise InputError("K: expected upper-triangular intrinsics with positive focal "
                                  "lengths and last row (0, 0, 1)")
         if self.principal_point is not None:

@@ -31,22 +31,24 @@ def project(points: np.ndarray, R: np.ndarray, t: np.ndarray, K: np.ndarray,
     if model not in MODELS:
         raise ValueError(f"unknown camera model {model!r}; valid: {', '.join(MODELS)}")
     Xc = camera_points(points, R, t)
-    Ks = np.broadcast_to(K, (len(R), 3, 3))
+    K = np.asarray(K)
+    pp = K[..., None, :2, 2]  # principal points, (1, 2) or (M, 1, 2)
     if model == "orthographic":
-        return Xc[..., :2] + Ks[:, None, :2, 2]
-    c = camera_points(points.mean(axis=0, keepdims=True), R, t)  # (M, 1, 3)
-    cz = c[..., 2:3]
+        return Xc[..., :2] + pp
     if model == "perspective":
         xy = Xc[..., :2] / Xc[..., 2:3]
-    elif model == "weak":
-        xy = Xc[..., :2] / cz
     else:
-        xy = Xc[..., :2] / cz - c[..., :2] * (Xc[..., 2:3] - cz) / cz**2
-    out = xy @ Ks[:, :2, :2].transpose(0, 2, 1)
-    out += Ks[:, None, :2, 2]
+        c = camera_points(points.mean(axis=0, keepdims=True), R, t)  # (M, 1, 3)
+        cz = c[..., 2:3]
+        if model == "weak":
+            xy = Xc[..., :2] / cz
+        else:
+            xy = Xc[..., :2] / cz - c[..., :2] * (Xc[..., 2:3] - cz) / cz**2
+    out = xy @ K[..., :2, :2].swapaxes(-1, -2)
+    out += pp
     return out
 
 
 def depths(points: np.ndarray, R: np.ndarray, t: np.ndarray) -> np.ndarray:
     """Depths Z_c (M, N) of the points in every camera."""
-    return camera_points(points, R, t)[..., 2]
+    return R[:, 2] @ np.asarray(points).T + t[:, 2:]  # the third rows of the poses only

@@ -6,6 +6,8 @@ object's orientation as the camera sees it.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.spatial.transform import Rotation
 
@@ -27,7 +29,7 @@ def number(gen: str, param: str, value, low: float | None = None, *,
     ok = not isinstance(value, bool) and isinstance(value, (int, float, np.integer, np.floating))
     if ok:
         value = float(value)
-        ok = np.isfinite(value) and (low is None or (value > low if strict else value >= low))
+        ok = math.isfinite(value) and (low is None or (value > low if strict else value >= low))
     if not ok:
         bound = "" if low is None else f" {'>' if strict else '>='} {low:g}"
         raise ConfigError(f"{gen}: `{param}` must be a finite number{bound}, got {value!r}")
@@ -50,9 +52,9 @@ def vector(gen: str, param: str, value, n: int) -> np.ndarray:
 def random_object(rng: np.random.Generator, n: int, radius: float) -> np.ndarray:
     """n points (n, 3) uniform in a ball of `radius`, shifted so their centroid is the origin."""
     d = rng.standard_normal((n, 3))
-    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    d /= np.sqrt((d * d).sum(axis=1, keepdims=True))  # = np.linalg.norm, with less overhead
     X = d * (radius * rng.uniform(size=(n, 1)) ** (1.0 / 3.0))
-    return X - X.mean(axis=0)
+    return X - X.sum(axis=0) / n  # = X.mean(axis=0), without its per-call overhead
 
 
 def axis_rotation(axis: np.ndarray, degrees) -> np.ndarray:
@@ -63,8 +65,15 @@ def axis_rotation(axis: np.ndarray, degrees) -> np.ndarray:
 
 def euler_rotation(degrees: np.ndarray) -> np.ndarray:
     """Rotations (..., 3, 3) Rz(c) Ry(b) Rx(a) for degrees (..., 3) = (a, b, c) about x, y, z
-    (extrinsic x, then y, then z)."""
-    return Rotation.from_euler("xyz", degrees, degrees=True).as_matrix()
+    (extrinsic x, then y, then z; scipy's Rotation.from_euler("xyz"), without its overhead)."""
+    d = np.asarray(degrees, dtype=np.float64)
+    r = np.radians(d.reshape(-1, 3))
+    (ca, cb, cc), (sa, sb, sc) = np.cos(r).T, np.sin(r).T
+    ccsb, scsb = cc * sb, sc * sb
+    entries = (cc * cb, ccsb * sa - sc * ca, ccsb * ca + sc * sa,  # Rz @ Ry @ Rx multiplied out
+               sc * cb, scsb * sa + cc * ca, scsb * ca - cc * sa,
+               -sb, cb * sa, cb * ca)
+    return np.array(entries).T.reshape(d.shape[:-1] + (3, 3))
 
 
 def line_motion(frames: int, start: np.ndarray, end: np.ndarray,
@@ -74,7 +83,7 @@ def line_motion(frames: int, start: np.ndarray, end: np.ndarray,
 
     Returns R (M, 3, 3), t (M, 3).
     """
-    s = np.linspace(0.0, 1.0, frames)
+    s = np.arange(frames) / max(frames - 1, 1)  # np.linspace(0, 1, frames), less overhead
     R = euler_rotation(s[:, None] * np.asarray(rotation, dtype=np.float64))
     t = start + s[:, None] * (end - start)
     return R, t
@@ -97,10 +106,9 @@ def check_visible(gen: str, points: np.ndarray, R: np.ndarray, t: np.ndarray,
         raise ConfigError(f"{gen}: point {n} is behind the camera in frame {m} "
                           f"(depth {z[m, n]:.3g}); {hint}")
     w, h = size
-    inside = ((pixels[..., 0] >= 0) & (pixels[..., 0] <= w)
-              & (pixels[..., 1] >= 0) & (pixels[..., 1] <= h))
+    inside = (pixels >= 0) & (pixels <= np.array([w, h], dtype=np.float64))  # x <= w, y <= h
     if not inside.all():
-        m, n = (int(i) for i in np.argwhere(~inside)[0])
+        m, n = (int(i) for i in np.argwhere(~inside)[0][:2])
         x, y = pixels[m, n]
         raise ConfigError(f"{gen}: point {n} leaves the {w}x{h} image in frame {m} "
                           f"(at {x:.0f}, {y:.0f} px); {hint}")

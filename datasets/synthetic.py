@@ -37,7 +37,9 @@ from datasets.scenes import (axis_rotation, integer, intrinsics, line_motion, nu
 
 def _plain(value: Any) -> Any:
     """Parameters as plain Python values (Hydra passes ListConfig for lists)."""
-    if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__"):
+    if value is None or isinstance(value, (int, float, str, bytes)):  # leaves, tested first
+        return value
+    if not hasattr(value, "__iter__"):
         return value
     return [_plain(v) for v in value]
 
@@ -120,10 +122,10 @@ class Approach(_Synthetic):
 
     def poses(self, frames, X):
         gen = self.label
-        start = np.r_[vector(gen, "start_offset", self.start_offset, 2),
-                      number(gen, "start_distance", self.start_distance, 0.0)]
-        end = np.r_[vector(gen, "end_offset", self.end_offset, 2),
-                    number(gen, "end_distance", self.end_distance, 0.0)]
+        start = np.array([*vector(gen, "start_offset", self.start_offset, 2),
+                          number(gen, "start_distance", self.start_distance, 0.0)])
+        end = np.array([*vector(gen, "end_offset", self.end_offset, 2),
+                        number(gen, "end_distance", self.end_distance, 0.0)])
         R, t = line_motion(frames, start, end, vector(gen, "rotation", self.rotation, 3))
         return R, t, {}
 
@@ -211,8 +213,8 @@ class Lateral(_Synthetic):
     def poses(self, frames, X):
         gen = self.label
         z = number(gen, "distance", self.distance, 0.0)
-        start = np.r_[vector(gen, "start_offset", self.start_offset, 2), z]
-        end = np.r_[vector(gen, "end_offset", self.end_offset, 2), z]
+        start = np.array([*vector(gen, "start_offset", self.start_offset, 2), z])
+        end = np.array([*vector(gen, "end_offset", self.end_offset, 2), z])
         R, t = line_motion(frames, start, end, vector(gen, "rotation", self.rotation, 3))
         return R, t, {}
 
@@ -242,8 +244,8 @@ class Orbit(_Synthetic):
 
     def poses(self, frames, X):
         gen = self.label
-        t = np.r_[vector(gen, "offset", self.offset, 2),
-                  number(gen, "distance", self.distance, 0.0)]
+        t = np.array([*vector(gen, "offset", self.offset, 2),
+                      number(gen, "distance", self.distance, 0.0)])
         arc = number(gen, "arc", self.arc)
         tilt = axis_rotation([1, 0, 0], number(gen, "elevation", self.elevation))
         s = np.linspace(-0.5, 0.5, frames)

@@ -122,22 +122,30 @@ def _metric_rows(U: np.ndarray) -> np.ndarray:
                      (o12 + o12.transpose(0, 2, 1))[:, _I, _J] * (_TWICE_OFF / 2)], axis=1)
 
 
-def _complement(B: np.ndarray) -> np.ndarray:
-    """P (F, 3, 3): orthogonal projectors onto the complement of span(B_k) per frame."""
-    if B.shape[2] == 0:
-        return np.broadcast_to(np.eye(3), (len(B), 3, 3))
-    u, s, _ = np.linalg.svd(B, full_matrices=True)  # u (F, 3, 3), s (F, k)
-    rank = (s > RANK_TOL * np.maximum(s[:, :1], 1e-300)).sum(axis=1)
-    uc = u * (np.arange(3)[None, :] >= rank[:, None])[:, None, :]
-    return uc @ uc.transpose(0, 2, 1)
+def _complement(B: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """P (F, 3, 3): orthogonal projectors onto the complement of span(B_k) per frame, and
+    the pseudo-inverses B_k^+ (F, k, 3) (singular values above RANK_TOL times the largest),
+    from one batched SVD."""
+    F, _, k = B.shape
+    if k == 0:
+        return np.broadcast_to(np.eye(3), (F, 3, 3)), np.zeros((F, 0, 3))
+    u, s, vt = np.linalg.svd(B, full_matrices=True)  # u (F, 3, 3), s (F, k)
+    keep = s > RANK_TOL * np.maximum(s[:, :1], 1e-300)
+    uc = u * (np.arange(3)[None, :] >= keep.sum(axis=1)[:, None])[:, None, :]
+    inv = np.divide(1.0, s, out=np.zeros_like(s), where=keep)
+    return uc @ uc.transpose(0, 2, 1), (vt.transpose(0, 2, 1) * inv[:, None, :]) @ \
+        u[:, :, :k].transpose(0, 2, 1)
+
+
+def _system(U: np.ndarray, P: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    return (P @ _metric_rows(U)).reshape(-1, 6), (P @ h[..., None]).reshape(-1)
 
 
 def metric_system(U: np.ndarray, B: np.ndarray, h: np.ndarray
                   ) -> tuple[np.ndarray, np.ndarray]:
     """The stacked metric constraints A (3F, 6), b (3F,) on T's 6 unique entries tau:
     A tau = b is P_k G_k tau = P_k h_k for every frame (Eq. 23 with c_k eliminated)."""
-    P = _complement(B)
-    return (P @ _metric_rows(U)).reshape(-1, 6), (P @ h[..., None]).reshape(-1)
+    return _system(U, _complement(B)[0], h)
 
 
 def metric_matrix(U: np.ndarray, B: np.ndarray, h: np.ndarray,
@@ -193,8 +201,10 @@ def motion(M: np.ndarray, zeta: np.ndarray, beta: np.ndarray,
     L[:, 0, 0] = L[:, 1, 1] = L[:, 2, 2] = 1.0
     L[:, 0, 2], L[:, 1, 2] = -p, -q
     L[:, 2, 0], L[:, 2, 1] = p, q
-    rhs = np.stack([zeta[:, None] * m1, zeta[:, None] * m2,
-                    (zeta**2)[:, None] * np.cross(m1, m2)], axis=1)
+    rhs = np.empty((F, 3, 3))
+    rhs[:, 0], rhs[:, 1] = zeta[:, None] * m1, zeta[:, None] * m2
+    for i, j, k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):  # m1 x m2 (np.cross costs 5x more)
+        rhs[:, 2, i] = zeta**2 * (m1[:, j] * m2[:, k] - m1[:, k] * m2[:, j])
     Rraw = np.linalg.solve(L, rhs)
     u, _, vt = np.linalg.svd(Rraw)
     d = np.sign(np.linalg.det(u @ vt))
@@ -245,13 +255,14 @@ def factorize(W: np.ndarray, centroid: np.ndarray, model: Model,
         raise DegenerateError("the centred measurements have rank < 3: the points are "
                               "coplanar or the motion is degenerate; shape is not determined")
     B, h = model.constraints(centroid)
-    T = metric_matrix(U, B, h)
+    P, B_plus = _complement(B)
+    T, _ = metric_solution(*_system(U, P, h))
     A, clipped = rectifier(T)
     M = U @ A
     # Eq. (40) by least squares: Pi Pi^T = h + B c, with g = (u1.Tu1, u2.Tu2, u1.Tu2).
     g = np.stack([(M[0::2] ** 2).sum(1), (M[1::2] ** 2).sum(1),
                   (M[0::2] * M[1::2]).sum(1)], axis=1)
-    c = (np.linalg.pinv(B, rcond=RANK_TOL) @ (g - h)[..., None])[..., 0]
+    c = (B_plus @ (g - h)[..., None])[..., 0]
     zeta, beta = model.zeta_beta(c, centroid)
     bad = ~(np.isfinite(zeta) & (zeta > 0))
     if bad.any():

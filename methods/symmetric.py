@@ -84,11 +84,11 @@ class SymmetricModel:
         self.info: dict = {}
 
     def constraints(self, centroid):
-        tx, ty = centroid[:, 0], centroid[:, 1]
-        F = len(centroid)
-        b1 = np.tile([1.0, 1.0, 0.0], (F, 1))
-        b2 = np.stack([tx**2, ty**2, tx * ty], axis=1) * self.beta_on[:, None]
-        return np.stack([b1, b2], axis=2), np.zeros((F, 3))
+        tx, ty = centroid[:, 0] * self.beta_on, centroid[:, 1]
+        B = np.zeros((len(centroid), 3, 2))
+        B[:, 0, 0] = B[:, 1, 0] = 1.0
+        B[:, 0, 1], B[:, 1, 1], B[:, 2, 1] = tx * centroid[:, 0], ty * ty * self.beta_on, tx * ty
+        return B, np.zeros((len(centroid), 3))
 
     def zeta_beta(self, c, centroid):
         self.info["negative_beta2"] = np.flatnonzero(c[:, 1] < 0).tolist()
@@ -110,12 +110,13 @@ def metric_values(M: np.ndarray) -> np.ndarray:
     return np.stack([(m1**2).sum(1), (m2**2).sum(1), (m1 * m2).sum(1)], axis=1)
 
 
-def beta_scores(U: np.ndarray, s: np.ndarray, T: np.ndarray, centroid: np.ndarray,
+def beta_scores(U: np.ndarray, s: np.ndarray, T: np.ndarray, B: np.ndarray,
                 sigma: float) -> np.ndarray:
     """z (F,): beta_k^2 / its standard error, by generalized least squares of Eq. (40) on the
     metric values of M = U A (T = A A^T), with their first-order covariance for noise sigma.
 
-    U (2F, 3), s: singular values of W, centroid (F, 2). NaN where the beta column is 0."""
+    U (2F, 3), s: singular values of W, B (F, 3, 2): the constraints of SymmetricModel with
+    beta in every frame. NaN where the beta column is 0."""
     A, _ = core.rectifier(T)
     M = U @ A
     g = metric_values(M)
@@ -129,12 +130,16 @@ def beta_scores(U: np.ndarray, s: np.ndarray, T: np.ndarray, centroid: np.ndarra
     C = np.zeros((F, 3, 3))  # cov of (2 m1.dm1, 2 m2.dm2, m1.dm2 + m2.dm1) / sigma^2
     C[:, 0, 0], C[:, 1, 1], C[:, 2, 2] = 4 * a11, 4 * a22, a11 + a22
     C[:, 0, 2] = C[:, 2, 0] = C[:, 1, 2] = C[:, 2, 1] = 2 * a12
-    B, _ = SymmetricModel(np.ones(F, bool)).constraints(centroid)
-    Ci = np.linalg.pinv(C)
-    V = np.linalg.pinv(B.transpose(0, 2, 1) @ Ci @ B)  # (F, 2, 2)
-    c = (V @ B.transpose(0, 2, 1) @ Ci @ g[..., None])[..., 0]
+    Bg = np.concatenate([B, g[..., None]], axis=2)
+    try:
+        CiBg = np.linalg.solve(C, Bg)
+    except np.linalg.LinAlgError:  # a singular covariance (T clipped to rank 2)
+        CiBg = np.linalg.pinv(C) @ Bg
+    N = B.transpose(0, 2, 1) @ CiBg  # (F, 2, 3): the normal equations [B^T C^-1 B | B^T C^-1 g]
+    det = N[:, 0, 0] * N[:, 1, 1] - N[:, 0, 1] * N[:, 1, 0]
     with np.errstate(invalid="ignore", divide="ignore"):
-        return c[:, 1] / (sigma * np.sqrt(V[:, 1, 1]))
+        c2 = (N[:, 0, 0] * N[:, 1, 2] - N[:, 1, 0] * N[:, 0, 2]) / det  # Cramer's rule
+        return c2 / (sigma * np.sqrt(N[:, 0, 0] / det))  # var(c2) = (N^-1)_11 sigma^2
 
 
 def beta_model(W: np.ndarray, centroid: np.ndarray, scale: float,
@@ -158,7 +163,7 @@ def beta_model(W: np.ndarray, centroid: np.ndarray, scale: float,
                               f">= {COND_MIN:g}x): the centroids' directions and the rotation "
                               "leave T ambiguous")
     sigma = noise_level(W, s)
-    z = beta_scores(U, s, T, centroid, sigma)
+    z = beta_scores(U, s, T, B, sigma)
     # A column the core would drop as rounding (centroid on the axis) is off as well.
     seen = np.hypot(*centroid.T) ** 2 > core.RANK_TOL * np.sqrt(2.0)
     final = SymmetricModel((z > Z_BETA) & seen)

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from bench.scoring import align_rms, pixel_rms, rotation_error_deg, score
+from bench.scoring import _det3, _rank_2, align_rms, pixel_rms, rotation_error_deg, score
 from bench.types import DegenerateError, InputError, Reconstruction, Sequence, Truth
 
 rng = np.random.default_rng(7)
@@ -59,6 +59,21 @@ def test_shape_mismatch_and_degenerate_sets_raise():
     line = np.outer(np.arange(10.0), [1, 2, 3])
     with pytest.raises(DegenerateError, match="rank < 2"):
         align_rms(line, line)
+
+
+def test_helpers_agree_with_numpy():
+    # The scoring's own 3 x 3 determinant and rank test, instead of np.linalg's calls.
+    r = np.random.default_rng(11)
+    for m in r.normal(size=(500, 3, 3)):
+        assert _det3(m) == pytest.approx(np.linalg.det(m), rel=1e-12, abs=1e-13)
+    sets = [np.zeros((10, 3)), np.ones((10, 3)), np.outer(np.arange(10.0), [1, 2, 3])]
+    for ratio in 10.0 ** -np.linspace(0, 14, 400):  # from round to collinear, about 1e-6
+        Q = Rotation.random(random_state=r.integers(1 << 30)).as_matrix()
+        sets.append(r.normal(size=(20, 3)) * [1.0, ratio, ratio * r.uniform()] @ Q)
+    for c in sets:
+        c = c - c.mean(axis=0)
+        s = np.sqrt(np.clip(np.linalg.eigvalsh(c.T @ c), 0.0, None))[::-1]
+        assert _rank_2((c.T @ c).tolist()) == (s[0] > 0 and s[1] > 1e-6 * s[0])
 
 
 def test_rotation_error_ignores_world_rotation_and_measures_relative_ones():

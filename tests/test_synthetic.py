@@ -7,9 +7,11 @@ import os
 import numpy as np
 import pytest
 from omegaconf import OmegaConf
+from scipy.spatial.transform import Rotation
 
 from bench.types import ConfigError, Sequence
-from datasets.projection import MODELS, depths, project
+from datasets.projection import MODELS, camera_points, depths, project
+from datasets.scenes import euler_rotation
 from datasets.synthetic import Approach, Axial, Christy, Deep, Lateral, Orbit
 
 GENERATORS = {"approach": Approach, "lateral": Lateral, "orbit": Orbit, "axial": Axial,
@@ -155,6 +157,23 @@ def test_lateral_and_orbit_motions():
     assert np.allclose(np.linalg.norm(centres, axis=1), np.linalg.norm(tr.t[0]))
     assert np.allclose(centres[:, 1], centres[0, 1])  # a circle about the world y axis
     assert angle_deg(tr.R[-1] @ tr.R[0].T) == pytest.approx(60.0)
+
+
+def test_euler_rotation_is_scipys_extrinsic_xyz():
+    # datasets.scenes multiplies the elementary rotations out itself (scipy's call took a
+    # fifth of a draw); it must keep scipy's convention, to rounding.
+    angles = rng(3).uniform(-720.0, 720.0, size=(5000, 3))
+    R = euler_rotation(angles)
+    assert np.abs(R - Rotation.from_euler("xyz", angles, degrees=True).as_matrix()).max() < 1e-15
+    assert np.array_equal(euler_rotation(angles[:20].reshape(4, 5, 3)), R[:20].reshape(4, 5, 3, 3))
+    assert np.array_equal(euler_rotation(list(angles[7])), R[7])
+    assert np.array_equal(euler_rotation([[0, 0, 0]]), np.eye(3)[None])
+
+
+def test_depths_are_the_camera_z():
+    tr = Orbit().sequence(rng(0)).truth
+    z = camera_points(tr.points, tr.R, tr.t)[..., 2]
+    assert np.abs(depths(tr.points, tr.R, tr.t) - z).max() <= 1e-15 * np.abs(z).max()
 
 
 def test_deep_has_strong_perspective():
