@@ -2,8 +2,9 @@
 
 For each size (M frames, N points) it draws a complete synthetic perspective scene (the
 `approach` motion of datasets.synthetic, 1 px noise) and times every method's
-`reconstruct` (median of --repeats after one warm-up call) against two references timed
-in the same run on the same centred measurement matrix W (2M, N):
+`reconstruct` (median of --repeats timings after a warm-up, each of enough calls to last
+20 ms) against two references timed in the same run on the same centred measurement
+matrix W (2M, N):
 
 - pass: `W @ G` with G a random (N, 8) matrix, one read of W, the memory-bound floor;
 - svd:  numpy.linalg.svd(W, full_matrices=False), the thin SVD a factorization needs
@@ -62,15 +63,47 @@ def scene(frames: int, points: int, rng: np.random.Generator) -> Sequence:
     return Approach(frames=frames, points=points).sequence(rng)
 
 
-def median_seconds(fn, repeats: int) -> tuple[float, object]:
-    """Median wall seconds of fn() over `repeats` calls after one warm-up; its last value."""
+def calls_per_timing(fn, least: float) -> int:
+    """How many fn() calls fill `least` seconds (after the call that measures it)."""
+    t0 = time.perf_counter()
+    fn()
+    return max(1, int(least / max(time.perf_counter() - t0, 1e-9)))
+
+
+def timed(fn, number: int) -> float:
+    """Wall seconds per call of `number` fn() calls."""
+    t0 = time.perf_counter()
+    for _ in range(number):
+        fn()
+    return (time.perf_counter() - t0) / number
+
+
+def median_seconds(fn, repeats: int, least: float = 0.02) -> tuple[float, object]:
+    """Median wall seconds per fn() call over `repeats` timings after one warm-up call; each
+    timing runs fn as many times as fill `least` seconds (as timeit's autorange does), since
+    single sub-millisecond calls on a shared machine are too noisy to compare. Also the
+    value of fn()."""
     value = fn()
-    times = []
+    number = calls_per_timing(fn, least)
+    return statistics.median(timed(fn, number) for _ in range(repeats)), value
+
+
+def paired_seconds(fn, refs: dict, repeats: int, least: float = 0.02
+                   ) -> tuple[float, dict, object]:
+    """median_seconds of fn, and its median ratio to each reference in refs (name ->
+    callable) with every timing of fn followed by one of each reference: the machine's
+    drift (other tenants, clock changes) then cancels from the ratios."""
+    value = fn()
+    number = calls_per_timing(fn, least)
+    ref_numbers = {k: calls_per_timing(r, least) for k, r in refs.items()}
+    own, ratios = [], {k: [] for k in refs}
     for _ in range(repeats):
-        t0 = time.perf_counter()
-        value = fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times), value
+        t = timed(fn, number)
+        own.append(t)
+        for k, r in refs.items():
+            ratios[k].append(t / timed(r, ref_numbers[k]))
+    return (statistics.median(own), {k: statistics.median(v) for k, v in ratios.items()},
+            value)
 
 
 def peak_bytes(fn) -> int:
@@ -89,6 +122,7 @@ class Row:
     name: str
     seconds: float = math.nan
     peak: float = math.nan        # multiple of W's bytes
+    ratio: dict = field(default_factory=dict)  # reference name -> paired time ratio
     iterations: int | None = None
     note: str = ""
 
@@ -107,24 +141,28 @@ def method_of(name: str):
     return build(node, f"method {name!r}")
 
 
-def references(size, seq: Sequence, repeats, svd_max, rng) -> list[Row]:
-    """The pass (W @ G, G (N, 8)) and thin-SVD rows for the centred W (2M, N) of seq."""
+def references(size, seq: Sequence, repeats, svd_max, rng) -> tuple[list[Row], dict]:
+    """The pass (W @ G, G (N, 8)) and thin-SVD rows for the centred W (2M, N) of seq, and
+    the references as callables (name -> fn)."""
     W, _ = measurement_matrix(seq.tracks)
     G = rng.standard_normal((W.shape[1], 8))
-    rows = [Row(size, "pass", median_seconds(lambda: W @ G, repeats)[0])]
+    refs = {"pass": lambda: W @ G}
+    rows = [Row(size, "pass", median_seconds(refs["pass"], repeats)[0])]
     if W.size <= svd_max:
-        rows.append(Row(size, "svd", median_seconds(
-            lambda: np.linalg.svd(W, full_matrices=False), max(1, min(repeats, 3)))[0]))
+        refs["svd"] = lambda: np.linalg.svd(W, full_matrices=False)
+        rows.append(Row(size, "svd", median_seconds(refs["svd"], max(1, min(repeats, 3)))[0]))
     else:
         rows.append(Row(size, "svd", note=f"skipped: W has {W.size} > --svd-max entries"))
-    return rows
+    for row in rows:
+        row.ratio = {r.name: row.seconds / r.seconds for r in rows if math.isfinite(r.seconds)}
+    return rows, refs
 
 
 def measure_size(size, names, repeats, svd_max, colmap_max, rng) -> list[Row]:
     M, N = size
     seq = scene(M, N, rng)
     w_bytes = 2 * M * N * 8
-    rows = references(size, seq, repeats, svd_max, rng)
+    rows, refs = references(size, seq, repeats, svd_max, rng)
     for name in names:
         row = Row(size, name)
         rows.append(row)
@@ -134,7 +172,8 @@ def measure_size(size, names, repeats, svd_max, colmap_max, rng) -> list[Row]:
         try:
             method = method_of(name)
             reps = 1 if name == "colmap" else repeats
-            row.seconds, rec = median_seconds(lambda: method.reconstruct(seq), reps)
+            row.seconds, row.ratio, rec = paired_seconds(lambda: method.reconstruct(seq),
+                                                         refs, reps)
             row.iterations = rec.info.get("iterations")
             del rec
             row.peak = peak_bytes(lambda: method.reconstruct(seq)) / w_bytes
@@ -184,7 +223,7 @@ def targets(res: Result, small, large) -> list[tuple[str, float, float, bool]]:
         if row is None or ref is None or not math.isfinite(row.seconds):
             continue
         factor = 10.0 * ((row.iterations or 0) + 1 if name == "affine_iterative" else 1)
-        ratio = row.seconds / ref.seconds
+        ratio = row.ratio["pass"]
         out.append((f"{name} time / pass at {large[0]}x{large[1]}", ratio, factor,
                     ratio <= factor))
         if name != "affine_iterative":
@@ -195,7 +234,7 @@ def targets(res: Result, small, large) -> list[tuple[str, float, float, bool]]:
         row = res.get(small, name)
         if row is None or svd is None or not math.isfinite(row.seconds * svd.seconds):
             continue
-        ratio = row.seconds / svd.seconds
+        ratio = row.ratio["svd"]
         out.append((f"{name} time / svd at {small[0]}x{small[1]}", ratio, 10.0, ratio <= 10))
         if name in res.overhead:
             over = res.overhead[name] / row.seconds
@@ -222,16 +261,17 @@ def fmt(v: float, digits: int = 3) -> str:
 
 def markdown(res: Result, sizes, small, large, command: str) -> str:
     lines = ["# Performance (issue 7)", "", f"Command: `{command}`", "", *machine(), "",
-             "Times are medians after a warm-up; ratios are to the references of the same "
-             "size and run; peak is tracemalloc's peak during one call over W's bytes "
-             "(2 M N 8). Timings on a loaded machine are noisy: compare ratios.", "",
+             "Times are medians per call after a warm-up (each timing of enough calls to "
+             "last 20 ms); a method's ratios are medians of paired timings, each of its "
+             "timings followed by one of each reference of the same size, so that the "
+             "machine's drift cancels; peak is tracemalloc's peak during one call over W's "
+             "bytes (2 M N 8).", "",
              "| size (M x N) | what | seconds | / pass | / svd | peak / W | iterations | note |",
              "|---|---|---|---|---|---|---|---|"]
     for size in sizes:
-        p, s = res.get(size, "pass"), res.get(size, "svd")
         for r in (x for x in res.rows if x.size == size):
             lines.append(f"| {size[0]}x{size[1]} | {r.name} | {fmt(r.seconds, 4)} | "
-                         f"{fmt(r.seconds / p.seconds)} | {fmt(r.seconds / s.seconds)} | "
+                         f"{fmt(r.ratio.get('pass'))} | {fmt(r.ratio.get('svd'))} | "
                          f"{fmt(r.peak)} | {'' if r.iterations is None else r.iterations} | "
                          f"{r.note} |")
     if res.overhead:

@@ -302,7 +302,8 @@ class AffineIterative(Method):
         """Perspective shape (N, 3), R (M, 3, 3), t (M, 3) with t_z, in one scale; fitted
         (M, N, 2) is the perspective reprojection in pixels. info: iterations and converged
         of the chosen branch; branch (0: the sign the first factorization gave, 1: its
-        reversal), and per branch its reprojection RMS px, iterations, converged, failure."""
+        reversal), and per branch its reprojection RMS px, iterations, converged, failure;
+        eps: the chosen branch's Eps (Eq. 20; np.asarray makes the (F, N) array)."""
         self._validate()
         u = checked_tracks(sequence, self)
         K = np.asarray(sequence.intrinsics())
@@ -328,7 +329,7 @@ class AffineIterative(Method):
                     branch_iterations=[b.iterations for b in branches],
                     branch_converged=[b.converged for b in branches],
                     branch_failed=[b.failed for b in branches],
-                    t_z=best.t[:, 2].tolist(), eps=np.asarray(best.eps))  # (F, N)
+                    t_z=best.t[:, 2].tolist(), eps=best.eps)  # np.asarray: (F, N)
         return Reconstruction(points=best.points, R=best.R, t=best.t,
                               fitted=reprojection(best, K),
                               perspective=True, info=info)

@@ -104,10 +104,10 @@ def noise_level(W: np.ndarray, s: np.ndarray) -> float:
     return float(np.sqrt(lowrank.residual_energy(W, s) / dof)) if dof > 0 else 0.0
 
 
-def metric_values(M: np.ndarray) -> np.ndarray:
-    """g (F, 3) = (m1.m1, m2.m2, m1.m2) of the rows of the motion matrix M (2F, 3)."""
-    m1, m2 = M[0::2], M[1::2]
-    return np.stack([(m1**2).sum(1), (m2**2).sum(1), (m1 * m2).sum(1)], axis=1)
+# C = a11 K11 + a22 K22 + a12 K12, the covariance of (2 m1.dm1, 2 m2.dm2, m1.dm2 + m2.dm1)
+_COV = np.array([[4, 0, 0, 0, 0, 0, 0, 0, 1],
+                 [0, 0, 0, 0, 4, 0, 0, 0, 1],
+                 [0, 0, 2, 0, 0, 2, 2, 2, 0]], dtype=float)
 
 
 def beta_scores(U: np.ndarray, s: np.ndarray, T: np.ndarray, B: np.ndarray,
@@ -118,19 +118,14 @@ def beta_scores(U: np.ndarray, s: np.ndarray, T: np.ndarray, B: np.ndarray,
     U (2F, 3), s: singular values of W, B (F, 3, 2): the constraints of SymmetricModel with
     beta in every frame. NaN where the beta column is 0."""
     A, _ = core.rectifier(T)
-    M = U @ A
-    g = metric_values(M)
-    # Row k of U moves by sigma e V diag(1/s): cov of m = A^T u is sigma^2 A^T diag(1/s^2) A.
-    S = A.T @ np.diag(1.0 / s[:3] ** 2) @ A
-    m1, m2 = M[0::2], M[1::2]
-    a11 = np.einsum("ki,ij,kj->k", m1, S, m1)
-    a22 = np.einsum("ki,ij,kj->k", m2, S, m2)
-    a12 = np.einsum("ki,ij,kj->k", m1, S, m2)
-    F = len(g)
-    C = np.zeros((F, 3, 3))  # cov of (2 m1.dm1, 2 m2.dm2, m1.dm2 + m2.dm1) / sigma^2
-    C[:, 0, 0], C[:, 1, 1], C[:, 2, 2] = 4 * a11, 4 * a22, a11 + a22
-    C[:, 0, 2] = C[:, 2, 0] = C[:, 1, 2] = C[:, 2, 1] = 2 * a12
-    Bg = np.concatenate([B, g[..., None]], axis=2)
+    M = (U @ A).reshape(-1, 2, 3)  # rows m1, m2 per frame
+    Mt = M.transpose(0, 2, 1)
+    # Row k of U moves by sigma e V diag(1/s): cov of m = A^T u is sigma^2 A^T diag(1/s^2) A,
+    # so a = (m_i^T cov m_j) / sigma^2 and C = cov of g = (m1.m1, m2.m2, m1.m2) / sigma^2.
+    a = (M @ ((A.T / s[:3] ** 2) @ A) @ Mt).reshape(-1, 4)[:, [0, 3, 1]]  # a11, a22, a12
+    C = (a @ _COV).reshape(-1, 3, 3)
+    gram = (M @ Mt).reshape(-1, 4)[:, [0, 3, 1]]  # g
+    Bg = np.concatenate([B, gram[..., None]], axis=2)
     try:
         CiBg = np.linalg.solve(C, Bg)
     except np.linalg.LinAlgError:  # a singular covariance (T clipped to rank 2)
@@ -165,7 +160,7 @@ def beta_model(W: np.ndarray, centroid: np.ndarray, scale: float,
     sigma = noise_level(W, s)
     z = beta_scores(U, s, T, B, sigma)
     # A column the core would drop as rounding (centroid on the axis) is off as well.
-    seen = np.hypot(*centroid.T) ** 2 > core.RANK_TOL * np.sqrt(2.0)
+    seen = (centroid * centroid).sum(axis=1) > core.RANK_TOL * np.sqrt(2.0)
     final = SymmetricModel((z > Z_BETA) & seen)
     final.info = dict(scale=scale, sigma_px=sigma * scale, beta_z=z.tolist(),
                       conditioning=cond, beta_frames=np.flatnonzero(final.beta_on).tolist())

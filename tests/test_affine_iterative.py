@@ -86,7 +86,10 @@ def test_both_branches_are_the_two_reversal_solutions(base):
     assert not np.allclose(a.eps, b.eps, atol=1e-3)
 
 
-def test_corrected_points_are_centred_for_any_eps_para():
+def test_corrected_points_are_centred_for_any_eps_para(monkeypatch):
+    import methods.affine_iterative
+
+    monkeypatch.setattr(methods.affine_iterative, "BLOCK", 40)  # 2 frames per block
     rng = np.random.default_rng(5)
     x = rng.standard_normal((6, 10, 2))
     eps = 0.2 * rng.standard_normal((6, 10))
