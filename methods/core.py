@@ -196,16 +196,17 @@ def motion(M: np.ndarray, zeta: np.ndarray, beta: np.ndarray,
     orthogonal (and proper) by SVD. t_x = zeta t~_x, t_y = zeta t~_y (Sect. 5 step 4)."""
     m1, m2 = M[0::2], M[1::2]
     p, q = beta * zeta * centroid[:, 0], beta * zeta * centroid[:, 1]
+    # Eq. (42), L (r1, r2, r3) = (a, b, c) with L = [[1, 0, -p], [0, 1, -q], [p, q, 1]],
+    # solved by substitution: r1 = a + p r3, r2 = b + q r3, r3 = (c - p a - q b) / (1 + p^2 + q^2).
     F = len(M) // 2
-    L = np.zeros((F, 3, 3))
-    L[:, 0, 0] = L[:, 1, 1] = L[:, 2, 2] = 1.0
-    L[:, 0, 2], L[:, 1, 2] = -p, -q
-    L[:, 2, 0], L[:, 2, 1] = p, q
-    rhs = np.empty((F, 3, 3))
-    rhs[:, 0], rhs[:, 1] = zeta[:, None] * m1, zeta[:, None] * m2
-    for i, j, k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):  # m1 x m2 (np.cross costs 5x more)
-        rhs[:, 2, i] = zeta**2 * (m1[:, j] * m2[:, k] - m1[:, k] * m2[:, j])
-    Rraw = np.linalg.solve(L, rhs)
+    Rraw = np.empty((F, 3, 3))
+    a, b = zeta[:, None] * m1, zeta[:, None] * m2
+    for i, j, k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):  # c = zeta^2 m1 x m2 (np.cross: 5x slower)
+        Rraw[:, 2, i] = zeta**2 * (m1[:, j] * m2[:, k] - m1[:, k] * m2[:, j])
+    Rraw[:, 2] -= p[:, None] * a + q[:, None] * b
+    Rraw[:, 2] /= (1.0 + p * p + q * q)[:, None]
+    Rraw[:, 0] = a + p[:, None] * Rraw[:, 2]
+    Rraw[:, 1] = b + q[:, None] * Rraw[:, 2]
     u, _, vt = np.linalg.svd(Rraw)
     d = np.sign(np.linalg.det(u @ vt))
     u[:, :, 2] *= d[:, None]
