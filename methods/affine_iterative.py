@@ -197,44 +197,57 @@ def closest_child(x: np.ndarray, eps: np.ndarray | Eps, base: str,
     return sol.branch(0 if cost[0] <= cost[1] else 1, eps)
 
 
-def cameras(branch: Branch, K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """P (F, 3, 4) = [K_xy; 0 0 1] [R | t] and the homogeneous points (4, N) of a branch:
-    its pixels are (P_1 X, P_2 X) / P_3 X, as K_xy (X_c,xy / X_c,z, 1) (K: (F, 3, 3))."""
-    Kxy = np.zeros_like(K)
-    Kxy[:, :2] = K[:, :2]
-    Kxy[:, 2, 2] = 1.0
-    P = Kxy @ np.concatenate([branch.R, branch.t[:, :, None]], axis=2)
-    return P, np.vstack([branch.points.T, np.ones(len(branch.points))])
+class Projector:
+    """Perspective pixels of a branch under K (F, 3, 3), frames in blocks, made in the
+    (F, N, 2) layout of the tracks: with P = [K_xy; 0 0 1] [R | t] (F, 3, 4) and the
+    homogeneous points X (4, N), pixel (f, n, c) = P_fc X_n / P_f3 X_n. The numerators
+    are one product (nb, 8) @ (8, 2N) whose output is the (nb, N, 2) block itself (rows
+    P_fc by coordinate, X interleaved by coordinate, zero where the coordinates differ),
+    the denominators one (nb, 4) @ (4, N): a third of the time of per-frame products."""
 
+    def __init__(self, branch: Branch, K: np.ndarray):
+        Kxy = np.zeros_like(K)
+        Kxy[:, :2] = K[:, :2]
+        Kxy[:, 2, 2] = 1.0
+        P = Kxy @ np.concatenate([branch.R, branch.t[:, :, None]], axis=2)
+        F, N = len(P), len(branch.points)
+        self.shape = (F, N)
+        X = np.vstack([branch.points.T, np.ones(N)])  # (4, N)
+        self.num = P[:, :2].transpose(0, 2, 1).reshape(F, 8)
+        right = np.zeros((4, 2, N, 2))
+        right[:, 0, :, 0] = right[:, 1, :, 1] = X
+        self.right = right.reshape(8, 2 * N)
+        self.den, self.X = P[:, 2], X
 
-def projected(P: np.ndarray, X: np.ndarray, b: slice) -> np.ndarray:
-    """Perspective pixels (nb, 2, N) in frames b of cameras P (F, 3, 4), points X (4, N)."""
-    h = (P[b].reshape(-1, 4) @ X).reshape(-1, 3, X.shape[1])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return h[:, :2] / h[:, 2:]
+    def block(self, b: slice, out: np.ndarray | None = None) -> np.ndarray:
+        """Pixels (nb, N, 2) of frames b, into `out` when given."""
+        F, N = self.shape
+        h = self.num[b] @ self.right if out is None else \
+            np.matmul(self.num[b], self.right, out=out.reshape(-1, 2 * N))
+        h = h.reshape(-1, N, 2)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            h /= (self.den[b] @ self.X)[:, :, None]
+        return h
 
 
 def reprojection(branch: Branch, K: np.ndarray) -> np.ndarray:
     """Perspective pixels (F, N, 2) of the branch's points under K (F, 3, 3)."""
-    F, N = branch.eps.shape
-    P, X = cameras(branch, K)
-    out = np.empty((F, N, 2))
-    for b in blocks(F, N):
-        p = projected(P, X, b)
-        out[b, :, 0], out[b, :, 1] = p[:, 0], p[:, 1]  # 10x faster than one (2, N) transpose
+    proj = Projector(branch, K)
+    out = np.empty((*proj.shape, 2))
+    for b in blocks(*proj.shape):
+        proj.block(b, out[b])
     return out
 
 
 def reprojection_rms(branch: Branch, K: np.ndarray, u: np.ndarray) -> float:
     """RMS over coordinates of reprojection(branch, K) - u (bench.scoring's pixel-score
     definition), block by block; inf when not finite. u: (F, N, 2) pixels."""
-    F, N = branch.eps.shape
-    P, X = cameras(branch, K)
+    proj = Projector(branch, K)
+    F, N = proj.shape
     total = 0.0
     for b in blocks(F, N):
-        r = projected(P, X, b)
-        r[:, 0] -= u[b, :, 0]
-        r[:, 1] -= u[b, :, 1]
+        r = proj.block(b)
+        r -= u[b]
         total += float(np.vdot(r, r))
     v = math.sqrt(total / (2 * F * N))
     return v if math.isfinite(v) else math.inf

@@ -157,3 +157,19 @@ def test_bad_parameters_raise_config_error(params):
     seq = Christy(D=10.0, noise=0.0).sequence(np.random.default_rng(7))
     with pytest.raises(ConfigError):
         AffineIterative(**params).reconstruct(seq)
+
+
+def test_blocked_reprojection_is_the_perspective_projection(monkeypatch):
+    import methods.affine_iterative as ai
+    from bench.types import perspective_projection
+
+    monkeypatch.setattr(ai, "BLOCK", 200)  # 2 frames of 42 points per block
+    seq = Christy(D=3.0).sequence(np.random.default_rng(1))
+    rec = AffineIterative().reconstruct(seq)
+    K = np.asarray(seq.intrinsics())
+    pixels = perspective_projection(rec.points, rec.R, rec.t, K)
+    assert np.abs(rec.fitted - pixels).max() < 1e-12 * np.abs(pixels).max()
+    branch = ai.Branch(rec.R, rec.t, rec.points, rec.info["eps"], 0.0, 0.0)
+    rms = np.sqrt(np.mean((pixels - seq.tracks) ** 2))
+    assert ai.reprojection_rms(branch, K, seq.tracks) == pytest.approx(rms, rel=1e-12)
+    assert rec.info["branch_reproj_px"][rec.info["branch"]] == pytest.approx(rms, rel=1e-12)
