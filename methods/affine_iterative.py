@@ -46,6 +46,7 @@ log = logging.getLogger(__name__)
 
 BASES = ("para", "weak")
 BLOCK = 1 << 18  # entries of a block (2 MiB): in cache, yet several frames per BLAS call
+BEHIND = "points behind the camera (1 + eps <= 0)"
 
 
 @dataclass
@@ -78,19 +79,23 @@ class Eps:
 @dataclass
 class Branch:
     """One reversal branch: R (F, 3, 3), t (F, 3), points (N, 3), eps (Eq. 20);
-    delta: max |eps - the eps of the step that gave it|, lowest: min eps; right: the right
-    basis of its factorization's subspace, the start of the next (methods.lowrank.tracked)."""
+    delta: max |eps - the eps of the step that gave it|; right: the right basis of its
+    factorization's subspace, the start of the next (methods.lowrank.tracked)."""
 
     R: np.ndarray
     t: np.ndarray
     points: np.ndarray
     eps: Eps
     delta: float
-    lowest: float
     right: np.ndarray | None = None
     iterations: int = 1
     converged: bool = False
     failed: str = ""
+
+    def behind(self) -> bool:
+        """Whether some point is behind a camera: 1 + eps <= 0 (the next step's `corrected`
+        checks its eps as it goes; this is for a branch that stops)."""
+        return any((self.eps[b] <= -1.0).any() for b in blocks(*self.eps.shape))
 
 
 def blocks(frames: int, points: int) -> list[slice]:
@@ -106,15 +111,18 @@ def corrected(x: np.ndarray, eps: "np.ndarray | Eps", base: str, out: np.ndarray
     x_0 (F, 2) = sum_i x_i (1 + eps_i) / sum_i (1 + eps_i) that centres them (module doc).
 
     x: (F, N, 2) normalized image points, fastest as the transpose of an (F, 2, N) array;
-    eps: (F, N) array or Eps. s is the transpose of the (F, 2, N) array `out` (new when None), i.e. the
-    measurement matrix (2F, N) as `s.transpose(0, 2, 1).reshape(2 * F, N)` without a copy;
-    it is made block by block, the only array of its size (a reused `out` saves the page
-    faults of a new one, as costly as a pass over it)."""
+    eps: (F, N) array or Eps. s is the transpose of the (F, 2, N) array `out` (new when
+    None), i.e. the measurement matrix (2F, N) as `s.transpose(0, 2, 1).reshape(2 * F, N)`
+    without a copy; it is made block by block, the only array of its size (a reused `out`
+    saves the page faults of a new one, as costly as a pass over it). DegenerateError
+    where 1 + eps <= 0 (a point behind a camera)."""
     F, N, _ = x.shape
     x0 = np.empty((F, 2))
     s = np.empty((F, 2, N)) if out is None else out
     for b in blocks(F, N):
         xb, wb, sb = x[b].transpose(0, 2, 1), 1.0 + eps[b], s[b]
+        if wb.min() <= 0.0:
+            raise DegenerateError(BEHIND)
         x0[b] = (xb @ wb[:, :, None])[:, :, 0] / wb.sum(axis=1)[:, None]
         if base == "para":
             np.subtract(xb, x0[b, :, None], out=sb)
@@ -145,13 +153,11 @@ class Solutions:
         # eps - previous as one product with the stacked factors when previous is an Eps
         change = Eps(np.hstack([eps.D, -previous.D]), np.hstack([S, previous.S])) \
             if isinstance(previous, Eps) else None
-        top, low = [], []
+        top = []
         for b in blocks(*eps.shape):
-            low.append(eps[b].min())
             d = change[b] if change is not None else eps[b] - previous[b]
             top.append(np.abs(d, out=d).max())
-        return Branch(self.R[k], self.t, S, eps, float(np.max(top)), float(np.min(low)),
-                      self.right)
+        return Branch(self.R[k], self.t, S, eps, float(np.max(top)), self.right)
 
     def depths(self, k: int) -> np.ndarray:
         """(F, 3): rows k_j / t_zj of solution k, so that its eps = depths @ S^T (Eq. 20)."""
@@ -295,13 +301,12 @@ class AffineIterative(Method):
         max |delta eps| < tol, a failure, or max_iterations factorizations.
         work: the (F, 2, N) buffer of the corrected points (corrected)."""
         while True:
-            if not np.isfinite(branch.delta) or branch.lowest <= -1.0:
-                branch.failed = "points behind the camera (1 + eps <= 0)"
+            stop = branch.delta < self.tol or branch.iterations >= self.max_iterations
+            if not np.isfinite(branch.delta) or (stop and branch.behind()):
+                branch.failed = BEHIND
                 return branch
-            if branch.delta < self.tol:
-                branch.converged = True
-                return branch
-            if branch.iterations >= self.max_iterations:
+            if stop:
+                branch.converged = branch.delta < self.tol
                 return branch
             try:
                 best = closest_child(x, branch.eps, self.base, work, branch.right)

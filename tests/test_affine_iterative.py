@@ -169,7 +169,23 @@ def test_blocked_reprojection_is_the_perspective_projection(monkeypatch):
     K = np.asarray(seq.intrinsics())
     pixels = perspective_projection(rec.points, rec.R, rec.t, K)
     assert np.abs(rec.fitted - pixels).max() < 1e-12 * np.abs(pixels).max()
-    branch = ai.Branch(rec.R, rec.t, rec.points, rec.info["eps"], 0.0, 0.0)
+    branch = ai.Branch(rec.R, rec.t, rec.points, rec.info["eps"], 0.0)
     rms = np.sqrt(np.mean((pixels - seq.tracks) ** 2))
     assert ai.reprojection_rms(branch, K, seq.tracks) == pytest.approx(rms, rel=1e-12)
     assert rec.info["branch_reproj_px"][rec.info["branch"]] == pytest.approx(rms, rel=1e-12)
+
+
+def test_points_behind_a_camera_fail_the_step():
+    import methods.affine_iterative as ai
+    from bench.types import DegenerateError
+
+    rng = np.random.default_rng(9)
+    x = rng.standard_normal((6, 10, 2))
+    eps = ai.Eps(rng.standard_normal((6, 3)), rng.standard_normal((10, 3)))
+    assert (np.asarray(eps) <= -1.0).any()
+    with pytest.raises(DegenerateError, match="behind the camera"):
+        corrected(x, eps, "para")
+    branch = ai.Branch(np.tile(np.eye(3), (6, 1, 1)), np.zeros((6, 3)), eps.S, eps, 0.0)
+    assert branch.behind()
+    branch.eps = ai.Eps(0.01 * eps.D, eps.S)
+    assert not branch.behind()
