@@ -35,12 +35,13 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import math
 from dataclasses import dataclass
 from typing import Callable, Iterable, Mapping
 
 import numpy as np
 
-from bench.scoring import align_rms, pixel_rms
+from bench.scoring import align_rms, pixel_rms, score
 from bench.types import DegenerateError, InputError, Method, Reconstruction, Sequence, Truth
 from datasets.projection import MODELS, project
 from datasets.synthetic import Approach, Christy
@@ -179,11 +180,10 @@ def check_exact(method: Method, rng: np.random.Generator) -> None:
         raise ConformanceError(f"noise-free {model} data: shape error {err:.2e} >= "
                                f"{SHAPE_TOL:g}" + ("" if model != "perspective" else
                                                    " (the mirror image is not accepted)"))
-    if rec.fitted is not None:
-        fit = pixel_rms(rec.fitted, seq.tracks)
-        if not fit < FIT_TOL_PX:
-            raise ConformanceError(f"noise-free {model} data: fitted images off by "
-                                   f"{fit:.2e} px RMS >= {FIT_TOL_PX:g}")
+    fit = score(seq, rec)["fit_px"]  # the method's own model images, or its reprojection
+    if not (math.isnan(fit) or fit < FIT_TOL_PX):
+        raise ConformanceError(f"noise-free {model} data: fitted images off by "
+                               f"{fit:.2e} px RMS >= {FIT_TOL_PX:g}")
 
 
 def check_point_order(method: Method, rng: np.random.Generator) -> None:

@@ -143,4 +143,6 @@ def score(sequence: Sequence, rec: Reconstruction) -> dict:
     if rec.perspective and rec.R is not None and rec.t is not None and sequence.K is not None:
         proj = perspective_projection(rec.points, rec.R, rec.t, sequence.intrinsics())
         out["reproj_px"] = pixel_rms(proj, sequence.tracks)
+        if rec.fitted is None:  # the method's own model is this perspective camera
+            out["fit_px"] = out["reproj_px"]
     return out

@@ -219,7 +219,8 @@ class Reconstruction:
     R: (M, 3, 3) camera-from-world rotations, or None; NaN for frames it cannot determine;
     t: (M, 3), NaN for components it cannot determine (e.g. t_z of an affine camera);
     fitted: (M, N, 2) pixel positions predicted by the method's own camera model
-        (for `fit_px`), or None;
+        (for `fit_px`), or None; a perspective reconstruction leaves it None, its own
+        model being the perspective camera of `reproj_px` (then fit_px = reproj_px);
     perspective: True when (R, t) with the sequence's K form a full perspective camera
         (then `reproj_px` is defined);
     info: diagnostics (iterations, converged, zeta, beta, eps, branch, ...).

@@ -225,29 +225,18 @@ class Projector:
         self.right = right.reshape(8, 2 * N)
         self.den, self.X = P[:, 2], X
 
-    def block(self, b: slice, out: np.ndarray | None = None) -> np.ndarray:
-        """Pixels (nb, N, 2) of frames b, into `out` when given."""
-        F, N = self.shape
-        h = self.num[b] @ self.right if out is None else \
-            np.matmul(self.num[b], self.right, out=out.reshape(-1, 2 * N))
-        h = h.reshape(-1, N, 2)
+    def block(self, b: slice) -> np.ndarray:
+        """Pixels (nb, N, 2) of frames b."""
+        h = (self.num[b] @ self.right).reshape(-1, self.shape[1], 2)
         with np.errstate(divide="ignore", invalid="ignore"):
             h /= (self.den[b] @ self.X)[:, :, None]
         return h
 
 
-def reprojection(branch: Branch, K: np.ndarray) -> np.ndarray:
-    """Perspective pixels (F, N, 2) of the branch's points under K (F, 3, 3)."""
-    proj = Projector(branch, K)
-    out = np.empty((*proj.shape, 2))
-    for b in blocks(*proj.shape):
-        proj.block(b, out[b])
-    return out
-
-
 def reprojection_rms(branch: Branch, K: np.ndarray, u: np.ndarray) -> float:
-    """RMS over coordinates of reprojection(branch, K) - u (bench.scoring's pixel-score
-    definition), block by block; inf when not finite. u: (F, N, 2) pixels."""
+    """RMS over coordinates of the branch's perspective pixels (Projector) - u
+    (bench.scoring's pixel-score definition), block by block; inf when not finite.
+    u: (F, N, 2) pixels."""
     proj = Projector(branch, K)
     F, N = proj.shape
     total = 0.0
@@ -317,8 +306,8 @@ class AffineIterative(Method):
             branch = best
 
     def reconstruct(self, sequence: Sequence) -> Reconstruction:
-        """Perspective shape (N, 3), R (M, 3, 3), t (M, 3) with t_z, in one scale; fitted
-        (M, N, 2) is the perspective reprojection in pixels. info: iterations and converged
+        """Perspective shape (N, 3), R (M, 3, 3), t (M, 3) with t_z, in one scale (its fit
+        is the perspective reprojection, so `fitted` is None). info: iterations and converged
         of the chosen branch; branch (0: the sign the first factorization gave, 1: its
         reversal), and per branch its reprojection RMS px, iterations, converged, failure;
         eps: the chosen branch's Eps (Eq. 20; np.asarray makes the (F, N) array)."""
@@ -348,7 +337,7 @@ class AffineIterative(Method):
                     branch_converged=[b.converged for b in branches],
                     branch_failed=[b.failed for b in branches],
                     t_z=best.t[:, 2].tolist(), eps=best.eps)  # np.asarray: (F, N)
-        return Reconstruction(points=best.points, R=best.R, t=best.t,
-                              fitted=reprojection(best, K),
-                              perspective=True, info=info)
+        # No `fitted`: the model's own images are the perspective ones the scoring makes.
+        return Reconstruction(points=best.points, R=best.R, t=best.t, perspective=True,
+                              info=info)
 

@@ -159,7 +159,7 @@ def test_bad_parameters_raise_config_error(params):
         AffineIterative(**params).reconstruct(seq)
 
 
-def test_blocked_reprojection_is_the_perspective_projection(monkeypatch):
+def test_blocked_reprojection_error_is_the_perspective_one(monkeypatch):
     import methods.affine_iterative as ai
     from bench.types import perspective_projection
 
@@ -168,7 +168,7 @@ def test_blocked_reprojection_is_the_perspective_projection(monkeypatch):
     rec = AffineIterative().reconstruct(seq)
     K = np.asarray(seq.intrinsics())
     pixels = perspective_projection(rec.points, rec.R, rec.t, K)
-    assert np.abs(rec.fitted - pixels).max() < 1e-12 * np.abs(pixels).max()
+    assert rec.fitted is None and score(seq, rec)["fit_px"] == score(seq, rec)["reproj_px"]
     branch = ai.Branch(rec.R, rec.t, rec.points, rec.info["eps"], 0.0)
     rms = np.sqrt(np.mean((pixels - seq.tracks) ** 2))
     assert ai.reprojection_rms(branch, K, seq.tracks) == pytest.approx(rms, rel=1e-12)

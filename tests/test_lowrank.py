@@ -152,7 +152,8 @@ def test_methods_give_one_reconstruction_whichever_path(method, model, monkeypat
         scale = np.abs(ref.points).max()
         assert np.abs(rec.points - ref.points).max() < 1e-8 * scale
         assert np.abs(rec.R - ref.R).max() < 1e-8
-        assert np.abs(rec.fitted - ref.fitted).max() < 1e-8 * np.abs(ref.fitted).max()
+        if ref.fitted is not None:  # affine_iterative's own images are its R, t (tested)
+            assert np.abs(rec.fitted - ref.fitted).max() < 1e-8 * np.abs(ref.fitted).max()
 
 
 def test_tracked_warm_start_exact_on_rank3_data():
