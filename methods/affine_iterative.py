@@ -203,48 +203,27 @@ def closest_child(x: np.ndarray, eps: np.ndarray | Eps, base: str,
     return sol.branch(0 if cost[0] <= cost[1] else 1, eps)
 
 
-class Projector:
-    """Perspective pixels of a branch under K (F, 3, 3), frames in blocks, made in the
-    (F, N, 2) layout of the tracks: with P = [K_xy; 0 0 1] [R | t] (F, 3, 4) and the
-    homogeneous points X (4, N), pixel (f, n, c) = P_fc X_n / P_f3 X_n. The numerators
-    are one product (nb, 8) @ (8, 2N) whose output is the (nb, N, 2) block itself (rows
-    P_fc by coordinate, X interleaved by coordinate, zero where the coordinates differ),
-    the denominators one (nb, 4) @ (4, N): a third of the time of per-frame products."""
+def reprojection_rms(branch: Branch, K: np.ndarray, xt: np.ndarray) -> float:
+    """RMS over pixel coordinates of the branch's perspective reprojection error
+    (bench.scoring's pixel score), block by block; inf when not finite.
 
-    def __init__(self, branch: Branch, K: np.ndarray):
-        Kxy = np.zeros_like(K)
-        Kxy[:, :2] = K[:, :2]
-        Kxy[:, 2, 2] = 1.0
-        P = Kxy @ np.concatenate([branch.R, branch.t[:, :, None]], axis=2)
-        F, N = len(P), len(branch.points)
-        self.shape = (F, N)
-        X = np.vstack([branch.points.T, np.ones(N)])  # (4, N)
-        self.num = P[:, :2].transpose(0, 2, 1).reshape(F, 8)
-        right = np.zeros((4, 2, N, 2))
-        right[:, 0, :, 0] = right[:, 1, :, 1] = X
-        self.right = right.reshape(8, 2 * N)
-        self.den, self.X = P[:, 2], X
-
-    def block(self, b: slice) -> np.ndarray:
-        """Pixels (nb, N, 2) of frames b."""
-        h = (self.num[b] @ self.right).reshape(-1, self.shape[1], 2)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            h /= (self.den[b] @ self.X)[:, :, None]
-        return h
-
-
-def reprojection_rms(branch: Branch, K: np.ndarray, u: np.ndarray) -> float:
-    """RMS over coordinates of the branch's perspective pixels (Projector) - u
-    (bench.scoring's pixel-score definition), block by block; inf when not finite.
-    u: (F, N, 2) pixels."""
-    proj = Projector(branch, K)
-    F, N = proj.shape
+    xt: (F, 2, N) observed points in normalized coordinates, x = K^-1 u (the layout of the
+    iterations). A pixel residual is K_xy applied to the normalized one, so per frame
+    sum_n |K_xy r_n|^2 = tr(K_xy^T K_xy sum_n r_n r_n^T): the tracks themselves, in their
+    (F, N, 2) layout, are never read (that costs a strided pass per sweep)."""
+    F, N = branch.eps.shape
+    P = np.concatenate([branch.R, branch.t[:, :, None]], axis=2)  # (F, 3, 4): [R | t]
+    X = np.vstack([branch.points.T, np.ones(N)])
+    A = K[:, :2, :2]
+    metric = A.transpose(0, 2, 1) @ A  # (F, 2, 2)
     total = 0.0
     for b in blocks(F, N):
-        r = proj.block(b)
-        r -= u[b]
-        total += float(np.vdot(r, r))
-    v = math.sqrt(total / (2 * F * N))
+        h = (P[b].reshape(-1, 4) @ X).reshape(-1, 3, N)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r = h[:, :2] / h[:, 2:]
+        r -= xt[b]
+        total += float(np.sum(metric[b] * (r @ r.transpose(0, 2, 1))))
+    v = math.sqrt(total / (2 * F * N)) if total >= 0 else math.nan
     return v if math.isfinite(v) else math.inf
 
 
@@ -322,8 +301,9 @@ class AffineIterative(Method):
         work = np.empty_like(xt)
         first = children(x, Eps.zero(*u.shape[:2]), self.base, work)
         branches = [self._iterate(x, b, work) for b in first]
-        del xt, x, work, first
-        errors = [math.inf if b.failed else reprojection_rms(b, K, u) for b in branches]
+        del x, work, first
+        errors = [math.inf if b.failed else reprojection_rms(b, K, xt) for b in branches]
+        del xt
         if not any(math.isfinite(e) for e in errors):
             raise DegenerateError(f"affine_iterative: both reversal branches failed "
                                   f"({branches[0].failed}; {branches[1].failed})")

@@ -171,7 +171,9 @@ def test_blocked_reprojection_error_is_the_perspective_one(monkeypatch):
     assert rec.fitted is None and score(seq, rec)["fit_px"] == score(seq, rec)["reproj_px"]
     branch = ai.Branch(rec.R, rec.t, rec.points, rec.info["eps"], 0.0)
     rms = np.sqrt(np.mean((pixels - seq.tracks) ** 2))
-    assert ai.reprojection_rms(branch, K, seq.tracks) == pytest.approx(rms, rel=1e-12)
+    homogeneous = np.concatenate([seq.tracks, np.ones((*seq.tracks.shape[:2], 1))], axis=2)
+    xt = np.linalg.solve(K, homogeneous.transpose(0, 2, 1))[:, :2]  # K^-1 u, (F, 2, N)
+    assert ai.reprojection_rms(branch, K, xt) == pytest.approx(rms, rel=1e-12)
     assert rec.info["branch_reproj_px"][rec.info["branch"]] == pytest.approx(rms, rel=1e-12)
 
 
