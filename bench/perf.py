@@ -32,15 +32,20 @@ from contextlib import redirect_stdout
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
-import scipy
-from omegaconf import OmegaConf
+# One BLAS thread, as `python -m bench` runs the methods (set these to change it); before
+# numpy is imported.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-from bench.records import ResultsFile
-from bench.runner import build, run_trial
-from bench.types import Sequence
-from datasets.synthetic import Approach
-from methods.core import measurement_matrix
+import numpy as np  # noqa: E402
+import scipy  # noqa: E402
+from omegaconf import OmegaConf  # noqa: E402
+
+from bench.records import ResultsFile  # noqa: E402
+from bench.runner import build, run_trial  # noqa: E402
+from bench.types import Sequence  # noqa: E402
+from datasets.synthetic import Approach  # noqa: E402
+from methods.core import measurement_matrix  # noqa: E402
 
 log = logging.getLogger(__name__)
 
@@ -251,7 +256,8 @@ def machine() -> list[str]:
             if any(k in ln for k in ("name:", "version:", "openblas configuration"))]
     return [f"- platform: {platform.platform()}, Python {platform.python_version()}",
             f"- CPUs: {os.cpu_count()}; processor: {platform.processor() or platform.machine()}",
-            f"- numpy {np.__version__}, scipy {scipy.__version__}",
+            f"- numpy {np.__version__}, scipy {scipy.__version__}; OPENBLAS_NUM_THREADS="
+            f"{os.environ.get('OPENBLAS_NUM_THREADS')}",
             f"- BLAS/LAPACK (numpy.show_config): {'; '.join(blas[:6])}"]
 
 
