@@ -47,7 +47,7 @@ if int(pycolmap.__version__.split(".")[0]) != 4:  # pragma: no cover
                       "pip install 'pycolmap>=4,<5'")
 
 from bench.types import (ConfigError, DegenerateError, InputError, Method, Reconstruction,
-                         Sequence, check_array, perspective_projection, unmet_needs)
+                         Sequence, check_array, unmet_needs)
 from methods.colmap_ba import bundle_adjust
 from methods.colmap_db import run_mapper
 
@@ -200,7 +200,7 @@ class Colmap(Method):
 
     def _result(self, sequence: Sequence, R: np.ndarray, t: np.ndarray, X: np.ndarray,
                 info: dict) -> Reconstruction:
-        """The Reconstruction with its perspective projections and the partial-result report."""
+        """The Reconstruction (its fit is its reprojection) and the partial-result report."""
         unregistered = np.flatnonzero(~np.isfinite(R).all(axis=(1, 2))).tolist()
         untriangulated = np.flatnonzero(~np.isfinite(X).all(axis=1)).tolist()
         info.update(unregistered_frames=unregistered, untriangulated_points=untriangulated,
@@ -210,8 +210,8 @@ class Colmap(Method):
                 f"colmap {self.mode}: {len(unregistered)} of {sequence.frames} frames not "
                 f"registered, {len(untriangulated)} of {sequence.points} tracks not triangulated")
             log.warning("%s (sequence %s)", info["partial_reason"], sequence.name)
-        fitted = perspective_projection(X, R, t, sequence.intrinsics())
-        return Reconstruction(points=X, R=R, t=t, fitted=fitted, perspective=True, info=info)
+        # No `fitted`: the model's own images are the reprojection the scoring makes.
+        return Reconstruction(points=X, R=R, t=t, perspective=True, info=info)
 
     def _check(self) -> None:
         """Validate the parameters (here, not in the constructor); raise ConfigError."""
