@@ -105,7 +105,7 @@ def blocks(frames: int, points: int) -> list[slice]:
     return [slice(i, i + step) for i in range(0, frames, step)]
 
 
-def corrected(x: np.ndarray, eps: "np.ndarray | Eps", base: str, out: np.ndarray | None = None
+def corrected(x: np.ndarray, eps: np.ndarray | Eps, base: str, out: np.ndarray | None = None
               ) -> tuple[np.ndarray, np.ndarray]:
     """Corrected points s (F, N, 2) by Eq. (19) (para) or (18) (weak), and the reference
     x_0 (F, 2) = sum_i x_i (1 + eps_i) / sum_i (1 + eps_i) that centres them (module doc).

@@ -138,6 +138,7 @@ def _complement(B: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _system(U: np.ndarray, P: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """metric_system from the projectors P of _complement."""
     return (P @ _metric_rows(U)).reshape(-1, 6), (P @ h[..., None]).reshape(-1)
 
 
@@ -148,11 +149,9 @@ def metric_system(U: np.ndarray, B: np.ndarray, h: np.ndarray
     return _system(U, _complement(B)[0], h)
 
 
-def metric_matrix(U: np.ndarray, B: np.ndarray, h: np.ndarray,
-                  system: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
-    """T (3, 3) minimizing sum_k |P_k (G_k tau - h_k)|^2 (Eq. 23 with c_k eliminated);
-    system: metric_system(U, B, h) when the caller has it already."""
-    return metric_solution(*(metric_system(U, B, h) if system is None else system))[0]
+def metric_matrix(U: np.ndarray, B: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """T (3, 3) minimizing sum_k |P_k (G_k tau - h_k)|^2 (Eq. 23 with c_k eliminated)."""
+    return metric_solution(*metric_system(U, B, h))[0]
 
 
 def metric_solution(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -297,10 +296,9 @@ def checked_tracks(sequence: Sequence, method: Method) -> np.ndarray:
 class AffineMethod(Method):
     """An affine factorization method: its model, and how pixels map to model units.
 
-    Subclasses implement `units(sequence, centroid)`, the per-frame origin c (F, 2) and
-    scales (F, 2) with x_model = (u - c) / scale (centroid: the image centroids (F, 2) in
-    pixels) (e.g. the principal point and the focal lengths, for
-    normalized camera coordinates), and `model(sequence, W, centroid, basis, scale)`, the
+    Subclasses implement `units(sequence, centroid)`, given the image centroids (F, 2) in
+    pixels: the per-frame origin c (F, 2) and scales (F, 2) with x_model = (u - c) / scale
+    (e.g. the principal point and the focal lengths, for normalized camera coordinates), and `model(sequence, W, centroid, basis, scale)`, the
     camera model; it may depend on the data (the symmetric camera decides per frame from W,
     its subspace basis = (U, s) and the units' scale). Diagnostics in the model's `info`
     dict join the result's info."""

@@ -84,10 +84,10 @@ class SymmetricModel:
         self.info: dict = {}
 
     def constraints(self, centroid):
-        tx, ty = centroid[:, 0] * self.beta_on, centroid[:, 1]
+        tx, ty, on = centroid[:, 0], centroid[:, 1], self.beta_on
         B = np.zeros((len(centroid), 3, 2))
         B[:, 0, 0] = B[:, 1, 0] = 1.0
-        B[:, 0, 1], B[:, 1, 1], B[:, 2, 1] = tx * centroid[:, 0], ty * ty * self.beta_on, tx * ty
+        B[:, 0, 1], B[:, 1, 1], B[:, 2, 1] = tx * tx * on, ty * ty * on, tx * ty * on
         return B, np.zeros((len(centroid), 3))
 
     def zeta_beta(self, c, centroid):
