@@ -30,6 +30,12 @@ from datasets.vgg import HOUSE, MERTON, load_vgg
 _RANGE = re.compile(r"^\s*(\d+)\s*-\s*(\d+)\s*$")
 
 
+def _not_found(dataset: str, where: str) -> ConfigError:
+    return ConfigError(f"dataset {dataset}: recorded data not found at {where}; fetch it with "
+                       f"`python -m datasets fetch {dataset}`, or point to a copy with "
+                       "data_root=PATH or the BENCH_DATA_ROOT environment variable")
+
+
 def data_folder(root: str | os.PathLike | None, folder: str, dataset: str) -> Path:
     """The resolved `<root>/<folder>`, or ConfigError saying where it looked and how to fix it."""
     if root is None or str(root) == "":
@@ -38,10 +44,17 @@ def data_folder(root: str | os.PathLike | None, folder: str, dataset: str) -> Pa
                           "environment variable")
     path = Path(os.path.expanduser(str(root))).joinpath(folder).resolve()
     if not path.is_dir():
-        raise ConfigError(f"dataset {dataset}: recorded data not found at {path}; point to the "
-                          "data with data_root=PATH on the command line or the BENCH_DATA_ROOT "
-                          "environment variable")
+        raise _not_found(dataset, str(path))
     return path
+
+
+def data_file(root: str | os.PathLike | None, path: str, dataset: str) -> Path:
+    """The resolved `<root>/<path>` of one file, or ConfigError as data_folder's."""
+    folder, _, name = str(path).rpartition("/")
+    file = data_folder(root, folder, dataset) / name
+    if not file.is_file():
+        raise _not_found(dataset, str(file))
+    return file
 
 
 def frame_indices(frames: Any, total: int, dataset: str) -> np.ndarray:
