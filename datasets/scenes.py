@@ -9,7 +9,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from bench.types import ConfigError, Sequence, Truth
 from datasets.projection import MODELS, depths, project
@@ -59,6 +58,9 @@ def random_object(rng: np.random.Generator, n: int, radius: float) -> np.ndarray
 
 def axis_rotation(axis: np.ndarray, degrees) -> np.ndarray:
     """Rotations (..., 3, 3) by `degrees` (a number or an array (...)) about `axis` (3,)."""
+    # imported here: scipy takes 0.3 s to import, and only orbit and christy need this
+    from scipy.spatial.transform import Rotation
+
     k = np.asarray(axis, dtype=np.float64) / np.linalg.norm(axis)
     return Rotation.from_rotvec(np.multiply.outer(np.radians(degrees), k)).as_matrix()
 
