@@ -5,6 +5,7 @@ turned into one line and exit status 2, like the harness's own input and config 
 """
 from __future__ import annotations
 
+import ctypes
 import os
 import re
 import sys
@@ -15,6 +16,28 @@ os.environ.setdefault("HYDRA_FULL_ERROR", "1")
 # from the launcher's processes (set these variables yourself to change it).
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+
+def keep_touched_memory() -> None:
+    """glibc: serve large arrays from the heap and never hand freed memory back to the
+    system, so that a trial's measurement matrix reuses pages the process has touched (the
+    loader's buffers, the previous trial's arrays) instead of fresh ones. Fresh pages cost
+    a fault each, and on a virtual machine whose memory the host backs lazily (and takes
+    back when freed) their first touch dominates a cold call (docs/performance.md). The
+    limits are glibc's largest (2 GB); larger arrays are mapped as before. Elsewhere: no-op."""
+    try:
+        mallopt = ctypes.CDLL(None).mallopt
+    except (OSError, AttributeError):
+        return
+    mallopt(-3, 2**31 - 1)  # M_MMAP_THRESHOLD
+    mallopt(-1, 2**31 - 1)  # M_TRIM_THRESHOLD
+
+
+keep_touched_memory()
+if __name__ == "__main__":  # before the imports below: the report's own start on the other core
+    from bench import reportproc
+
+    reportproc.start(sys.argv[1:])
 
 import hydra  # noqa: E402
 from hydra.core.hydra_config import HydraConfig  # noqa: E402

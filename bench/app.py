@@ -9,16 +9,20 @@ import itertools
 import logging
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import pandas as pd
 from hydra import compose
 from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 
+from bench import reportproc
 from bench.records import ResultsFile
 from bench.runner import reference_seconds, run_cell
 from bench.types import ConfigError, HarnessError
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 log = logging.getLogger(__name__)
 
@@ -61,9 +65,13 @@ def write_outputs(out_dir: Path, full: bool = True) -> pd.DataFrame:
 
     df = load_results(out_dir / "results.csv")
     paths = build(out_dir) if full else write_summary(df, out_dir)
-    print(Path(paths["md"]).read_text())
-    print(f"results: {out_dir}")
+    print_summary(Path(paths["md"]), out_dir)
     return df
+
+
+def print_summary(md: Path, out_dir: Path) -> None:
+    print(md.read_text())
+    print(f"results: {out_dir}")
 
 
 def run_single(cfg: DictConfig, out_dir: Path) -> int:
@@ -74,7 +82,12 @@ def run_single(cfg: DictConfig, out_dir: Path) -> int:
     run_cell(cfg, m, d, ResultsFile(out_dir / "results.csv"), out_dir, compose_method,
              reference_seconds())
     # In a sweep the cells only summarize; bench.callbacks builds one report at the end.
-    write_outputs(out_dir, full=HydraConfig.get().mode == RunMode.RUN)
+    if HydraConfig.get().mode != RunMode.RUN:
+        write_outputs(out_dir, full=False)
+    elif reportproc.build(out_dir):  # the report process started with the command built it
+        print_summary(out_dir / "summary.md", out_dir)
+    else:
+        write_outputs(out_dir)
     return 0
 
 

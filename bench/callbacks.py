@@ -17,8 +17,6 @@ from typing import Any
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig
 
-from reports.report import combine
-
 log = logging.getLogger(__name__)
 
 
@@ -33,6 +31,8 @@ class CombineReport(Callback):
             # SystemExit passes Hydra's callback guard, which turns exceptions into warnings.
             print(f"error: no cell of the sweep {sweep_dir} produced results", file=sys.stderr)
             raise SystemExit(2)
+        from reports.report import combine  # pandas and matplotlib: only when needed
+
         report = combine(sweep_dir)
         if config.get("suite") is not None:  # a sharded suite: its report and regression check
             from bench.suite import finish_suite

@@ -112,7 +112,7 @@ def _child(send, parent: int, fn, args) -> None:
             os.setpgid(0, 0)
         except OSError:
             pass
-    _die_with(parent)
+    die_with(parent)
     try:
         t0 = time.perf_counter()
         value = fn(*args)
@@ -128,7 +128,7 @@ def _child(send, parent: int, fn, args) -> None:
         send.close()
 
 
-def _die_with(parent: int) -> None:
+def die_with(parent: int) -> None:
     """Linux: have the kernel kill this child when the harness dies, even by SIGKILL (when
     no `finally` runs). Elsewhere such an orphan ends only when its call returns."""
     if not sys.platform.startswith("linux"):

@@ -1,0 +1,105 @@
+"""The report of a single run, built by a second process started with the command.
+
+Importing what the report needs (pandas, matplotlib, jinja2) takes about 0.7 s, longer
+than composing the config and running a cell's trials. `python -m bench` therefore starts
+this module as a process first thing (`start`); it imports those libraries on the other
+core while the run goes on, then waits for the run folder on its stdin and builds the
+report there (reports.report.build: the summary tables, plots and report.html). `build`
+hands it the folder and says whether it succeeded; on failure, or when no process was
+started, the caller builds the report itself (and meets any error in its usual form).
+
+The process exits when its stdin closes without a folder (the run ended early) and dies
+with the harness (Linux: the parent-death signal, as for bench.guard's children).
+"""
+from __future__ import annotations
+
+import atexit
+import logging
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+log = logging.getLogger(__name__)
+
+#: Command-line words after which a run builds no full report (a multirun's cells, a
+#: suite, Hydra's informational commands).
+NO_REPORT = ("-m", "--multirun", "-c", "--cfg", "-h", "--help", "--hydra-help", "-i",
+             "--info", "-sc", "--shell-completion", "-p", "--package")
+_process: subprocess.Popen | None = None
+_errors = None  # the process's stderr (a temporary file: a pipe could fill and block it)
+
+
+def wants_report(argv: list[str]) -> bool:
+    """Whether `python -m bench ARGV` is a single run, which ends with a full report."""
+    return not any(a in NO_REPORT or a.lstrip("+~").startswith(("suite=", "hydra.mode="))
+                   for a in argv)
+
+
+def start(argv: list[str]) -> None:
+    """Start the report process when `argv` is a single run (see wants_report)."""
+    global _process, _errors
+    if _process is not None or not wants_report(argv):
+        return
+    _errors = tempfile.TemporaryFile()
+    try:
+        _process = subprocess.Popen(
+            [sys.executable, "-m", "bench.reportproc", str(os.getpid())],
+            stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=_errors, text=True)
+    except OSError as exc:  # no second process: the run builds its report itself
+        log.debug("no report process (%s)", exc)
+        _errors.close()
+        return
+    atexit.register(_stop)
+
+
+def build(out_dir: Path) -> bool:
+    """Have the report process build the report in `out_dir`; True when it did. Its
+    warnings, if any, are passed on to stderr."""
+    global _process
+    proc, _process = _process, None
+    if proc is None:
+        return False
+    try:
+        proc.communicate(f"{Path(out_dir).resolve()}\n")
+    except OSError:  # it died before reading (a broken pipe)
+        proc.wait()
+    _errors.seek(0)
+    err = _errors.read()
+    _errors.close()
+    if proc.returncode == 0:
+        sys.stderr.write(err.decode(errors="replace"))
+        return True
+    log.debug("report process failed (exit %s): %s", proc.returncode, err[-2000:])
+    return False
+
+
+def _stop() -> None:
+    """At exit: a report process that was never used ends now."""
+    global _process
+    proc, _process = _process, None
+    if proc is not None:
+        proc.kill()
+        proc.wait()
+        _errors.close()
+
+
+def main(parent: int) -> int:
+    from bench.guard import die_with
+
+    die_with(parent)
+    # the slow imports, while the parent runs the trials
+    from reports.report import build as build_report
+    import reports.html  # noqa: F401 - imported inside build_report
+    import reports.plots  # noqa: F401
+
+    folder = sys.stdin.readline().strip()
+    if not folder:  # the run ended without results
+        return 0
+    build_report(folder)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(int(sys.argv[1])))
