@@ -1,31 +1,48 @@
-"""The performance benchmark (issue 7): `python -m bench.perf [options]`.
+"""The performance benchmark: `python -m bench.perf [options]`.
 
 For each size (M frames, N points) it draws a complete synthetic perspective scene (the
-`approach` motion of datasets.synthetic, 1 px noise) and times every method's
-`reconstruct` (median of --repeats timings after a warm-up, each of enough calls to last
-20 ms) against two references timed in the same run on the same centred measurement
-matrix W (2M, N):
+`approach` motion of datasets.synthetic, 1 px noise) and times every method two ways
+against two references timed in the same run on the same centred measurement matrix W
+(2M, N), with one BLAS thread as `python -m bench` runs the methods:
 
 - pass: `W @ G` with G a random (N, 8) matrix, one read of W, the memory-bound floor;
 - svd:  numpy.linalg.svd(W, full_matrices=False), the thin SVD a factorization needs
   (skipped above --svd-max entries of W, e.g. at 1000 x 20000, where it takes minutes).
 
-Peak memory is tracemalloc's peak during one more call, as a multiple of W's bytes
+Warm (a lower bound): `reconstruct` in this process, the median of --repeats timings after
+a warm-up, each of enough calls to last 20 ms. Cold (what a user gets): through the
+command line, `seconds` as results.csv reports it: at the smallest size the median trial
+of a `python -m bench dataset=approach trials=--cold-trials` run, at the other sizes one
+trial of the scene read from a file (`dataset=file dataset.path=... trials=1`); its
+references are timed just before and after the run.
+
+Peak memory is tracemalloc's peak during one more warm call, as a multiple of W's bytes
 (2 M N 8). At the smallest size it also measures the runner's own per-trial overhead:
-bench.runner.run_trial minus the method's `seconds`, and dataset.sequence. Writes
-perf.md (tables, machine, library versions) and perf.png (log-log time vs M x N) to --out.
-With --check the exit status is 1 when a target of issue 7 is missed.
+bench.runner.run_trial minus the method's `seconds`, and dataset.sequence. --main-job K
+times the wall of `python -m bench method=symmetric dataset=approach` K times. Writes
+perf.md (tables, machine, library versions) and perf.png (log-log warm time vs M x N) to
+--out. With --check the exit status is 1 when a performance target is missed:
+
+- orthographic, weak, para, symmetric within 10 passes at 1000 x 20000, warm and cold
+  (one trial from a file), with peak memory within 2 W;
+- affine_iterative within (iterations + 1) x 10 passes at 1000 x 20000 (warm);
+- those four within 10 SVDs at 11 x 50, warm and cold (the median trial);
+- the runner's overhead per trial below the method's own time at 11 x 50;
+- the main job within 1.2 s of wall time (median of --main-job runs).
 """
 from __future__ import annotations
 
 import argparse
+import csv
 import io
 import logging
 import math
 import os
 import platform
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 import tracemalloc
 from contextlib import redirect_stdout
@@ -44,6 +61,7 @@ from omegaconf import OmegaConf  # noqa: E402
 from bench.records import ResultsFile  # noqa: E402
 from bench.runner import build, run_trial  # noqa: E402
 from bench.types import Sequence  # noqa: E402
+from datasets.seqfile import save_sequence  # noqa: E402
 from datasets.synthetic import Approach  # noqa: E402
 from methods.core import measurement_matrix  # noqa: E402
 
@@ -51,6 +69,9 @@ log = logging.getLogger(__name__)
 
 METHODS = ("orthographic", "weak", "para", "symmetric", "affine_iterative", "colmap")
 ITERATIVE = {"affine_iterative", "colmap"}
+PLAIN = ("orthographic", "weak", "para", "symmetric")
+MAIN_JOB = ("method=symmetric", "dataset=approach")
+MAIN_JOB_LIMIT = 1.2  # seconds of wall time
 CONF = Path(__file__).parent / "conf" / "method"
 
 
@@ -130,12 +151,15 @@ class Row:
     ratio: dict = field(default_factory=dict)  # reference name -> paired time ratio
     iterations: int | None = None
     note: str = ""
+    cold: float = math.nan        # `seconds` through the command line
+    cold_ratio: dict = field(default_factory=dict)
 
 
 @dataclass
 class Result:
     rows: list[Row] = field(default_factory=list)
     overhead: dict = field(default_factory=dict)
+    main_job: list[float] = field(default_factory=list)  # wall seconds per run
 
     def get(self, size, name) -> Row | None:
         return next((r for r in self.rows if r.size == size and r.name == name), None)
@@ -163,11 +187,63 @@ def references(size, seq: Sequence, repeats, svd_max, rng) -> tuple[list[Row], d
     return rows, refs
 
 
-def measure_size(size, names, repeats, svd_max, colmap_max, rng) -> list[Row]:
+def run_bench(args: list[str], folder: Path) -> list[dict]:
+    """The rows of results.csv (as text) of `python -m bench ARGS` run into `folder`, in a
+    child process with this one's environment (one BLAS thread)."""
+    r = subprocess.run([sys.executable, "-m", "bench", *args, "progress=false",
+                        f"hydra.run.dir={folder}"], capture_output=True, text=True)
+    if r.returncode:
+        lines = r.stderr.strip().splitlines() or [f"exit status {r.returncode}"]
+        raise RuntimeError(lines[-1])
+    with open(folder / "results.csv", newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def cold_seconds(name: str, size, data: Path | None, trials: int, refs: dict,
+                 repeats: int, folder: Path) -> tuple[float, dict]:
+    """`seconds` of method `name` through the command line: one trial of the sequence file
+    `data`, or (data None) the median trial of a `trials`-trial run of `approach` at `size`;
+    and its ratio to each reference, timed before and after the run (the mean of the two
+    medians)."""
+    before = {k: median_seconds(r, repeats)[0] for k, r in refs.items()}
+    dataset = (["dataset=file", f"dataset.path={data}", "trials=1"] if data is not None else
+               ["dataset=approach", f"dataset.frames={size[0]}", f"dataset.points={size[1]}",
+                f"trials={trials}"])
+    with tempfile.TemporaryDirectory(dir=folder) as tmp:
+        rows = run_bench([f"method={name}", *dataset], Path(tmp) / "run")
+    bad = [r for r in rows if r["status"] != "ok"]
+    if bad:
+        raise RuntimeError(f"{bad[0]['status']}: {bad[0]['error']}")
+    seconds = statistics.median(float(r["seconds"]) for r in rows)
+    ratio = {k: seconds / ((before[k] + median_seconds(r, repeats)[0]) / 2)
+             for k, r in refs.items()}
+    return seconds, ratio
+
+
+def main_job(runs: int, folder: Path) -> list[float]:
+    """Wall seconds of each of `runs` runs of `python -m bench method=symmetric
+    dataset=approach` (the default config's trials; outputs into a temporary folder)."""
+    walls = []
+    with tempfile.TemporaryDirectory(dir=folder) as tmp:
+        for i in range(runs):
+            t0 = time.perf_counter()
+            run_bench(list(MAIN_JOB), Path(tmp) / str(i))
+            walls.append(time.perf_counter() - t0)
+    return walls
+
+
+def measure_size(size, names, repeats, svd_max, colmap_max, rng, cold_trials=0,
+                 folder: Path | None = None) -> list[Row]:
+    """The rows of one size; with a folder also the cold figures (one trial from a file
+    written there, or with cold_trials the median trial of a run of that many)."""
     M, N = size
     seq = scene(M, N, rng)
     w_bytes = 2 * M * N * 8
     rows, refs = references(size, seq, repeats, svd_max, rng)
+    data = None
+    if folder is not None and not cold_trials:
+        data = folder / f"cold-{M}x{N}.npz"
+        save_sequence(seq, data)
     for name in names:
         row = Row(size, name)
         rows.append(row)
@@ -184,7 +260,16 @@ def measure_size(size, names, repeats, svd_max, colmap_max, rng) -> list[Row]:
             row.peak = peak_bytes(lambda: method.reconstruct(seq)) / w_bytes
         except Exception as exc:  # noqa: BLE001 - a method that fails is a reported value
             row.note = f"failed: {type(exc).__name__}: {' '.join(str(exc).split())}"[:160]
-        log.info("%dx%d %s: %.4g s %s", M, N, name, row.seconds, row.note)
+        if folder is not None and name != "colmap" and not row.note:
+            try:
+                row.cold, row.cold_ratio = cold_seconds(name, size, data, cold_trials, refs,
+                                                        repeats, folder)
+            except Exception as exc:  # noqa: BLE001 - reported like a warm failure
+                row.note = f"cold failed: {' '.join(str(exc).split())}"[:160]
+        log.info("%dx%d %s: %.4g s, cold %.4g s %s", M, N, name, row.seconds, row.cold,
+                 row.note)
+    if data is not None:
+        data.unlink()
     return rows
 
 
@@ -220,31 +305,40 @@ def runner_overhead(names, repeats, rng, folder: Path) -> dict:
 
 
 def targets(res: Result, small, large) -> list[tuple[str, float, float, bool]]:
-    """(target, measured, limit, met) for the targets of issue 7 that this run measured."""
+    """(target, measured, limit, met) for the performance targets (module docstring) that
+    this run measured."""
     out = []
-    ref = res.get(large, "pass") if large else None
-    for name in ("orthographic", "weak", "para", "symmetric", "affine_iterative"):
-        row = res.get(large, name) if large else None
-        if row is None or ref is None or not math.isfinite(row.seconds):
-            continue
-        factor = 10.0 * ((row.iterations or 0) + 1 if name == "affine_iterative" else 1)
-        ratio = row.ratio["pass"]
-        out.append((f"{name} time / pass at {large[0]}x{large[1]}", ratio, factor,
-                    ratio <= factor))
-        if name != "affine_iterative":
-            out.append((f"{name} peak memory / W at {large[0]}x{large[1]}", row.peak, 2.0,
-                        row.peak <= 2.0))
-    svd = res.get(small, "svd")
-    for name in ("orthographic", "weak", "para", "symmetric"):
-        row = res.get(small, name)
-        if row is None or svd is None or not math.isfinite(row.seconds * svd.seconds):
-            continue
-        ratio = row.ratio["svd"]
-        out.append((f"{name} time / svd at {small[0]}x{small[1]}", ratio, 10.0, ratio <= 10))
-        if name in res.overhead:
-            over = res.overhead[name] / row.seconds
-            out.append((f"runner overhead / {name} time at {small[0]}x{small[1]}", over, 1.0,
-                        over <= 1.0))
+
+    def add(what, value, limit):
+        if value is not None and math.isfinite(value):
+            out.append((what, value, limit, value <= limit))
+
+    if large is not None:
+        at = f"at {large[0]}x{large[1]}"
+        for name in (*PLAIN, "affine_iterative"):
+            row = res.get(large, name)
+            if row is None:
+                continue
+            factor = 10.0 * ((row.iterations or 0) + 1 if name == "affine_iterative" else 1)
+            add(f"{name} time / pass {at}", row.ratio.get("pass"), factor)
+            if name != "affine_iterative":
+                add(f"{name} cold time / pass {at} (one trial from a file)",
+                    row.cold_ratio.get("pass"), 10.0)
+                add(f"{name} peak memory / W {at}", row.peak, 2.0)
+    if small is not None:
+        at = f"at {small[0]}x{small[1]}"
+        for name in PLAIN:
+            row = res.get(small, name)
+            if row is None:
+                continue
+            add(f"{name} time / svd {at}", row.ratio.get("svd"), 10.0)
+            add(f"{name} cold median trial / svd {at}", row.cold_ratio.get("svd"), 10.0)
+            if name in res.overhead and row.seconds > 0:
+                add(f"runner overhead / {name} time {at}", res.overhead[name] / row.seconds,
+                    1.0)
+    if res.main_job:
+        add(f"main job wall seconds (median of {len(res.main_job)})",
+            statistics.median(res.main_job), MAIN_JOB_LIMIT)
     return out
 
 
@@ -265,25 +359,39 @@ def fmt(v: float, digits: int = 3) -> str:
     return "" if v is None or not math.isfinite(v) else f"{v:.{digits}g}"
 
 
-def markdown(res: Result, sizes, small, large, command: str) -> str:
-    lines = ["# Performance (issue 7)", "", f"Command: `{command}`", "", *machine(), "",
-             "Times are medians per call after a warm-up (each timing of enough calls to "
-             "last 20 ms); a method's ratios are medians of paired timings, each of its "
-             "timings followed by one of each reference of the same size, so that the "
-             "machine's drift cancels; peak is tracemalloc's peak during one call over W's "
-             "bytes (2 M N 8).", "",
-             "| size (M x N) | what | seconds | / pass | / svd | peak / W | iterations | note |",
-             "|---|---|---|---|---|---|---|---|"]
+def markdown(res: Result, sizes, small, large, command: str, cold_trials: int) -> str:
+    lines = ["# Performance", "", f"Command: `{command}`", "", *machine(), ""]
+    if sizes:
+        lines += [
+            "Warm (a lower bound): medians per call after a warm-up (each timing of enough "
+            "calls to last 20 ms); a method's ratios are medians of paired timings, each of "
+            "its timings followed by one of each reference of the same size, so that the "
+            "machine's drift cancels; peak is tracemalloc's peak during one call over W's "
+            "bytes (2 M N 8). Cold (what a user gets): `seconds` from results.csv of "
+            f"`python -m bench`, at {small[0]}x{small[1]} the median trial of "
+            f"`dataset=approach trials={cold_trials}`, at the other sizes one trial of the "
+            "scene read from a file (`dataset=file dataset.path=... trials=1`); its ratios "
+            "are to the references timed just before and after that run.", "",
+            "| size (M x N) | what | seconds | / pass | / svd | cold seconds | cold / pass | "
+            "cold / svd | peak / W | iterations | note |",
+            "|---|---|---|---|---|---|---|---|---|---|---|"]
     for size in sizes:
         for r in (x for x in res.rows if x.size == size):
             lines.append(f"| {size[0]}x{size[1]} | {r.name} | {fmt(r.seconds, 4)} | "
                          f"{fmt(r.ratio.get('pass'))} | {fmt(r.ratio.get('svd'))} | "
+                         f"{fmt(r.cold, 4)} | {fmt(r.cold_ratio.get('pass'))} | "
+                         f"{fmt(r.cold_ratio.get('svd'))} | "
                          f"{fmt(r.peak)} | {'' if r.iterations is None else r.iterations} | "
                          f"{r.note} |")
     if res.overhead:
         lines += ["", f"Runner overhead per trial at {small[0]}x{small[1]} (seconds; a method's "
                   "total is dataset.sequence + run_trial - seconds + append): " +
                   ", ".join(f"{k} {v:.3g}" for k, v in res.overhead.items())]
+    if res.main_job:
+        lines += ["", f"Main job `python -m bench {' '.join(MAIN_JOB)}` (20 trials, the "
+                  "summary tables, plots and report.html): wall seconds of "
+                  f"{len(res.main_job)} runs, median {statistics.median(res.main_job):.3g}: " +
+                  ", ".join(f"{v:.3g}" for v in res.main_job)]
     found = targets(res, small, large)
     if found:
         lines += ["", "| target | measured | limit | met |", "|---|---|---|---|"]
@@ -313,10 +421,15 @@ def plot(res: Result, path: Path) -> None:
     plt.close(fig)
 
 
+def sizes_of(text: str) -> list[tuple[int, int]]:
+    """'11x50,100x2000' -> [(11, 50), (100, 2000)]; 'none' -> []."""
+    return [] if text.lower() == "none" else [size_of(v) for v in text.split(",")]
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m bench.perf", description=__doc__.split("\n")[0])
-    ap.add_argument("--sizes", type=lambda t: [size_of(v) for v in t.split(",")],
-                    default=[(11, 50), (100, 2000), (1000, 20000)])
+    ap.add_argument("--sizes", type=sizes_of, default=[(11, 50), (100, 2000), (1000, 20000)],
+                    help="comma-separated MxN, or none (e.g. with --main-job alone)")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--methods", type=lambda t: t.split(","), default=list(METHODS),
                     help=f"comma-separated, from {', '.join(METHODS)}")
@@ -325,32 +438,43 @@ def main(argv: list[str] | None = None) -> int:
                     "mapper takes minutes)")
     ap.add_argument("--svd-max", type=int, default=4_000_000,
                     help="most entries of W for the SVD reference")
+    ap.add_argument("--cold-trials", type=int, default=200,
+                    help="trials of the command-line run at the smallest size")
+    ap.add_argument("--no-cold", action="store_true", help="warm figures only")
+    ap.add_argument("--main-job", type=int, default=0, metavar="K",
+                    help=f"also time `python -m bench {' '.join(MAIN_JOB)}` K times")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, default=Path("perf"))
     ap.add_argument("--check", action="store_true", help="exit 1 when a target is missed")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     bad = [m for m in args.methods if m not in METHODS]
-    if bad or args.repeats < 1:
-        log.error("bench.perf: --methods %s: valid are %s; --repeats must be >= 1", bad,
-                  ", ".join(METHODS))
+    if bad or args.repeats < 1 or args.cold_trials < 1 or args.main_job < 0:
+        log.error("bench.perf: --methods %s: valid are %s; --repeats and --cold-trials must "
+                  "be >= 1, --main-job >= 0", bad, ", ".join(METHODS))
         return 2
     rng = np.random.default_rng(args.seed)
     sizes = sorted(args.sizes, key=lambda s: s[0] * s[1])
+    args.out.mkdir(parents=True, exist_ok=True)
     res = Result()
-    for size in sizes:
+    for i, size in enumerate(sizes):
         res.rows += measure_size(size, args.methods, args.repeats, args.svd_max,
-                                 args.colmap_max, rng)
-    small = sizes[0]
+                                 args.colmap_max, rng, args.cold_trials if i == 0 else 0,
+                                 None if args.no_cold else args.out)
+    small = sizes[0] if sizes else None
     large = (1000, 20000) if (1000, 20000) in sizes else None
     if small == (11, 50):
-        args.out.mkdir(parents=True, exist_ok=True)
         res.overhead = runner_overhead(args.methods, args.repeats, rng, args.out)
-    args.out.mkdir(parents=True, exist_ok=True)
+    if args.main_job:
+        res.main_job = main_job(args.main_job, args.out)
     command = "python -m bench.perf " + " ".join(argv if argv is not None else sys.argv[1:])
-    (args.out / "perf.md").write_text(markdown(res, sizes, small, large, command))
-    plot(res, args.out / "perf.png")
-    log.info("wrote %s and %s", args.out / "perf.md", args.out / "perf.png")
+    (args.out / "perf.md").write_text(markdown(res, sizes, small, large, command,
+                                               args.cold_trials))
+    written = [args.out / "perf.md"]
+    if res.rows:
+        plot(res, args.out / "perf.png")
+        written.append(args.out / "perf.png")
+    log.info("wrote %s", " and ".join(map(str, written)))
     missed = [t for t in targets(res, small, large) if not t[3]]
     for t, v, lim, _ in missed:
         log.warning("target missed: %s = %.3g > %.3g", t, v, lim)

@@ -7,13 +7,45 @@ import pytest
 pytestmark = pytest.mark.slow
 
 
+def table_rows(text: str) -> dict[tuple[str, str], dict[str, str]]:
+    """The rows of perf.md's method table by (size, what), as {column: text}."""
+    lines = [ln for ln in text.splitlines() if ln.startswith("| ")]
+    header = [c.strip() for c in lines[0].strip("|").split("|")]
+    rows = {}
+    for ln in lines[1:]:
+        cells = [c.strip() for c in ln.strip("|").split("|")]
+        if len(cells) == len(header) and cells[0] != "target":
+            row = dict(zip(header, cells))
+            rows[row["size (M x N)"], row["what"]] = row
+    return rows
+
+
 def test_perf_command_writes_table_and_plot(tmp_path):
     r = subprocess.run([sys.executable, "-m", "bench.perf", "--sizes", "11x50,40x300",
-                        "--repeats", "1", "--out", str(tmp_path)], capture_output=True,
-                       text=True, timeout=600)
+                        "--repeats", "1", "--cold-trials", "5", "--main-job", "1",
+                        "--out", str(tmp_path)], capture_output=True, text=True, timeout=900)
     assert r.returncode == 0, r.stderr[-2000:]
     table = (tmp_path / "perf.md").read_text()
     for name in ("orthographic", "weak", "para", "symmetric", "affine_iterative", "colmap",
-                 "pass", "svd", "numpy", "Runner overhead"):
+                 "pass", "svd", "numpy", "Runner overhead", "cold / pass", "Main job"):
         assert name in table, name
+    rows = table_rows(table)
+    # the cold figures come from the command line: a number for every method but colmap
+    for size in ("11x50", "40x300"):
+        for name in ("orthographic", "weak", "para", "symmetric", "affine_iterative"):
+            assert float(rows[size, name]["cold seconds"]) > 0, (size, name)
+    assert rows["11x50", "colmap"]["cold seconds"] == ""
+    assert "cold median trial / svd at 11x50" in table
     assert (tmp_path / "perf.png").stat().st_size > 1000
+    assert not list(tmp_path.glob("*.npz"))  # the cold runs' sequence files are removed
+
+
+def test_perf_main_job_alone(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "bench.perf", "--sizes", "none", "--main-job",
+                        "2", "--out", str(tmp_path)], capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    table = (tmp_path / "perf.md").read_text()
+    assert "wall seconds of 2 runs" in table
+    assert "main job wall seconds (median of 2)" in table
+    assert not (tmp_path / "perf.png").exists()
