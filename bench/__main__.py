@@ -27,7 +27,7 @@ def keep_touched_memory() -> None:
     limits are glibc's largest (2 GB); larger arrays are mapped as before. Elsewhere: no-op."""
     try:
         mallopt = ctypes.CDLL(None).mallopt
-    except (OSError, AttributeError):
+    except (OSError, AttributeError, TypeError):  # TypeError: Windows has no CDLL(None)
         return
     mallopt(-3, 2**31 - 1)  # M_MMAP_THRESHOLD
     mallopt(-1, 2**31 - 1)  # M_TRIM_THRESHOLD
