@@ -5,7 +5,6 @@ turned into one line and exit status 2, like the harness's own input and config 
 """
 from __future__ import annotations
 
-import ctypes
 import os
 import re
 import sys
@@ -17,21 +16,7 @@ os.environ.setdefault("HYDRA_FULL_ERROR", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-
-def keep_touched_memory() -> None:
-    """glibc: serve large arrays from the heap and never hand freed memory back to the
-    system, so that a trial's measurement matrix reuses pages the process has touched (the
-    loader's buffers, the previous trial's arrays) instead of fresh ones. Fresh pages cost
-    a fault each, and on a virtual machine whose memory the host backs lazily (and takes
-    back when freed) their first touch dominates a cold call (docs/performance.md). The
-    limits are glibc's largest (2 GB); larger arrays are mapped as before. Elsewhere: no-op."""
-    try:
-        mallopt = ctypes.CDLL(None).mallopt
-    except (OSError, AttributeError, TypeError):  # TypeError: Windows has no CDLL(None)
-        return
-    mallopt(-3, 2**31 - 1)  # M_MMAP_THRESHOLD
-    mallopt(-1, 2**31 - 1)  # M_TRIM_THRESHOLD
-
+from bench.memory import keep_touched_memory  # noqa: E402
 
 keep_touched_memory()
 if __name__ == "__main__":  # before the imports below: the report's own start on the other core
