@@ -115,14 +115,25 @@ def rotation_error_deg(R_true: np.ndarray, R_est: np.ndarray) -> float:
     return math.degrees(2 * math.sqrt((half * half).sum() / len(half)))
 
 
+#: Entries of the (frames, N, 2) blocks in which pixel_rms works (4 MB of float64).
+RMS_BLOCK = 2**19
+
+
 def pixel_rms(predicted: np.ndarray, tracks: np.ndarray) -> float:
     """RMS over observed coordinates of predicted (M, N, 2) minus tracks (M, N, 2).
 
     Entries unseen in tracks are ignored; an observed entry the prediction lacks (NaN)
-    is not scored either (the record's `points` says how many were)."""
-    r = predicted - tracks
-    r = r[np.isfinite(r)]
-    return math.sqrt((r * r).sum() / r.size) if r.size else math.nan
+    is not scored either (the record's `points` says how many were). Computed a block of
+    frames at a time: whole-array temporaries of a large sequence (three of the tracks'
+    size) cost more in fresh memory than the arithmetic."""
+    step = max(1, RMS_BLOCK // max(tracks[0].size, 1)) if len(tracks) else 1
+    total, count = 0.0, 0
+    for i in range(0, len(tracks), step):
+        r = predicted[i:i + step] - tracks[i:i + step]
+        r = r[np.isfinite(r)]
+        total += (r * r).sum()
+        count += r.size
+    return math.sqrt(total / count) if count else math.nan
 
 
 def score(sequence: Sequence, rec: Reconstruction) -> dict:

@@ -93,6 +93,25 @@ def test_pixel_rms_counts_coordinates_and_skips_unseen():
     assert pixel_rms(pred, tracks) == pytest.approx(1.0)
 
 
+def test_pixel_rms_in_blocks_is_the_rms_of_the_whole(monkeypatch):
+    rng = np.random.default_rng(5)
+    tracks = rng.normal(size=(23, 7, 2))
+    pred = tracks + rng.normal(scale=0.5, size=tracks.shape)
+    tracks[3, 2] = tracks[22, 6] = np.nan  # unseen in the first and the last block
+    pred[10, 0] = np.nan  # not predicted
+    r = (pred - tracks).ravel()
+    r = r[np.isfinite(r)]
+    expected = math.sqrt(np.mean(r * r))
+    assert r.size == 2 * (23 * 7 - 3)
+    whole = pixel_rms(pred, tracks)  # one block at this size
+    monkeypatch.setattr("bench.scoring.RMS_BLOCK", 5 * 14)  # blocks of 5 frames: 5 blocks
+    assert pixel_rms(pred, tracks) == pytest.approx(expected, rel=1e-13)
+    assert whole == pytest.approx(expected, rel=1e-13)
+    monkeypatch.setattr("bench.scoring.RMS_BLOCK", 1)  # a frame at a time
+    assert pixel_rms(pred, tracks) == pytest.approx(expected, rel=1e-13)
+    assert math.isnan(pixel_rms(np.full((2, 4, 2), np.nan), np.zeros((2, 4, 2))))
+
+
 def test_score_of_a_perfect_perspective_reconstruction():
     R = Rotation.random(4, random_state=3).as_matrix()
     t = np.array([[0, 0, 10.0]] * 4)
