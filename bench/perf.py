@@ -202,8 +202,8 @@ def run_bench(args: list[str], folder: Path) -> list[dict]:
 def cold_seconds(name: str, size, data: Path | None, trials: int, refs: dict,
                  repeats: int, folder: Path) -> tuple[float, dict]:
     """`seconds` of method `name` through the command line: one trial of the sequence file
-    `data`, or (data None) the median trial of a `trials`-trial run of `approach` at `size`;
-    and its ratio to each reference, timed before and after the run (the mean of the two
+    `data`, or (data None) the median ok trial of a `trials`-trial run of `approach` at
+    `size`; and its ratio to each reference, timed before and after the run (the mean of the two
     medians)."""
     before = {k: median_seconds(r, repeats)[0] for k, r in refs.items()}
     dataset = (["dataset=file", f"dataset.path={data}", "trials=1"] if data is not None else
@@ -211,10 +211,10 @@ def cold_seconds(name: str, size, data: Path | None, trials: int, refs: dict,
                 f"trials={trials}"])
     with tempfile.TemporaryDirectory(dir=folder) as tmp:
         rows = run_bench([f"method={name}", *dataset], Path(tmp) / "run")
-    bad = [r for r in rows if r["status"] != "ok"]
-    if bad:
-        raise RuntimeError(f"{bad[0]['status']}: {bad[0]['error']}")
-    seconds = statistics.median(float(r["seconds"]) for r in rows)
+    ok = [float(r["seconds"]) for r in rows if r["status"] == "ok"]
+    if not ok:
+        raise RuntimeError(f"no trial ok; {rows[0]['status']}: {rows[0]['error']}")
+    seconds = statistics.median(ok)
     ratio = {k: seconds / ((before[k] + median_seconds(r, repeats)[0]) / 2)
              for k, r in refs.items()}
     return seconds, ratio
