@@ -63,6 +63,7 @@ class Record:
     rot_err_deg: float | None = None
     fit_px: float | None = None
     reproj_px: float | None = None
+    truth_px: float | None = None
     iterations: int | None = None
     converged: bool | None = None
     seconds: float | None = None

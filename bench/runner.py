@@ -149,7 +149,7 @@ def run_trial(method: Method, sequence: Sequence, rec_template: dict, missing: s
         log.debug("trial %s failed", rec_template["trial"], exc_info=True)
         record.status, record.error = "failed", one_line(exc)
         for k in ("shape_rms", "shape_rms_mirror", "mirror_ok", "rot_err_deg", "fit_px",
-                  "reproj_px", "points", "ml_ratio"):
+                  "reproj_px", "truth_px", "points", "ml_ratio"):
             setattr(record, k, None)
         result = None
     if bound is not None and record.shape_rms_mirror is not None:

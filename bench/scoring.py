@@ -127,10 +127,15 @@ def pixel_rms(predicted: np.ndarray, tracks: np.ndarray) -> float:
 
 def score(sequence: Sequence, rec: Reconstruction) -> dict:
     """All scores of one reconstruction: shape_rms, shape_rms_mirror, mirror_ok,
-    rot_err_deg, fit_px, reproj_px, points (NaN / None where undefined)."""
+    rot_err_deg, fit_px, reproj_px, truth_px, points (NaN / None where undefined).
+
+    truth_px: RMS over every coordinate of every point and frame the method reconstructed,
+    observed or not, of its model images (`fitted`, else the perspective reprojection)
+    minus the noise-free true images (truth.images): how well it predicts where the true
+    scene projects, the unseen entries included."""
     rec.validate(sequence.frames, sequence.points)
     out = dict(shape_rms=math.nan, shape_rms_mirror=math.nan, mirror_ok=None,
-               rot_err_deg=math.nan, fit_px=math.nan, reproj_px=math.nan)
+               rot_err_deg=math.nan, fit_px=math.nan, reproj_px=math.nan, truth_px=math.nan)
     out["points"] = int(np.count_nonzero(np.isfinite(rec.points).all(axis=1)))
     truth = sequence.truth
     if truth is not None and truth.points is not None:
@@ -138,11 +143,14 @@ def score(sequence: Sequence, rec: Reconstruction) -> dict:
         out["mirror_ok"] = bool(out["shape_rms"] <= out["shape_rms_mirror"] + 1e-12)
     if truth is not None and truth.R is not None and rec.R is not None:
         out["rot_err_deg"] = rotation_error_deg(truth.R, rec.R)
-    if rec.fitted is not None:
-        out["fit_px"] = pixel_rms(rec.fitted, sequence.tracks)
+    model = rec.fitted
+    if model is not None:
+        out["fit_px"] = pixel_rms(model, sequence.tracks)
     if rec.perspective and rec.R is not None and rec.t is not None and sequence.K is not None:
         proj = perspective_projection(rec.points, rec.R, rec.t, sequence.intrinsics())
         out["reproj_px"] = pixel_rms(proj, sequence.tracks)
-        if rec.fitted is None:  # the method's own model is this perspective camera
-            out["fit_px"] = out["reproj_px"]
+        if model is None:  # the method's own model is this perspective camera
+            out["fit_px"], model = out["reproj_px"], proj
+    if model is not None and truth is not None and truth.images is not None:
+        out["truth_px"] = pixel_rms(model, truth.images)  # NaN model entries: not reconstructed
     return out

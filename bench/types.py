@@ -16,13 +16,13 @@ from typing import Any, ClassVar, Literal
 
 import numpy as np
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 
 #: The columns that other tools rely on, in this order (DESIGN.md "Results").
 RESULT_COLUMNS = (
     "method", "dataset", "trial", "seed", "status", "error",
     "shape_rms", "shape_rms_mirror", "mirror_ok", "rot_err_deg",
-    "fit_px", "reproj_px", "iterations", "converged", "seconds", "frames", "points",
+    "fit_px", "reproj_px", "truth_px", "iterations", "converged", "seconds", "frames", "points",
 )
 
 #: Method needs of the camera, weakest first.
@@ -100,11 +100,14 @@ def perspective_projection(points: np.ndarray, R: np.ndarray, t: np.ndarray,
 # --------------------------------------------------------------------------- data
 @dataclass
 class Truth:
-    """Ground truth: world points (N, 3) and, where known, poses R (M, 3, 3), t (M, 3)."""
+    """Ground truth: world points (N, 3) and, where known, poses R (M, 3, 3), t (M, 3);
+    `images` (M, N, 2): the noise-free true images of every point in every frame, seen or
+    not (for `truth_px`), where known."""
 
     points: np.ndarray | None = None
     R: np.ndarray | None = None
     t: np.ndarray | None = None
+    images: np.ndarray | None = None
 
 
 @dataclass
@@ -168,6 +171,8 @@ class Sequence:
                 tr.R = check_array("R", tr.R, (M, 3, 3))
             if tr.t is not None:
                 tr.t = check_array("t", tr.t, (M, 3))
+            if tr.images is not None:
+                tr.images = check_array("tracks_true", tr.images, (M, N, 2))
             if (tr.R is None) != (tr.t is None):
                 raise InputError("R and t: give both camera-from-world poses or neither")
 
@@ -206,7 +211,8 @@ class Sequence:
             tr = self.truth
             truth = Truth(None if tr.points is None else tr.points[p],
                           None if tr.R is None else tr.R[f],
-                          None if tr.t is None else tr.t[f])
+                          None if tr.t is None else tr.t[f],
+                          None if tr.images is None else tr.images[f][:, p])
         return Sequence(name or self.name, self.tracks[f][:, p], K, self.principal_point,
                         truth, dict(self.meta))
 

@@ -134,5 +134,5 @@ def render(gen: str, points: np.ndarray, R: np.ndarray, t: np.ndarray, K: np.nda
     pixels = project(points, R, t, K, model)
     check_visible(gen, points, R, t, pixels, size, hint)
     tracks = pixels + noise * rng.standard_normal(pixels.shape)
-    return Sequence(gen, tracks, K, truth=Truth(points, R, t),
+    return Sequence(gen, tracks, K, truth=Truth(points, R, t, pixels),
                     meta={**meta, "model": model, "scale": scale})

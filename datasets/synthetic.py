@@ -13,7 +13,8 @@ draws a Sequence:
 - the images: `model` "perspective" (Kanatani et al. Eq. 1), or the exact "orthographic",
   "weak" or "para" images of the same scene (Eqs. 3-5, datasets.projection; for
   orthographic the scene is rescaled to pixel units, see datasets.scenes.render), plus
-  Gaussian noise of std `noise` px on x and y drawn from `rng` after the object;
+  Gaussian noise of std `noise` px on x and y drawn from `rng` after the object; the
+  noise-free images are the truth's `images` (for `truth_px`);
 - K: focal length `f` px, square pixels, principal point at the centre of the
   `image_size` = [width, height] image.
 

@@ -22,7 +22,7 @@ STATUSES = ("ok", "partial", "failed", "skipped")
 #: Trials with scores: partial ones are scored on the points the method reconstructed.
 SCORED = ("ok", "partial")
 NUMERIC = ("trial", "seed", "shape_rms", "shape_rms_mirror", "rot_err_deg", "fit_px",
-           "reproj_px", "iterations", "seconds", "frames", "points", "points_total",
+           "reproj_px", "truth_px", "iterations", "seconds", "frames", "points", "points_total",
            "ml_ratio", "ref_seconds", "schema")
 FLAGS = ("mirror_ok", "converged")
 _FLAG_VALUES = {"true": 1.0, "1": 1.0, "1.0": 1.0, "false": 0.0, "0": 0.0, "0.0": 0.0,
@@ -147,14 +147,15 @@ def load_results(path: str | Path) -> pd.DataFrame:
 
 
 #: The error metrics (all lower-is-better) that statistics and comparisons accept.
-METRICS = ("shape_rms", "shape_rms_mirror", "rot_err_deg", "fit_px", "reproj_px")
+METRICS = ("shape_rms", "shape_rms_mirror", "rot_err_deg", "fit_px", "reproj_px", "truth_px")
 
 
 def metric_for(rows: pd.DataFrame) -> str:
-    """shape_rms_mirror, or fit_px when no scored row has a 3-D score (no 3-D truth)."""
+    """shape_rms_mirror; when no scored row has a 3-D score (no 3-D truth), truth_px where
+    some row has one (image truth), else fit_px."""
     ok = rows[rows["status"].isin(SCORED)]
     if len(ok) and ok["shape_rms_mirror"].isna().all():
-        return "fit_px"
+        return "truth_px" if ok["truth_px"].notna().any() else "fit_px"
     return "shape_rms_mirror"
 
 
