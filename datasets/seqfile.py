@@ -5,6 +5,8 @@ NPZ (read with allow_pickle=False semantics; no pickle is ever unpickled): keys
 - `K` (3, 3) or (M, 3, 3) intrinsics; `principal_point` (2,) when only that is known;
 - `points3d` (N, 3), `R` (M, 3, 3), `t` (M, 3): the truth, camera-from-world
   x_cam = R X + t;
+- `tracks_true` (M, N, 2): the noise-free true images of every point in every frame,
+  seen or not (image truth, for `truth_px`);
 - `name`: a 0-d string;
 - `rec_points3d`, `rec_R`, `rec_t`: the result part of a saved reconstruction
   (runner, `save=true`); accepted and ignored, so such files load as their sequence.
@@ -12,6 +14,8 @@ NPZ (read with allow_pickle=False semantics; no pickle is ever unpickled): keys
 CSV: a folder (or its tracks file, any *.csv) holding
 - `tracks.csv`, header `frame,point,x,y`, one row per observation (ids from 0);
 - optional `points3d.csv`, header `point,X,Y,Z`, one row per point;
+- optional `tracks_true.csv`, header `frame,point,x,y`, one row per frame and point: the
+  image truth;
 - optional `camera.json`, an object with `K`, and optionally `principal_point`, `R`,
   `t`, `name` (arrays as nested lists).
 
@@ -42,7 +46,7 @@ from bench.types import ConfigError, InputError, Sequence, Truth, check_array
 MAX_ELEMENTS = 2**25
 MAX_JSON_BYTES = 64 * 2**20
 
-NPZ_KEYS = ("tracks", "K", "principal_point", "points3d", "R", "t", "name")
+NPZ_KEYS = ("tracks", "K", "principal_point", "points3d", "R", "t", "tracks_true", "name")
 IGNORED_KEYS = ("rec_points3d", "rec_R", "rec_t")
 CAMERA_KEYS = ("K", "principal_point", "R", "t", "name")
 TRACKS_HEADER = ("frame", "point", "x", "y")
@@ -80,8 +84,9 @@ def _load_npz(path: str) -> Sequence:
     if "name" in arrays:
         name = str(arrays["name"][()])
     truth = None
-    if any(k in arrays for k in ("points3d", "R", "t")):
-        truth = Truth(arrays.get("points3d"), arrays.get("R"), arrays.get("t"))
+    if any(k in arrays for k in ("points3d", "R", "t", "tracks_true")):
+        truth = Truth(arrays.get("points3d"), arrays.get("R"), arrays.get("t"),
+                      arrays.get("tracks_true"))
     return _sequence(path, name, arrays["tracks"], arrays.get("K"),
                      arrays.get("principal_point"), truth, "npz")
 
@@ -353,14 +358,39 @@ def _load_csv(tracks_path: str) -> Sequence:
                                  f"line {lines[dup[1]]})", lines[dup[0]])
     tracks = np.full((M, N, 2), np.nan)
     tracks[ids[:, 0], ids[:, 1]] = xy
+    images = _read_images(os.path.join(folder, "tracks_true.csv"), M, N)
     truth = None
-    if points3d is not None or "R" in cam or "t" in cam:
-        truth = Truth(points3d, cam.get("R"), cam.get("t"))
+    if points3d is not None or "R" in cam or "t" in cam or images is not None:
+        truth = Truth(points3d, cam.get("R"), cam.get("t"), images)
     name = cam["name"]
     if name is None:
         name = os.path.basename(os.path.abspath(folder))
     return _sequence(tracks_path, name, tracks, cam.get("K"), cam.get("principal_point"),
                      truth, "csv")
+
+
+def _read_images(path: str, M: int, N: int) -> np.ndarray | None:
+    """The image truth (M, N, 2) from tracks_true.csv (every frame and point once), or
+    None when there is no such file."""
+    if not os.path.isfile(path):
+        return None
+    ids, xy, lines = _read_table(path, TRACKS_HEADER, 2)
+    over = np.nonzero((ids[:, 0] >= M) | (ids[:, 1] >= N))[0]
+    if over.size:
+        f, p = ids[over[0]]
+        raise _fail(path, f"frame {f} point {p} is outside the {M} frames x {N} points of "
+                          "tracks.csv", lines[over[0]])
+    dup = _first_duplicate(ids[:, 0] * N + ids[:, 1])
+    if dup is not None:
+        f, p = ids[dup[0]]
+        raise _fail(path, f"duplicate row for frame {f} point {p} (first on line "
+                          f"{lines[dup[1]]})", lines[dup[0]])
+    if len(ids) != M * N:
+        raise _fail(path, f"{len(ids)} rows; the image truth needs one row for each of the "
+                          f"{M} frames x {N} points")
+    images = np.empty((M, N, 2))
+    images[ids[:, 0], ids[:, 1]] = xy
+    return images
 
 
 # --------------------------------------------------------------------------- saving
@@ -380,7 +410,8 @@ def _arrays(sequence: Sequence) -> dict[str, np.ndarray]:
     out = {"tracks": sequence.tracks}
     tr = sequence.truth or Truth()
     for key, value in (("K", sequence.K), ("principal_point", sequence.principal_point),
-                       ("points3d", tr.points), ("R", tr.R), ("t", tr.t)):
+                       ("points3d", tr.points), ("R", tr.R), ("t", tr.t),
+                       ("tracks_true", tr.images)):
         if value is not None:
             out[key] = np.asarray(value, dtype=np.float64)
     return out
@@ -406,9 +437,7 @@ def _save_csv(sequence: Sequence, tracks_path: str) -> None:
         raise _fail(tracks_path, f"cannot store as CSV: point {sequence.points - 1} is never "
                                  "seen and there is no points3d; save as .npz")
     m, n = np.nonzero(seen)
-    xy = sequence.tracks[m, n]
-    rows = [",".join(TRACKS_HEADER)]
-    rows += [f"{a},{b},{float(x)!r},{float(y)!r}" for a, b, (x, y) in zip(m, n, xy)]
+    rows = _track_rows(m, n, sequence.tracks[m, n])
     _write_atomic(tracks_path, "w", lambda fh: fh.write("\n".join(rows) + "\n"))
     points_path = os.path.join(folder, "points3d.csv")
     if "points3d" in arrays:
@@ -418,10 +447,25 @@ def _save_csv(sequence: Sequence, tracks_path: str) -> None:
         _write_atomic(points_path, "w", lambda fh: fh.write("\n".join(rows) + "\n"))
     elif os.path.exists(points_path):
         os.remove(points_path)  # stale: it would change the sequence read back
+    images_path = os.path.join(folder, "tracks_true.csv")
+    if "tracks_true" in arrays:
+        m, n = np.nonzero(np.ones_like(seen))
+        rows = _track_rows(m, n, arrays["tracks_true"][m, n])
+        _write_atomic(images_path, "w", lambda fh: fh.write("\n".join(rows) + "\n"))
+    elif os.path.exists(images_path):
+        os.remove(images_path)
     cam = {k: arrays[k].tolist() for k in CAMERA_KEYS if k in arrays}
     cam["name"] = str(sequence.name)
     _write_atomic(os.path.join(folder, "camera.json"), "w",
                   lambda fh: json.dump(cam, fh, indent=1))
+
+
+def _track_rows(m: np.ndarray, n: np.ndarray, xy: np.ndarray) -> list[str]:
+    """The lines of a tracks CSV: the header, then `frame,point,x,y` for frames m (R,),
+    points n (R,) and pixels xy (R, 2), exactly (repr of the floats)."""
+    rows = [",".join(TRACKS_HEADER)]
+    rows += [f"{a},{b},{float(x)!r},{float(y)!r}" for a, b, (x, y) in zip(m, n, xy)]
+    return rows
 
 
 def _write_atomic(path: str, mode: str, write) -> None:
