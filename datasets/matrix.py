@@ -95,6 +95,12 @@ def load_measurement_matrix(path: str | Path, missing: float = 0.0) -> np.ndarra
         row = 2 * m + int(not gone[m, 0, n])  # the row that holds the marker
         raise InputError(f"{path}:{lines[row]}: column {n + 1} holds the missing marker "
                          f"{missing!r} in only one of the x and y rows of frame {m}")
-    tracks = W.transpose(0, 2, 1).copy()
+    tracks = matrix_tracks(values)
     tracks[gone.transpose(0, 2, 1)] = np.nan
     return tracks
+
+
+def matrix_tracks(values: np.ndarray) -> np.ndarray:
+    """Tracks (M, N, 2) of a 2M x N measurement matrix (row 2m: x, row 2m+1: y of frame m)."""
+    M2, N = values.shape
+    return values.reshape(M2 // 2, 2, N).transpose(0, 2, 1).copy()
