@@ -11,7 +11,11 @@ in at least `min_views` of them (others carry too little to reconstruct).
   0-4 complete (182 tracks); K, R, t and the points as truth (vgg.py).
 - `Merton`: Oxford VGG Merton College I, 3 frames, 717 tracks (241 seen in all three).
 - `Dino`: the Buchanan-Fitzgibbon rotating-dinosaur measurement matrix, 36 frames, 319
-  tracks, 23% observed; no camera, no truth.
+  tracks, 23% observed, with the 36 VGG Dinosaur cameras (dino_Ps.mat; frame k is P{k+1}):
+  each track is triangulated with them (vgg.triangulate) and K, R, t come from the same
+  decomposition as Model House's (vgg.metric_cameras). The truth keeps the tracks whose
+  triangulated point reprojects within `max_truth_px` (RMS over its views); the others,
+  mismatched tracks, leave the sequence (meta["dropped_tracks"]).
 """
 from __future__ import annotations
 
@@ -23,9 +27,10 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from bench.types import MIN_FRAMES, MIN_POINTS, ConfigError, InputError, Sequence
+from bench.types import MIN_FRAMES, MIN_POINTS, ConfigError, InputError, Sequence, Truth
+from datasets.matfile import load_mat, matrix
 from datasets.matrix import load_measurement_matrix
-from datasets.vgg import HOUSE, MERTON, load_vgg
+from datasets.vgg import HOUSE, MERTON, load_vgg, metric_cameras, triangulate
 
 _RANGE = re.compile(r"^\s*(\d+)\s*-\s*(\d+)\s*$")
 
@@ -144,18 +149,48 @@ class Merton(Recorded):
 
 @dataclass
 class Dino(Recorded):
-    """Buchanan-Fitzgibbon rotating dinosaur: 36 frames x 319 tracks, no camera, no truth."""
+    """Buchanan-Fitzgibbon rotating dinosaur: 36 frames x 319 tracks; with `cameras` (a .mat
+    file of the 36 cameras, or null: no camera, no truth) K, R, t and triangulated points,
+    keeping the tracks that reproject within `max_truth_px` (null: all)."""
 
     folder: str = "rotdino"
     file: str = "rotdino.M_inliers.txt"
     missing: float = 0.0
+    cameras: str | None = "dino_Ps.mat"
+    max_truth_px: float | None = 2.0
 
     def load(self, path: Path) -> Sequence:
         if isinstance(self.missing, bool) or not isinstance(self.missing, (int, float)):
             raise ConfigError(f"dataset dino: missing={self.missing!r}; expected the number that "
                               "marks a missing entry (e.g. 0.0, or .nan)")
+        limit = self.max_truth_px
+        if limit is not None and (isinstance(limit, bool) or not isinstance(limit, (int, float))
+                                  or not limit > 0):
+            raise ConfigError(f"dataset dino: max_truth_px={limit!r}; expected a distance in "
+                              "pixels (> 0), or null to keep every track")
         tracks = load_measurement_matrix(path / self.file, float(self.missing))
         try:
-            return Sequence("dino", tracks, meta={"source": path.name})
+            seq = Sequence("dino", tracks, meta={"source": path.name})
         except InputError as exc:
             raise InputError(f"{path / self.file}: {exc}") from None
+        if self.cameras is None:
+            return seq
+        file = data_file(self.root, f"{self.folder}/{self.cameras}", "dino")
+        P = load_mat(file, ("P",))["P"].ravel()
+        if len(P) != seq.frames:
+            raise InputError(f"{file}: {len(P)} cameras for the {seq.frames} frames of "
+                             f"{path / self.file}")
+        P = np.stack([matrix(file, f"P{{{k + 1}}}", p, (3, 4)) for k, p in enumerate(P)])
+        try:
+            points, err = triangulate(P, tracks)
+        except InputError as exc:
+            raise InputError(f"{path / self.file}: {exc}") from None
+        keep = np.flatnonzero(err <= (np.inf if limit is None else limit))
+        seq = seq.subset(points=keep)
+        K, R, t, points, reflected = metric_cameras(
+            P, points[keep], seq.observed(), [f"{file}: P{{{k + 1}}}" for k in range(len(P))],
+            file)
+        dropped = np.setdiff1d(np.arange(len(err)), keep)
+        return Sequence("dino", seq.tracks, K, truth=Truth(points, R, t), meta={
+            "source": path.name, "world_reflected": reflected,
+            "dropped_tracks": dropped.tolist(), "truth_px_median": float(np.median(err[keep]))})

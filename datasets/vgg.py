@@ -94,6 +94,50 @@ def decompose_camera(P: np.ndarray, points: np.ndarray, path: str | Path = "P"
     return K, R, t
 
 
+def metric_cameras(cameras: np.ndarray, points: np.ndarray, seen: np.ndarray, paths: list,
+                   where: str | Path) -> tuple:
+    """K (V, 3, 3), R (V, 3, 3), t (V, 3), points (N, 3) and whether the world was
+    reflected, from cameras P (V, 3, 4) and the points (N, 3) seen (V, N) in each view:
+    each P by `decompose_camera`, then one world reflection when the frame is left-handed
+    (see the module docstring). `paths` (V,) and `where` name the files in errors."""
+    V = len(cameras)
+    K, R, t = np.empty((V, 3, 3)), np.empty((V, 3, 3)), np.empty((V, 3))
+    for v in range(V):
+        K[v], R[v], t[v] = decompose_camera(cameras[v], points[seen[v]], paths[v])
+    handed = np.sign(np.linalg.det(R))
+    if not (handed == handed[0]).all():
+        raise InputError(f"{where}: the cameras disagree on the handedness of the world frame "
+                         "(det R is +1 for some views and -1 for others)")
+    reflected = bool(handed[0] < 0)
+    if reflected:
+        points, R = points @ REFLECTION, R @ REFLECTION
+    return K, R, t, points, reflected
+
+
+def triangulate(cameras: np.ndarray, tracks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Points (N, 3) by linear triangulation (Hartley-Zisserman 2003, Sect. 12.2, each row
+    of the DLT system scaled to unit length) of tracks (V, N, 2), NaN where unseen, with
+    cameras P (V, 3, 4); and each point's RMS reprojection distance over its views (N,), px.
+    A track seen in fewer than two views raises InputError."""
+    seen = ~np.isnan(tracks[..., 0])
+    few = np.flatnonzero(seen.sum(axis=0) < 2)
+    if len(few):
+        raise InputError(f"track {int(few[0])} is seen in fewer than 2 views; it cannot be "
+                         "triangulated")
+    N = tracks.shape[1]
+    X, err = np.empty((N, 3)), np.empty(N)
+    for n in range(N):
+        P, (x, y) = cameras[seen[:, n]], tracks[seen[:, n], n].T
+        A = np.concatenate([x[:, None] * P[:, 2] - P[:, 0], y[:, None] * P[:, 2] - P[:, 1]])
+        A /= np.linalg.norm(A, axis=1, keepdims=True)
+        h = np.linalg.svd(A)[2][-1]
+        X[n] = h[:3] / h[3]
+        proj = P @ h
+        d = proj[:, :2] / proj[:, 2:] - np.c_[x, y]
+        err[n] = np.sqrt((d * d).sum(axis=1).mean())
+    return X, err
+
+
 def load_vgg(folder: str | Path, layout: Layout, name: str) -> Sequence:
     """All views and tracks of a VGG multi-view sequence in `folder`, truth in the harness's
     convention (proper rotations, see the module docstring); meta['world_reflected']."""
@@ -107,7 +151,7 @@ def load_vgg(folder: str | Path, layout: Layout, name: str) -> Sequence:
         raise InputError(f"{points_path}: {len(points)} points, but {matches_path} has {N} rows "
                          "of matches (one per point)")
     tracks = np.full((V, N, 2), np.nan)
-    K, R, t = np.empty((V, 3, 3)), np.empty((V, 3, 3)), np.empty((V, 3))
+    cameras = np.empty((V, 3, 4))
     for v in range(V):
         corners_path = folder / layout.corners.format(v + layout.first)
         corners, _ = read_numbers(corners_path, 2)
@@ -118,15 +162,10 @@ def load_vgg(folder: str | Path, layout: Layout, name: str) -> Sequence:
             raise InputError(f"{matches_path}:{lines[r]}: corner index {index[r, v]} in column "
                              f"{v + 1} is out of range; {corners_path} has {len(corners)} corners")
         tracks[v, seen] = corners[index[seen, v]]
-        camera_path = folder / layout.cameras.format(v + layout.first)
-        K[v], R[v], t[v] = decompose_camera(read_camera(camera_path), points[seen], camera_path)
-    handed = np.sign(np.linalg.det(R))
-    if not (handed == handed[0]).all():
-        raise InputError(f"{folder}: the cameras disagree on the handedness of the world frame "
-                         "(det R is +1 for some views and -1 for others)")
-    reflected = bool(handed[0] < 0)
-    if reflected:
-        points, R = points @ REFLECTION, R @ REFLECTION
+        cameras[v] = read_camera(folder / layout.cameras.format(v + layout.first))
+    paths = [folder / layout.cameras.format(v + layout.first) for v in range(V)]
+    K, R, t, points, reflected = metric_cameras(cameras, points, ~np.isnan(tracks[..., 0]),
+                                                paths, folder)
     try:
         return Sequence(name, tracks, K, truth=Truth(points, R, t),
                         meta={"source": folder.name, "world_reflected": reflected})

@@ -112,7 +112,7 @@ def test_bad_parameters(kwargs, words):
 @pytest.mark.slow
 @pytest.mark.recorded
 def test_dino_rank4_optimum_and_affine_fit(data_root):
-    tracks = Dino(data_root).sequence(None).tracks
+    tracks = Dino(data_root, cameras=None).sequence(None).tracks  # all 319 tracks
     general = complete(tracks, rank=4, affine=False)
     assert general.converged
     assert general.rms_observed == pytest.approx(DINO_RANK4, rel=0.01)

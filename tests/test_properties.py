@@ -254,7 +254,7 @@ def test_random_measurement_matrix_dataset(rows):
     with tempfile.TemporaryDirectory() as tmp:
         (Path(tmp) / "rotdino").mkdir()
         (Path(tmp) / "rotdino" / "m.txt").write_bytes(text_file(rows))
-        harness_errors_only(lambda: Dino(tmp, file="m.txt").sequence(None),
+        harness_errors_only(lambda: Dino(tmp, file="m.txt", cameras=None).sequence(None),
                             (InputError, ConfigError))
 
 

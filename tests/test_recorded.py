@@ -50,7 +50,7 @@ def test_merton_and_dino_counts(data_root):
     assert merton.tracks.shape == (3, 717, 2)
     assert Merton(data_root, complete=True).sequence(None).points == 241
     assert not merton.meta["world_reflected"]
-    dino = Dino(data_root).sequence(None)
+    dino = Dino(data_root, cameras=None).sequence(None)
     assert dino.tracks.shape == (36, 319, 2)
     assert dino.observed().sum() * 2 == 5302
     assert dino.K is None and dino.principal_point is None and dino.truth is None
@@ -117,7 +117,7 @@ def test_correct_reconstruction_needs_no_mirror(data_root, make, frames):
 
 @pytest.mark.recorded
 @pytest.mark.parametrize("name, shape", [("house", (5, 182, 2)), ("merton", (3, 717, 2)),
-                                         ("dino", (36, 319, 2))])
+                                         ("dino", (36, 314, 2))])
 def test_yaml_configs_instantiate(data_root, name, shape):
     cfg = OmegaConf.load(CONF / f"{name}.yaml")
     cfg.root = data_root
@@ -309,3 +309,66 @@ def test_vgg_loader_survives_any_file(name, data):
 def test_bad_dataset_parameters(data_root, make, words):
     with pytest.raises(ConfigError, match=words):
         make(data_root).sequence(None)
+
+
+# --------------------------------------------------------------------------- dino cameras
+@pytest.mark.recorded
+def test_dino_truth_from_its_cameras(data_root):
+    seq = Dino(data_root).sequence(None)
+    assert seq.tracks.shape == (36, 314, 2)  # 5 mismatched tracks left out of the truth
+    assert seq.meta["dropped_tracks"] == [85, 88, 116, 143, 242]
+    tr = seq.truth
+    np.testing.assert_allclose(np.linalg.det(tr.R), 1.0, atol=1e-12)  # right-handed
+    assert (depths(tr.points, tr.R, tr.t)[seq.observed()] > 0).all()
+    np.testing.assert_allclose(seq.K, np.broadcast_to(seq.K[0], seq.K.shape), rtol=1e-6)
+    # the turntable: camera centres on one circle, 10 degrees apart
+    centres = -np.einsum("mji,mj->mi", tr.R, tr.t)
+    radius = np.linalg.norm(centres - centres.mean(axis=0), axis=1)
+    np.testing.assert_allclose(radius, radius.mean(), rtol=2e-3)
+    steps = np.degrees(np.arccos(np.clip((np.einsum("mij,mij->m", tr.R[1:], tr.R[:-1]) - 1) / 2,
+                                         -1, 1)))
+    np.testing.assert_allclose(steps, 10.0, atol=0.15)
+    # every kept track reprojects within 2 px RMS over its views, 0.41 px at the median
+    d = project(tr.points, tr.R, tr.t, seq.K) - seq.tracks
+    per_track = np.sqrt(np.nanmean((d**2).sum(axis=2), axis=0))
+    assert per_track.max() < 2.0 and np.median(per_track) == pytest.approx(0.411, abs=2e-3)
+    every = Dino(data_root, max_truth_px=None).sequence(None)
+    assert every.points == 319 and every.truth.points.shape == (319, 3)
+
+
+@pytest.mark.recorded
+def test_dino_scores_every_affine_method(data_root):
+    from bench.runner import prepare
+    from bench.scoring import score
+    from methods.affine_iterative import AffineIterative
+    from methods.orthographic import Orthographic
+    from methods.para import Para
+    from methods.symmetric import Symmetric
+    from methods.weak import Weak
+
+    seq = Dino(data_root).sequence(None)
+    filled = prepare(seq, Orthographic(), "complete").given  # the same for every method
+    for method in (Orthographic(), Weak(), Para(), Symmetric(), AffineIterative()):
+        s = score(seq, method.reconstruct(filled))
+        assert 0 < s["shape_rms_mirror"] < 0.3 and 0 < s["rot_err_deg"] < 180, (method, s)
+    # paraperspective and the affine iterations recover the shape to 3% of its size
+    for method in (Para(), AffineIterative()):
+        assert score(seq, method.reconstruct(filled))["shape_rms"] < 0.03
+
+
+@pytest.mark.parametrize("value", [0.0, -1.0, "big", True])
+def test_dino_bad_max_truth_px(tmp_path, value):
+    folder = tmp_path / "rotdino"
+    folder.mkdir()
+    (folder / "rotdino.M_inliers.txt").write_text("1 2 3 4\n5 6 7 8\n" * 3)
+    with pytest.raises(ConfigError, match=f"max_truth_px={value!r}"):
+        Dino(str(tmp_path), max_truth_px=value).sequence(None)
+
+
+def test_dino_missing_cameras_names_the_fetch_command(tmp_path):
+    folder = tmp_path / "rotdino"
+    folder.mkdir()
+    (folder / "rotdino.M_inliers.txt").write_text("1 2 3 4 5\n5 6 7 8 9\n" * 3)
+    with pytest.raises(ConfigError, match="dino_Ps.mat; fetch it with `python -m datasets fetch dino`"):
+        Dino(str(tmp_path)).sequence(None)
+    assert Dino(str(tmp_path), cameras=None).sequence(None).truth is None
