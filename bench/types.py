@@ -290,7 +290,9 @@ class Method:
 def unmet_camera(method: Method, sequence: Sequence) -> str | None:
     """Why the sequence's camera cannot satisfy `method` (a skip reason), or None."""
     if method.camera == "intrinsics" and sequence.K is None:
-        return f"{type(method).__name__} needs camera intrinsics K; the sequence has none"
+        why = sequence.meta.get("why_no_K")  # e.g. the data's K is not a calibration
+        return (f"{type(method).__name__} needs camera intrinsics K; the sequence has none"
+                + (f" ({why})" if why else ""))
     if method.camera == "principal_point" and sequence.principal_points() is None:
         return (f"{type(method).__name__} needs a principal point; the sequence gives neither "
                 "K nor a principal point")

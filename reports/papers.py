@@ -133,17 +133,27 @@ def christy_figure(table: pd.DataFrame, path: Path) -> Path:
 
 
 def write_paper(kind: str, df: pd.DataFrame, folder: Path) -> dict[str, Path]:
-    """Write the tables (.md, .csv) and the figure (.png) of experiment `kind`."""
+    """Write the tables (.md, .csv) and the figure (.png) of experiment `kind`; the real-data
+    suites (hopkins155, recorded: reports.realdata) have a table and no figure."""
+    from reports.realdata import hopkins_table, leaderboard
+
     folder = Path(folder)
-    if kind == "kanatani2007":
+    fig = None
+    if kind == "hopkins155":
+        table = hopkins_table(df)
+    elif kind == "recorded":
+        table = leaderboard(df)
+    elif kind == "kanatani2007":
         table = kanatani_table(df)
         fig = kanatani_figure(df, folder / f"{kind}.png")
     elif kind == "christy1996":
         table = christy_table(df)
         fig = christy_figure(table, folder / f"{kind}.png")
     else:
-        raise ValueError(f"unknown paper experiment {kind!r}; valid: kanatani2007, christy1996")
+        raise ValueError(f"unknown paper experiment {kind!r}; valid: kanatani2007, "
+                         "christy1996, hopkins155, recorded")
     md = folder / f"{kind}.md"
     md.write_text(table.to_markdown(index=False, floatfmt=".4g") + "\n", encoding="utf-8")
     table.to_csv(folder / f"{kind}.csv", index=False)
-    return {"md": md, "csv": folder / f"{kind}.csv", "png": fig}
+    out = {"md": md, "csv": folder / f"{kind}.csv"}
+    return out if fig is None else {**out, "png": fig}

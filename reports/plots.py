@@ -154,7 +154,9 @@ def sweep_plot(df: pd.DataFrame, param: str, path: Path) -> Path | None:
         ok = np.isfinite(s["mean"])
         high = np.minimum(s["ci95_high"][ok], top)
         bars = ax.errorbar(s["x"][ok], s["mean"][ok], capsize=3, marker="o", label=label,
-                           yerr=[s["mean"][ok] - s["ci95_low"][ok], high - s["mean"][ok]])
+                           # clipped at 0: a one-trial interval may miss its mean by an ulp
+                           yerr=np.maximum([s["mean"][ok] - s["ci95_low"][ok],
+                                            high - s["mean"][ok]], 0.0))
         if (~ok).any():
             ax.plot(s["x"][~ok], np.full((~ok).sum(), top), "x", markersize=9,
                     color=bars[0].get_color(), clip_on=False)

@@ -1,0 +1,70 @@
+"""The real-data tables: Hopkins 155's median fit per category, and the recorded leaderboard.
+
+- `hopkins_table`: one row per category (checkerboard, traffic, articulated, then all),
+  the number of motion groups and, per method, the median fit_px over them (a failed
+  group counts as infinite; a method that skipped every group says `skipped`).
+- `leaderboard`: one row per (dataset, method), COLMAP first as the reference:
+  shape_rms_mirror where the dataset has 3-D truth, truth_px where it has image truth,
+  fit_px everywhere, the points scored, and the dataset's main score (the first of those
+  three it has) as a multiple of COLMAP's.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from datasets.hopkins import CATEGORIES, category
+from reports.plots import base_name, params_frame
+from reports.results import SCORED, errors
+
+REFERENCE = "colmap"
+SCORES = ("shape_rms_mirror", "truth_px", "fit_px")
+
+
+def _median(rows: pd.DataFrame, metric: str):
+    """Median of `metric` over the non-skipped rows (failed = inf), or 'skipped'."""
+    x = errors(rows, metric)
+    return float(np.median(x)) if len(x) else "skipped"
+
+
+def hopkins_table(df: pd.DataFrame) -> pd.DataFrame:
+    """Median fit_px per category and method (columns in order of first appearance)."""
+    p = params_frame(df)
+    df = df.assign(category=p["dataset.sequence"].map(lambda s: category(str(s))),
+                   group=p["dataset.sequence"].astype(str) + "/" + p["dataset.body"].astype(str))
+    methods = list(dict.fromkeys(df["method"]))
+    rows = []
+    for name in CATEGORIES + ("all",):
+        sel = df if name == "all" else df[df["category"] == name]
+        row = {"category": name, "groups": sel["group"].nunique()}
+        for m in methods:
+            row[m] = _median(sel[sel["method"] == m], "fit_px")
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def leaderboard(df: pd.DataFrame) -> pd.DataFrame:
+    """One row per dataset and method, COLMAP first; see the module docstring."""
+    rows = []
+    for dataset, drows in df.groupby("dataset", sort=False):
+        ok = drows[drows["status"].isin(SCORED)]
+        present = [s for s in SCORES if ok[s].notna().any()]
+        main = present[0] if present else "fit_px"
+        methods = sorted(dict.fromkeys(drows["method"]),
+                         key=lambda m: base_name(m) != REFERENCE)  # stable: COLMAP first
+        ref = None
+        for m in methods:
+            cell = drows[drows["method"] == m]
+            status = ",".join(sorted(set(cell["status"])))
+            row = {"dataset": dataset, "method": m, "status": status}
+            for s in SCORES:
+                row[s] = _median(cell, s) if s in present else np.nan
+            done = cell[cell["status"].isin(SCORED)]
+            row["points"] = done["points"].median() if len(done) else np.nan
+            value = row[main]
+            if base_name(m) == REFERENCE and isinstance(value, float):
+                ref = value
+            row[f"/ {REFERENCE}"] = (value / ref if isinstance(value, float) and ref
+                                     and np.isfinite(ref) else np.nan)
+            rows.append(row)
+    return pd.DataFrame(rows)
