@@ -135,14 +135,13 @@ def christy_figure(table: pd.DataFrame, path: Path) -> Path:
 def write_paper(kind: str, df: pd.DataFrame, folder: Path) -> dict[str, Path]:
     """Write the tables (.md, .csv) and the figure (.png) of experiment `kind`; the real-data
     suites (hopkins155, recorded: reports.realdata) have a table and no figure."""
-    from reports.realdata import hopkins_table, leaderboard
+    from reports import realdata
 
     folder = Path(folder)
-    fig = None
-    if kind == "hopkins155":
-        table = hopkins_table(df)
-    elif kind == "recorded":
-        table = leaderboard(df)
+    fig = text = None
+    if kind in realdata.TABLES:
+        table = realdata.TABLES[kind](df)
+        text = realdata.markdown(table, realdata.NOTES[kind])
     elif kind == "kanatani2007":
         table = kanatani_table(df)
         fig = kanatani_figure(df, folder / f"{kind}.png")
@@ -153,7 +152,8 @@ def write_paper(kind: str, df: pd.DataFrame, folder: Path) -> dict[str, Path]:
         raise ValueError(f"unknown paper experiment {kind!r}; valid: kanatani2007, "
                          "christy1996, hopkins155, recorded")
     md = folder / f"{kind}.md"
-    md.write_text(table.to_markdown(index=False, floatfmt=".4g") + "\n", encoding="utf-8")
+    md.write_text(text or table.to_markdown(index=False, floatfmt=".4g") + "\n",
+                  encoding="utf-8")
     table.to_csv(folder / f"{kind}.csv", index=False)
     out = {"md": md, "csv": folder / f"{kind}.csv"}
     return out if fig is None else {**out, "png": fig}

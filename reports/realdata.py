@@ -2,11 +2,14 @@
 
 - `hopkins_table`: one row per category (checkerboard, traffic, articulated, then all),
   the number of motion groups and, per method, the median fit_px over them (a failed
-  group counts as infinite; a method that skipped every group says `skipped`).
+  group counts as infinite; NaN for a method that skipped every group).
 - `leaderboard`: one row per (dataset, method), COLMAP first as the reference:
   shape_rms_mirror where the dataset has 3-D truth, truth_px where it has image truth,
   fit_px everywhere, the points scored, and the dataset's main score (the first of those
   three it has) as a multiple of COLMAP's.
+
+Both are numbers (NaN where a score does not apply or the method skipped; inf for a
+failure); `markdown` prints them with 4 significant digits, '-' for NaN.
 """
 from __future__ import annotations
 
@@ -16,15 +19,16 @@ import pandas as pd
 from datasets.hopkins import CATEGORIES, category
 from reports.plots import base_name, params_frame
 from reports.results import SCORED, errors
+from reports.tables import number
 
 REFERENCE = "colmap"
 SCORES = ("shape_rms_mirror", "truth_px", "fit_px")
 
 
-def _median(rows: pd.DataFrame, metric: str):
-    """Median of `metric` over the non-skipped rows (failed = inf), or 'skipped'."""
+def _median(rows: pd.DataFrame, metric: str) -> float:
+    """Median of `metric` over the non-skipped rows (failed = inf), NaN when there are none."""
     x = errors(rows, metric)
-    return float(np.median(x)) if len(x) else "skipped"
+    return float(np.median(x)) if len(x) else np.nan
 
 
 def hopkins_table(df: pd.DataFrame) -> pd.DataFrame:
@@ -62,9 +66,27 @@ def leaderboard(df: pd.DataFrame) -> pd.DataFrame:
             done = cell[cell["status"].isin(SCORED)]
             row["points"] = done["points"].median() if len(done) else np.nan
             value = row[main]
-            if base_name(m) == REFERENCE and isinstance(value, float):
+            if base_name(m) == REFERENCE:
                 ref = value
-            row[f"/ {REFERENCE}"] = (value / ref if isinstance(value, float) and ref
-                                     and np.isfinite(ref) else np.nan)
+            row[f"/ {REFERENCE}"] = value / ref if ref is not None and 0 < ref < np.inf else np.nan
             rows.append(row)
     return pd.DataFrame(rows)
+
+
+TABLES = {"hopkins155": hopkins_table, "recorded": leaderboard}
+NOTES = {
+    "hopkins155": "Median fit_px (px) over the motion groups of each category; inf: more "
+                  "than half failed; -: skipped (the method needs K: give an assumed focal "
+                  "length with dataset.f=PX).",
+    "recorded": "shape_rms_mirror where there is 3-D truth, truth_px (px) where there is "
+                "image truth, fit_px (px) everywhere; points: the points scored; / colmap: "
+                "the first of the three scores as a multiple of COLMAP's; inf: failed; "
+                "-: does not apply or skipped (see status).",
+}
+
+
+def markdown(table: pd.DataFrame, note: str) -> str:
+    """The table as Markdown, numbers to 4 significant digits ('-' for NaN), then `note`."""
+    shown = table.apply(lambda col: col.map(lambda v: "-" if pd.isna(v) else number(v))
+                        if col.dtype.kind == "f" else col)
+    return shown.to_markdown(index=False, disable_numparse=True) + "\n\n" + note + "\n"

@@ -131,7 +131,7 @@ def test_hopkins_table_medians_per_category():
     assert t.loc["traffic", "symmetric"] == 6.0
     assert t.loc["articulated", "symmetric"] == np.inf  # its one group failed
     assert t.loc["all", "weak"] == 4.0 and t.loc["all", "symmetric"] == 5.0  # 2, 4, 6, inf
-    assert t.loc["all", "para"] == "skipped"
+    assert np.isnan(t.loc["all", "para"])
 
 
 def test_leaderboard_puts_colmap_first_and_divides_by_it():
@@ -149,4 +149,20 @@ def test_leaderboard_puts_colmap_first_and_divides_by_it():
     assert house["truth_px"].isna().all()
     assert wadham["/ colmap"].tolist() == pytest.approx([1.0, 6.0])
     assert wadham["shape_rms_mirror"].isna().all() and wadham["status"].tolist() == ["partial", "ok"]
-    assert cmu["fit_px"].tolist() == ["skipped", 0.8] and cmu["/ colmap"].isna().all()
+    assert np.isnan(cmu["fit_px"].iloc[0]) and cmu["fit_px"].iloc[1] == 0.8
+    assert cmu["/ colmap"].isna().all()
+
+
+def test_suites_cover_every_group_and_recorded_sequence():
+    from bench.app import suite_cells
+
+    suites = CONF.parent / "suite"
+    cells = suite_cells(OmegaConf.load(suites / "hopkins155.yaml"))
+    groups = {tuple(o for o in c[0] if o.startswith("dataset.")) for c in cells}
+    assert len(groups) == 15 * 2 + 35 * 3 + 5  # 2-, 3- and 5-group sequences
+    assert not [g for g in groups if "_g" in g[0]] and all(c[2] for c in cells)
+    cells = suite_cells(OmegaConf.load(suites / "recorded.yaml"))
+    datasets = {c[0][1] for c in cells}
+    assert datasets == {f"dataset={d}" for d in ("house", "merton", "dino", "wadham", "corridor",
+                                                 "library", "merton2", "merton3", "cmu_house")}
+    assert {c[0][0] for c in cells} >= {"method=colmap", "method=symmetric"}
