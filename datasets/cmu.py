@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 from bench.types import InputError, Sequence
 from datasets.matrix import load_measurement_matrix
@@ -24,6 +24,7 @@ class CmuHouse(Recorded):
     """CMU house: 101 frames x 215 complete tracks; `image_size` [width, height] px gives the
     principal point (its centre), `f` an assumed focal length (null: no K)."""
 
+    label: ClassVar[str] = "cmu_house"
     folder: str = "cmu-house"
     file: str = "PointViewMatrix.txt"
     image_size: Any = (512, 480)

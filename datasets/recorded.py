@@ -98,13 +98,16 @@ class Recorded:
     min_views: int = 2
 
     stochastic: ClassVar[bool] = False
+    #: The dataset's config name (and `python -m datasets fetch` name) when it is not the
+    #: class name in lower case.
+    label: ClassVar[str] = ""
 
     def load(self, path: Path) -> Sequence:  # pragma: no cover
         raise NotImplementedError
 
     def sequence(self, rng: np.random.Generator | None = None) -> Sequence:
         """The chosen frames and tracks (the same every call: `rng` is not used)."""
-        name = type(self).__name__.lower()
+        name = self.label or type(self).__name__.lower()
         whole = self.load(data_folder(self.root, self.folder, name))
         frames = frame_indices(self.frames, whole.frames, name)
         if not isinstance(self.complete, bool):

@@ -166,3 +166,8 @@ def test_suites_cover_every_group_and_recorded_sequence():
     assert datasets == {f"dataset={d}" for d in ("house", "merton", "dino", "wadham", "corridor",
                                                  "library", "merton2", "merton3", "cmu_house")}
     assert {c[0][0] for c in cells} >= {"method=colmap", "method=symmetric"}
+
+
+def test_cmu_house_missing_names_its_fetch_command(tmp_path):
+    with pytest.raises(ConfigError, match="fetch it with `python -m datasets fetch cmu_house`"):
+        CmuHouse(str(tmp_path)).sequence(None)

@@ -151,3 +151,14 @@ def test_missing_scene_exits_2_naming_the_fetch_command(tmp_path):
     assert proc.returncode == 2
     last = proc.stderr.strip().splitlines()[-1]
     assert "python -m datasets fetch wadham" in last
+
+
+@pytest.mark.parametrize("scene, name", [(Wadham, "wadham"), (Corridor, "corridor"),
+                                         (Library, "library"), (Merton2, "merton2"),
+                                         (Merton3, "merton3")])
+def test_missing_scene_names_its_own_fetch_command(tmp_path, scene, name):
+    with pytest.raises(ConfigError, match=f"fetch it with `python -m datasets fetch {name}`"):
+        scene(str(tmp_path)).sequence(None)
+    (tmp_path / scene.folder).mkdir(parents=True)  # the folder without its file
+    with pytest.raises(ConfigError, match=f"{scene.file}; fetch it with .*fetch {name}`"):
+        scene(str(tmp_path)).sequence(None)
