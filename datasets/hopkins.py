@@ -1,5 +1,5 @@
-"""Hopkins 155 (Tron and Vidal, CVPR 2007) under `<root>/hopkins155/<sequence>/<sequence>_truth.mat`:
-points tracked through every frame of 2-5 rigidly moving groups, labelled.
+"""Hopkins 155 (Tron and Vidal, CVPR 2007), one file per sequence under
+`<root>/hopkins155/<sequence>/<sequence>_truth.mat`: points tracked through every frame of 2-5 rigidly moving groups, labelled.
 
 `Hopkins(sequence, body)` is the tracks of one motion group (`body`, 0-based: label s =
 body + 1) of one sequence: complete tracks, no 3-D truth, scored by the pixel fits. The

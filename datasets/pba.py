@@ -9,8 +9,8 @@ cameras and no 3-D points, so the truth is the images (`truth_px`); `shape_rms` 
 The principal point is not given: it is taken at the image centre (width / 2, height / 2)
 of `image_size`. The focal length is not given either: `f` (px) is an assumed value that
 the methods needing K use (null: only the principal point is known, and those methods
-skip). The sizes and the defaults of `f` are in bench/conf/dataset/<name>.yaml and
-docs/datasets.md, with how they were chosen.
+skip). The sizes and the defaults of `f` are in SCENES and bench/conf/dataset/<name>.yaml;
+docs/datasets.md says how they were chosen.
 """
 from __future__ import annotations
 
@@ -71,60 +71,39 @@ def load_pba(path: Path, name: str) -> Sequence:
         raise InputError(f"{path}: {exc}") from None
 
 
+#: The scenes: name (the config and fetch name): (folder under the root, file, image size
+#: [width, height] px, assumed focal length px; the choices are in docs/datasets.md).
+SCENES = {
+    "wadham": ("vgg-pba/Wadham", "wadham.mat", (1024, 768), 1100.0),        # 5 x 1331
+    "corridor": ("vgg-pba/Corridor", "corridor.mat", (512, 512), 800.0),    # 11 x 737
+    "library": ("vgg-pba/Library", "library.mat", (1024, 768), 1100.0),     # 3 x 667
+    "merton2": ("vgg-pba/Merton_2", "merton_2.mat", (1024, 768), 1100.0),   # 3 x 475
+    "merton3": ("vgg-pba/Merton_3", "merton_3.mat", (1024, 768), 1100.0),   # 3 x 575
+}
+
+
 @dataclass
 class PbaScene(Recorded):
-    """Base of the vgg-pba scenes: `folder` under the root, `file` in it, `image_size`
-    [width, height] px (the principal point is its centre), `f` assumed focal length px."""
+    """One vgg-pba scene: `label` its dataset name (in messages), `folder` under the root,
+    `file` in it, `image_size` [width, height] px (the principal point is its centre), `f`
+    an assumed focal length px (None: no K)."""
 
+    label: str = ""
     file: str = ""
     image_size: Any = (1024, 768)
     f: Any = None
 
     def load(self, path: Path) -> Sequence:
-        name = type(self).__name__.lower()
-        K, pp = image_camera(name, self.image_size, self.f)
-        seq = load_pba(data_file(self.root, f"{self.folder}/{self.file}", name), name)
+        K, pp = image_camera(self.label, self.image_size, self.f)
+        seq = load_pba(data_file(self.root, f"{self.folder}/{self.file}", self.label),
+                       self.label)
         seq.K, seq.principal_point = K, pp
         seq.validate()
         return seq
 
 
-@dataclass
-class Wadham(PbaScene):
-    """Wadham College: 5 views x 1331 points, 45% observed."""
-
-    folder: str = "vgg-pba/Wadham"
-    file: str = "wadham.mat"
-
-
-@dataclass
-class Corridor(PbaScene):
-    """Corridor: 11 views x 737 points, 50% observed (a synthetic VGG scene, 512 x 512)."""
-
-    folder: str = "vgg-pba/Corridor"
-    file: str = "corridor.mat"
-    image_size: Any = (512, 512)
-
-
-@dataclass
-class Library(PbaScene):
-    """Library: 3 views x 667 points, 71% observed."""
-
-    folder: str = "vgg-pba/Library"
-    file: str = "library.mat"
-
-
-@dataclass
-class Merton2(PbaScene):
-    """Merton College II: 3 views x 475 points, 78% observed."""
-
-    folder: str = "vgg-pba/Merton_2"
-    file: str = "merton_2.mat"
-
-
-@dataclass
-class Merton3(PbaScene):
-    """Merton College III: 3 views x 575 points, 74% observed."""
-
-    folder: str = "vgg-pba/Merton_3"
-    file: str = "merton_3.mat"
+def scene(name: str, root: str, **params) -> PbaScene:
+    """The scene `name` of SCENES with its default parameters, updated by `params`."""
+    folder, file, size, f = SCENES[name]
+    return PbaScene(**{"root": root, "label": name, "folder": folder, "file": file,
+                       "image_size": size, "f": f, **params})

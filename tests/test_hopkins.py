@@ -92,7 +92,8 @@ def test_cmu_house(data_root):
     seq = CmuHouse(data_root).sequence(None)
     assert seq.tracks.shape == (101, 215, 2) and seq.complete()
     assert seq.K is None and tuple(seq.principal_point) == (256.0, 240.0)
-    first = [float(v) for v in open(f"{data_root}/cmu-house/PointViewMatrix.txt").readline().split()]
+    with open(f"{data_root}/cmu-house/PointViewMatrix.txt") as fh:
+        first = [float(v) for v in fh.readline().split()]
     assert seq.tracks[0, :, 0].tolist() == first
     cfg = OmegaConf.load(CONF / "cmu_house.yaml")
     cfg.root = data_root
@@ -148,7 +149,8 @@ def test_leaderboard_puts_colmap_first_and_divides_by_it():
     assert house["/ colmap"].tolist() == pytest.approx([1.0, 20.0])
     assert house["truth_px"].isna().all()
     assert wadham["/ colmap"].tolist() == pytest.approx([1.0, 6.0])
-    assert wadham["shape_rms_mirror"].isna().all() and wadham["status"].tolist() == ["partial", "ok"]
+    assert wadham["shape_rms_mirror"].isna().all()
+    assert wadham["status"].tolist() == ["partial", "ok"]
     assert np.isnan(cmu["fit_px"].iloc[0]) and cmu["fit_px"].iloc[1] == 0.8
     assert cmu["/ colmap"].isna().all()
 

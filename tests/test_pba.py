@@ -5,9 +5,7 @@ from __future__ import annotations
 import math
 import subprocess
 import sys
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pytest
@@ -16,7 +14,7 @@ from hydra.utils import instantiate
 from omegaconf import OmegaConf
 
 from bench.types import ConfigError, InputError
-from datasets.pba import Corridor, Library, Merton2, Merton3, PbaScene, Wadham, load_pba
+from datasets.pba import SCENES, PbaScene, load_pba, scene
 from datasets.projection import project
 from datasets.recorded import House, Merton
 
@@ -24,29 +22,25 @@ REPO = Path(__file__).resolve().parents[1]
 CONF = REPO / "bench" / "conf" / "dataset"
 
 
-@dataclass
-class PbaHouse(PbaScene):
-    folder: str = "vgg-pba/House"
-    file: str = "house.mat"
-    image_size: Any = (768, 576)
+def pba_house(root):
+    return PbaScene(root, "vgg-pba/House", label="house", file="house.mat",
+                    image_size=(768, 576), min_views=1)
 
 
-@dataclass
-class PbaMerton1(PbaScene):
-    folder: str = "vgg-pba/Merton_1"
-    file: str = "merton_1.mat"
+def pba_merton1(root):
+    return PbaScene(root, "vgg-pba/Merton_1", label="merton", file="merton_1.mat", min_views=1)
 
 
 @pytest.mark.recorded
-@pytest.mark.parametrize("scene, shape, observed, centre", [
-    (Wadham, (5, 1331, 2), 0.454, (512, 384)),
-    (Corridor, (11, 737, 2), 0.498, (256, 256)),
-    (Library, (3, 667, 2), 0.708, (512, 384)),
-    (Merton2, (3, 475, 2), 0.784, (512, 384)),
-    (Merton3, (3, 566, 2), 0.747, (512, 384)),  # 9 of the 575 points seen once
+@pytest.mark.parametrize("name, shape, observed, centre", [
+    ("wadham", (5, 1331, 2), 0.454, (512, 384)),
+    ("corridor", (11, 737, 2), 0.498, (256, 256)),
+    ("library", (3, 667, 2), 0.708, (512, 384)),
+    ("merton2", (3, 475, 2), 0.784, (512, 384)),
+    ("merton3", (3, 566, 2), 0.747, (512, 384)),  # 9 of the 575 points seen once
 ])
-def test_counts_and_image_truth(data_root, scene, shape, observed, centre):
-    seq = scene(data_root).sequence(None)
+def test_counts_and_image_truth(data_root, name, shape, observed, centre):
+    seq = scene(name, data_root, f=None).sequence(None)
     assert seq.tracks.shape == shape and seq.truth.images.shape == shape
     assert seq.observed().mean() == pytest.approx(observed, abs=5e-4)
     assert seq.truth.points is None and seq.K is None
@@ -55,17 +49,17 @@ def test_counts_and_image_truth(data_root, scene, shape, observed, centre):
     # the noise of the tracks about the true images: a few tenths of a pixel
     d = (seq.tracks - seq.truth.images)[seq.observed()]
     assert 0.1 < math.sqrt((d**2).mean()) < 0.45
-    K = scene(data_root, f=1000.0).sequence(None).K
+    K = scene(name, data_root, f=1000.0).sequence(None).K
     assert K[0, 0] == K[1, 1] == 1000.0 and tuple(K[:2, 2]) == centre
 
 
 @pytest.mark.recorded
 @pytest.mark.parametrize("pba, vgg", [
-    (PbaHouse, lambda root: House(root, frames=None, complete=False, min_views=1)),
-    (PbaMerton1, lambda root: Merton(root, min_views=1)),
+    (pba_house, lambda root: House(root, frames=None, complete=False, min_views=1)),
+    (pba_merton1, lambda root: Merton(root, min_views=1)),
 ])
 def test_same_files_as_the_vgg_loaders(data_root, pba, vgg):
-    ours, theirs = pba(data_root, min_views=1).sequence(None), vgg(data_root).sequence(None)
+    ours, theirs = pba(data_root).sequence(None), vgg(data_root).sequence(None)
     assert np.array_equal(ours.observed(), theirs.observed())
     assert np.array_equal(ours.tracks, theirs.tracks, equal_nan=True)  # bit for bit
     tr = theirs.truth  # M_true: the VGG cameras' images of the VGG points, unseen entries too
@@ -84,6 +78,9 @@ def test_yaml_configs_instantiate(data_root, name, shape, f):
     cfg.root = data_root
     seq = instantiate(cfg, _convert_="all").sequence(None)
     assert seq.tracks.shape == shape and seq.K[0, 0] == f
+    folder, file, size, default_f = SCENES[name]  # the yaml and the table agree
+    assert (cfg.folder, cfg.file, list(cfg.image_size), cfg.f) == (folder, file, list(size),
+                                                                 default_f)
 
 
 @pytest.mark.parametrize("kwargs, match", [
@@ -95,7 +92,7 @@ def test_yaml_configs_instantiate(data_root, name, shape, f):
 def test_bad_parameters(tmp_path, kwargs, match):
     _write(tmp_path / "vgg-pba" / "Wadham" / "wadham.mat", *_arrays())
     with pytest.raises(ConfigError, match=match):
-        Wadham(str(tmp_path), **kwargs).sequence(None)
+        scene("wadham", str(tmp_path), **kwargs).sequence(None)
 
 
 def _arrays(F=3, N=6):
@@ -153,12 +150,11 @@ def test_missing_scene_exits_2_naming_the_fetch_command(tmp_path):
     assert "python -m datasets fetch wadham" in last
 
 
-@pytest.mark.parametrize("scene, name", [(Wadham, "wadham"), (Corridor, "corridor"),
-                                         (Library, "library"), (Merton2, "merton2"),
-                                         (Merton3, "merton3")])
-def test_missing_scene_names_its_own_fetch_command(tmp_path, scene, name):
+@pytest.mark.parametrize("name", sorted(SCENES))
+def test_missing_scene_names_its_own_fetch_command(tmp_path, name):
     with pytest.raises(ConfigError, match=f"fetch it with `python -m datasets fetch {name}`"):
-        scene(str(tmp_path)).sequence(None)
-    (tmp_path / scene.folder).mkdir(parents=True)  # the folder without its file
-    with pytest.raises(ConfigError, match=f"{scene.file}; fetch it with .*fetch {name}`"):
-        scene(str(tmp_path)).sequence(None)
+        scene(name, str(tmp_path)).sequence(None)
+    folder, file, _, _ = SCENES[name]
+    (tmp_path / folder).mkdir(parents=True)  # the folder without its file
+    with pytest.raises(ConfigError, match=f"{file}; fetch it with .*fetch {name}`"):
+        scene(name, str(tmp_path)).sequence(None)

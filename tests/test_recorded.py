@@ -369,6 +369,6 @@ def test_dino_missing_cameras_names_the_fetch_command(tmp_path):
     folder = tmp_path / "rotdino"
     folder.mkdir()
     (folder / "rotdino.M_inliers.txt").write_text("1 2 3 4 5\n5 6 7 8 9\n" * 3)
-    with pytest.raises(ConfigError, match="dino_Ps.mat; fetch it with `python -m datasets fetch dino`"):
+    with pytest.raises(ConfigError, match="dino_Ps.mat; fetch it with .*fetch dino`"):
         Dino(str(tmp_path)).sequence(None)
     assert Dino(str(tmp_path), cameras=None).sequence(None).truth is None

@@ -7,7 +7,8 @@
 # image_size: 512 x 512, assumed: the coordinates stay inside it (the images are not in the data).
 # null f: only the principal point; the methods that need K skip.
 # frames, complete, min_views: as in house.yaml.
-_target_: datasets.pba.Corridor
+_target_: datasets.pba.PbaScene
+label: corridor
 root: ${data_root}
 folder: vgg-pba/Corridor
 file: corridor.mat

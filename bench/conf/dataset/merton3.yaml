@@ -7,7 +7,8 @@
 # image_size: 1024 x 768, as Merton College I's images; the observed coordinates lie inside it.
 # null f: only the principal point; the methods that need K skip.
 # frames, complete, min_views: as in house.yaml.
-_target_: datasets.pba.Merton3
+_target_: datasets.pba.PbaScene
+label: merton3
 root: ${data_root}
 folder: vgg-pba/Merton_3
 file: merton_3.mat
