@@ -177,7 +177,8 @@ def save_reconstruction(path: Path, sequence: Sequence, result: Reconstruction) 
         arrays["K"] = np.asarray(sequence.K)
     tr = sequence.truth
     if tr is not None:
-        for key, val in (("points3d", tr.points), ("R", tr.R), ("t", tr.t)):
+        for key, val in (("points3d", tr.points), ("R", tr.R), ("t", tr.t),
+                         ("tracks_true", tr.images)):
             if val is not None:
                 arrays[key] = val
     if result.R is not None:

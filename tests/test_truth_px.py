@@ -83,3 +83,15 @@ def test_perspective_reprojection_is_the_model_image():
     rec = Reconstruction(points=tr.points, R=tr.R, t=tr.t, perspective=True)
     s = score(seq, rec)  # the true camera: its reprojection is the true image
     assert s["truth_px"] < 1e-9 and 0.8 < s["reproj_px"] < 1.2
+
+
+def test_saved_reconstruction_keeps_the_image_truth(tmp_path):
+    from bench.runner import save_reconstruction
+    from datasets.seqfile import load_sequence
+
+    seq = model_sequence("weak", np.random.default_rng(1), noise=1.0)
+    rec = Weak().reconstruct(seq)
+    save_reconstruction(tmp_path / "r.npz", seq, rec)
+    back = load_sequence(tmp_path / "r.npz")
+    assert back.truth.images.tobytes() == seq.truth.images.tobytes()
+    assert score(back, rec)["truth_px"] == score(seq, rec)["truth_px"]
