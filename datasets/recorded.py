@@ -1,8 +1,8 @@
 """Recorded sequences read from the data root: Model House, Merton College I, the dinosaur.
 
 The data stay outside the repository, in `<root>/<folder>` (config: `root: ${data_root}`,
-overridable by `data_root=PATH` or the BENCH_DATA_ROOT environment variable); each folder
-has a SOURCE.txt with its provenance. Every dataset chooses frames (`frames`: a list of
+set by `data_root=PATH` or BENCH_DATA_ROOT, else the cache that datasets/fetch.py fills; the
+loaders never download). Every dataset chooses frames (`frames`: a list of
 0-based frame numbers, a range "start-stop" with both ends included, or null for all) and
 tracks: with `complete: true` only those seen in every chosen frame, otherwise those seen
 in at least `min_views` of them (others carry too little to reconstruct).
@@ -24,6 +24,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from bench.types import MIN_FRAMES, MIN_POINTS, ConfigError, InputError, Sequence
+from datasets.fetch import data_root
 from datasets.matrix import load_measurement_matrix
 from datasets.vgg import HOUSE, MERTON, load_vgg
 
@@ -37,12 +38,9 @@ def _not_found(dataset: str, where: str) -> ConfigError:
 
 
 def data_folder(root: str | os.PathLike | None, folder: str, dataset: str) -> Path:
-    """The resolved `<root>/<folder>`, or ConfigError saying where it looked and how to fix it."""
-    if root is None or str(root) == "":
-        raise ConfigError(f"dataset {dataset}: no data root given; point to the recorded data "
-                          "with data_root=PATH on the command line or the BENCH_DATA_ROOT "
-                          "environment variable")
-    path = Path(os.path.expanduser(str(root))).joinpath(folder).resolve()
+    """The resolved `<root>/<folder>` (root None or "": BENCH_DATA_ROOT, else the fetch
+    cache), or ConfigError saying where it looked and how to fix it."""
+    path = data_root(root).joinpath(folder).resolve()
     if not path.is_dir():
         raise _not_found(dataset, str(path))
     return path

@@ -6,22 +6,21 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("MPLBACKEND", "Agg")
 
-from pathlib import Path  # noqa: E402
-
 import pytest  # noqa: E402
 
 from bench.types import ConfigError  # noqa: E402
-from datasets.recorded import data_folder  # noqa: E402
+from datasets.fetch import data_root as resolve_root, files, names  # noqa: E402
+from datasets.recorded import data_file  # noqa: E402
 
 
 @pytest.fixture(scope="session")
 def data_root() -> str:
-    """The recorded-data root: env BENCH_DATA_ROOT, else ../shared/data/recorded beside the
-    repository; skips the test (with the loader's own message) when it is absent."""
-    root = os.environ.get("BENCH_DATA_ROOT") or str(
-        Path(__file__).resolve().parents[2] / "shared" / "data" / "recorded")
+    """The recorded-data root: env BENCH_DATA_ROOT, else the per-user cache that `python -m
+    datasets fetch all` fills; skips the test (with the loader's own message, naming the fetch
+    command) unless every dataset's files are there."""
     try:
-        data_folder(root, "", "recorded")
+        for entry in files(names()):
+            data_file(None, entry.path, entry.datasets[0])
     except ConfigError as exc:
         pytest.skip(str(exc))
-    return root
+    return str(resolve_root())

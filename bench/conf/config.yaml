@@ -15,7 +15,8 @@ ml_bound: false     # add ml_ratio: shape_rms over the COLMAP bound on the same 
 timeout: null       # seconds per reconstruct call (null: no limit)
 resume: false       # with the same output folder: compute only what is missing
 progress: true      # progress bar on runs longer than a couple of seconds
-data_root: ${oc.env:BENCH_DATA_ROOT,../shared/data/recorded}
+data_root: ${oc.env:BENCH_DATA_ROOT,null}  # recorded data; null: the per-user cache that
+                    #   `python -m datasets fetch NAME` fills (~/.cache/affine-bench)
 out_root: outputs
 
 hydra:
