@@ -19,8 +19,9 @@ def data_root() -> str:
     datasets fetch all` fills; skips the test (with the loader's own message, naming the fetch
     command) unless every dataset's files are there."""
     try:
-        for entry in files(names()):
-            data_file(None, entry.path, entry.datasets[0])
+        for name in names():
+            for entry in files([name]):
+                data_file(None, entry.path, name)
     except ConfigError as exc:
-        pytest.skip(str(exc))
+        pytest.skip(f"{exc} (these tests need every dataset: python -m datasets fetch all)")
     return str(resolve_root())
