@@ -39,7 +39,7 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _size(entries) -> str:
-    total = sum(e.bytes for e in entries)
+    total = sum(e.size for e in entries)
     return "-" if not entries else f"{total / 1e3:.0f} kB" if total < 1e6 else \
         f"{total / 1e6:.1f} MB"
 
@@ -50,7 +50,7 @@ def list_datasets(root) -> list[str]:
     for name, citation in citations().items():
         data = files([name])
         images = [e for e in files([name], images=True) if e.image]
-        absent = len(missing(root, data, verify=True))
+        absent = len(missing(root, data))
         state = "yes" if not absent else "no" if absent == len(data) else \
             f"partly ({len(data) - absent}/{len(data)})"
         rows.append((name, str(len(data)), _size(data), _size(images), state, citation))

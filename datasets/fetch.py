@@ -44,10 +44,10 @@ class FetchError(HarnessError):
 
 @dataclass(frozen=True)
 class Entry:
-    """One registered file: `path` under the data root, its size, SHA-256 and public URL."""
+    """One registered file: `path` under the data root, its size in bytes, SHA-256 and URL."""
 
     path: str
-    bytes: int
+    size: int
     sha256: str
     url: str
     datasets: tuple[str, ...]
@@ -117,21 +117,15 @@ def source_url(entry: Entry, mirror: str | None = None) -> str:
     return mirror.rstrip("/") + urlsplit(entry.url).path
 
 
-def missing(root: str | os.PathLike, entries: Iterable[Entry], verify: bool = False
-            ) -> list[Entry]:
-    """The entries not present under `root` with their registered size (and, with `verify`,
-    their SHA-256)."""
-    out = []
-    for entry in entries:
-        path = Path(root) / entry.path
-        ok = path.is_file() and path.stat().st_size == entry.bytes
-        if ok and verify:
-            import pooch
+def missing(root: str | os.PathLike, entries: Iterable[Entry]) -> list[Entry]:
+    """The entries not present under `root` with their registered size and SHA-256."""
+    import pooch
 
-            ok = pooch.file_hash(str(path), alg="sha256") == entry.sha256
-        if not ok:
-            out.append(entry)
-    return out
+    def valid(path: Path, entry: Entry) -> bool:
+        return (path.is_file() and path.stat().st_size == entry.size
+                and pooch.file_hash(str(path), alg="sha256") == entry.sha256)
+
+    return [e for e in entries if not valid(Path(root) / e.path, e)]
 
 
 def _reason(exc: Exception) -> str:
@@ -172,11 +166,11 @@ def fetch(datasets: Iterable[str], root: str | os.PathLike | None = None, images
     root = data_root(root).resolve()
     mirror = os.environ.get(MIRROR_ENV)
     entries = files(chosen, images)
-    todo = missing(root, entries, verify=True)
+    todo = missing(root, entries)
     store = pooch.create(path=root, base_url="", retry_if_failed=retries,
                          registry={e.path: f"sha256:{e.sha256}" for e in todo},
                          urls={e.path: source_url(e, mirror) for e in todo})
-    with tqdm(total=sum(e.bytes for e in todo), unit="B", unit_scale=True, desc="fetch",
+    with tqdm(total=sum(e.size for e in todo), unit="B", unit_scale=True, desc="fetch",
               leave=False, disable=None if progress is None else not progress) as bar:
         for entry in todo:
             target, url = root / entry.path, store.get_url(entry.path)
@@ -193,11 +187,11 @@ def fetch(datasets: Iterable[str], root: str | os.PathLike | None = None, images
                 _prune(target.parent, root)
                 raise FetchError(
                     f"{entry.path}: cannot download {url} ({_reason(exc)}); to work offline, place "
-                    f"the file by hand at {target} ({entry.bytes} bytes, sha256 {entry.sha256}) or "
+                    f"the file by hand at {target} ({entry.size} bytes, sha256 {entry.sha256}) or "
                     f"set {MIRROR_ENV}=URL") from None
             except OSError as exc:
                 raise FetchError(f"{entry.path}: cannot write {target} ({exc.strerror or exc}); "
                                  f"choose another data root with {ROOT_ENV}=PATH") from None
             target.chmod(0o644)  # pooch's temporary file was private to this user
-            bar.update(entry.bytes)
+            bar.update(entry.size)
     return len(todo), len(entries) - len(todo)

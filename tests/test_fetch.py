@@ -37,9 +37,9 @@ def sha256(path: Path) -> str:
 
 
 class Handler(SimpleHTTPRequestHandler):
-    """Serves the folder; `faults` maps a URL path to 'corrupt' (one byte changed) or
-    'truncate' (the full Content-Length, half the body); a fault with a count of uses left
-    goes away after them. Every request path is recorded in `requests`."""
+    """Serves the folder; `faults` maps a URL path to 'corrupt' (one byte changed), 'truncate'
+    (the full Content-Length, half the body) or 'gone' (404); a fault with a count of uses
+    left goes away after them. Every request path is recorded in `requests`."""
 
     def __init__(self, *args, faults, requests, **kwargs):
         self.faults, self.requests = faults, requests
@@ -53,6 +53,8 @@ class Handler(SimpleHTTPRequestHandler):
         kind, uses = fault
         if uses is not None:
             self.faults[self.path] = (kind, uses - 1) if uses > 1 else None
+        if kind == "gone":
+            return self.send_error(404)
         body = Path(self.translate_path(self.path)).read_bytes()
         self.send_response(200)
         self.send_header("Content-Length", str(len(body)))
@@ -143,7 +145,7 @@ def test_registry_entries_are_pinned_and_cited():
         assert parts.scheme == "https" and parts.netloc == "raw.githubusercontent.com", e.url
         owner, repo, commit, *rest = parts.path.lstrip("/").split("/")
         assert HEX40.match(commit) and rest, f"{e.url} is not pinned to a commit"
-        assert HEX64.match(e.sha256) and e.bytes > 0
+        assert HEX64.match(e.sha256) and e.size > 0
         assert not e.path.startswith("/") and ".." not in e.path.split("/")
         assert set(e.datasets) <= set(citations()), e.datasets
     assert list(citations()) == ["house", "merton", "dino", "wadham", "corridor", "library",
@@ -162,7 +164,7 @@ def test_registry_matches_the_recorded_data(data_root):
     root = Path(data_root)
     for e in registry():
         path = root / e.path
-        assert path.stat().st_size == e.bytes, e.path
+        assert path.stat().st_size == e.size, e.path
         assert sha256(path) == e.sha256, e.path
     there = {p.relative_to(root).as_posix() for p in root.rglob("*") if p.is_file()
              and p.name not in ("SOURCE.txt", "MANIFEST.tsv")}
@@ -196,13 +198,13 @@ def test_fetch_all_gives_byte_identical_files(mirror, data_root, tmp_path):
 def test_an_invalid_file_in_place_is_replaced(mirror, tmp_path):
     target = tmp_path / "rotdino" / "rotdino.M_inliers.txt"
     target.parent.mkdir()
-    target.write_bytes(b"0" * next(e.bytes for e in registry() if e.path == "rotdino/"
+    target.write_bytes(b"0" * next(e.size for e in registry() if e.path == "rotdino/"
                                    "rotdino.M_inliers.txt"))
     assert fetch(["dino"], tmp_path) == (3, 0)
     assert check_nothing_invalid(tmp_path) == [e.path for e in files(["dino"])]
 
 
-@pytest.mark.parametrize("fault", ["corrupt", "truncate", "down"])
+@pytest.mark.parametrize("fault", ["corrupt", "truncate", "gone", "down"])
 def test_failed_download_is_one_line_and_leaves_nothing(mirror, tmp_path, capsys, monkeypatch,
                                                         fault):
     failing = "model-house/README-2D" if fault == "down" else VICTIM  # the first, or VICTIM
@@ -222,6 +224,8 @@ def test_failed_download_is_one_line_and_leaves_nothing(mirror, tmp_path, capsys
     assert err.startswith(f"error: {failing}: ") and url in err
     if fault == "corrupt":
         assert f"does not match its SHA-256 {entry.sha256}" in err
+    if fault == "gone":
+        assert "(HTTP 404)" in err
     if fault == "down":
         assert f"place the file by hand at {tmp_path / failing}" in err
         assert f"sha256 {entry.sha256}" in err
