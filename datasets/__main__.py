@@ -9,7 +9,6 @@ corrupted download, or an unwritable data root.
 from __future__ import annotations
 
 import argparse
-import logging
 import sys
 
 from bench.types import HarnessError
@@ -61,7 +60,6 @@ def list_datasets(root) -> list[str]:
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    logging.getLogger("pooch").setLevel(logging.WARNING)  # our bar, not a line per file
     root = data_root(args.data_root)
     try:
         if args.command == "list" or args.list:
