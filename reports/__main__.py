@@ -5,6 +5,7 @@
         [--metric shape_rms_mirror] [--min-effect 0.005] [--dataset NAME ...]
     python -m reports check RESULTS --baseline FILE [--accuracy-tol X] [--speed-ratio X]
         [--write-baseline]
+    python -m reports docs RUN_FOLDER [--page docs/papers.md]
 
 RESULTS is a results.csv, a run folder or a sweep folder. Exit status 0 on success,
 2 on bad input (one-line message), 1 on an internal error or a detected regression.
@@ -53,6 +54,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--speed-ratio", type=float, default=SPEED_RATIO)
     p.add_argument("--write-baseline", action="store_true",
                    help="rewrite the baseline from RESULTS instead of checking")
+
+    p = sub.add_parser("docs", help="put a paper suite's tables into a docs page")
+    p.add_argument("folder", type=Path, help="the run folder of python -m bench suite=KIND")
+    p.add_argument("--page", type=Path, default=Path("docs/papers.md"))
     return parser
 
 
@@ -73,6 +78,11 @@ def run(args: argparse.Namespace) -> int:
         names = (args.a, b) if results_b is None else (f"{args.results}:{args.a}",
                                                        f"{args.results_b}:{b}")
         print(comparison_markdown(result, *names, args.metric, args.min_effect))
+        return 0
+    if args.command == "docs":
+        from reports.docs import include_tables  # loads matplotlib (reports.papers)
+        for kind in include_tables(args.folder, args.page):
+            print(f"{args.page}: {kind} table from {args.folder / (kind + '.md')}")
         return 0
     if args.write_baseline:
         print(write_baseline(load_results(args.results), args.baseline))

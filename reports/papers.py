@@ -20,6 +20,7 @@ from reports.plots import base_name, params_frame
 from reports.results import errors
 
 METRIC = "shape_rms_mirror"
+KINDS = ("kanatani2007", "christy1996")  # the paper experiments, as `paper:` of a suite
 
 
 def _cell_stats(rows: pd.DataFrame) -> dict:
@@ -142,7 +143,7 @@ def write_paper(kind: str, df: pd.DataFrame, folder: Path) -> dict[str, Path]:
         table = christy_table(df)
         fig = christy_figure(table, folder / f"{kind}.png")
     else:
-        raise ValueError(f"unknown paper experiment {kind!r}; valid: kanatani2007, christy1996")
+        raise ValueError(f"unknown paper experiment {kind!r}; valid: {', '.join(KINDS)}")
     md = folder / f"{kind}.md"
     md.write_text(table.to_markdown(index=False, floatfmt=".4g") + "\n", encoding="utf-8")
     table.to_csv(folder / f"{kind}.csv", index=False)

@@ -1,4 +1,5 @@
-"""The README's "Adding a method" example, run as written from a folder outside the repo."""
+"""The "Adding a method" example of docs/comparing.md, run as written from a folder outside
+the repository."""
 import os
 import re
 import subprocess
@@ -8,18 +9,18 @@ from pathlib import Path
 import pytest
 
 pytestmark = pytest.mark.slow
-README = Path(__file__).resolve().parents[1] / "README.md"
+PAGE = Path(__file__).resolve().parents[1] / "docs" / "comparing.md"
 
 
 def example_blocks():
-    """(files {relative path: text}, folder to run in, shell commands) from the README."""
-    text = README.read_text().split("## Adding a method", 1)[1].split("\n## ", 1)[0]
+    """(files {relative path: text}, folder to run in, shell commands) from the page."""
+    text = PAGE.read_text().split("## Adding a method", 1)[1].split("\n## ", 1)[0]
     files = dict(re.findall(r"<!-- file: (\S+) -->\n```\w*\n(.*?)```", text, re.S))
     folder, commands = re.search(r"<!-- run in: (\S+) -->\n```sh\n(.*?)```", text, re.S).groups()
     return files, folder, [c for c in commands.splitlines() if c.strip()]
 
 
-def test_readme_example_runs_checks_and_compares(tmp_path):
+def test_documented_example_runs_checks_and_compares(tmp_path):
     files, folder, commands = example_blocks()
     assert "mymethods/best_fit.py" in files and commands
     for rel, body in files.items():

@@ -1,4 +1,5 @@
-"""The rank-3 subspace paths of methods.lowrank agree with the dense SVD (issue 7)."""
+"""The rank-3 subspace paths of methods.lowrank agree with the dense SVD: to rounding on
+noise-free rank-3 data, within the singular-value-gap bound on noisy data."""
 import numpy as np
 import pytest
 from scipy.linalg import subspace_angles

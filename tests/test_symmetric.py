@@ -1,6 +1,7 @@
 """The symmetric affine camera (Kanatani, Sugaya and Ackermann 2007): exactness on every
 affine special case and on Eq. (35) itself, the paper's Eq. (41), the on-axis and the
-ambiguous configurations, and the accuracy targets of issue 3 on seeded noisy trials."""
+ambiguous configurations, and the accuracy target on seeded noisy trials (within 1.15 times
+the best paraperspective error over the assumed focal lengths)."""
 import dataclasses
 
 import numpy as np
@@ -237,7 +238,7 @@ def test_approach_within_15_percent_of_the_best_para():
                    "measured 1.29x the best para (f = 600) over 60 trials, 1.24x over 200; "
                    "0.90x weak. The least-squares fit of the symmetric camera model itself "
                    "(all zeta, beta, R, S) gives 1.25-1.30x (a test below), so the target is "
-                   "beyond what this model determines here (README)")
+                   "beyond what this model determines here (docs/papers.md)")
 def test_lateral_within_15_percent_of_the_best_para():
     assert best_para_ratio(Lateral()) < 1.15
 
