@@ -172,6 +172,12 @@ def test_a_broken_documented_command_fails(tmp_path):
     assert not (tmp_path / "out" / "runs").exists()
 
 
+@pytest.mark.parametrize("page", PAGES[1:], ids=[p.name for p in PAGES[1:]])
+def test_every_page_opens_with_a_runnable_command(page):
+    first = fenced_blocks(page.read_text(encoding="utf-8"))[0]
+    assert first[1] == RUNNABLE and command_lines(first[2]), f"{page.name}: first block {first}"
+
+
 def test_the_readme_runs_its_uses():
     commands = [c for b in runnable_blocks([ROOT / "README.md"]) for c in b.commands]
     assert "python -m bench method=symmetric dataset=approach" in commands
