@@ -139,7 +139,7 @@ def test_documented_command_runs(block, index, documented, request):
         pytest.fail(message, pytrace=False)
 
 
-def test_the_collector_reads_blocks_as_documented():
+def test_the_collector_reads_blocks_as_documented(tmp_path):
     text = ("```bash runnable\n# a comment\npython -m bench method=weak \\\n  dataset=lateral\n\n"
             "python -m reports build outputs/x\n```\n```bash\npython -m bench suite=nightly\n```\n")
     page = ROOT / "docs" / "example.md"  # only its name is used
@@ -148,13 +148,13 @@ def test_the_collector_reads_blocks_as_documented():
               if info == RUNNABLE]
     assert blocks == [Block(page, 1, ("python -m bench method=weak dataset=lateral",
                                       "python -m reports build outputs/x"))]
-    out = Path("/tmp/o")
-    assert prepared("python -m bench suite=kanatani2007", out) == (
-        f"{shlex.quote(sys.executable)} -m bench suite=kanatani2007 trials=2 out_root=/tmp/o "
-        "suite.trials=2")
-    assert prepared("python -m reports compare outputs/compare --a x --b y", out) == (
-        f"{shlex.quote(sys.executable)} -m reports compare /tmp/o/compare --a x --b y")
-    assert prepared("python -m bench.perf --sizes 11x50", out).endswith("bench.perf --sizes 11x50")
+    python = shlex.quote(sys.executable)
+    assert prepared("python -m bench suite=kanatani2007", tmp_path) == (
+        f"{python} -m bench suite=kanatani2007 trials=2 out_root={tmp_path} suite.trials=2")
+    assert prepared("python -m reports compare outputs/compare --a x --b y", tmp_path) == (
+        f"{python} -m reports compare {tmp_path}/compare --a x --b y")
+    assert prepared("python -m bench.perf --sizes 11x50", tmp_path) == (
+        f"{python} -m bench.perf --sizes 11x50")
     assert names_recorded("python -m bench -m method=weak dataset=approach,house")
     assert not names_recorded("python -m bench dataset=approach")
 
