@@ -20,6 +20,7 @@ from reports.plots import base_name, params_frame
 from reports.results import errors
 
 METRIC = "shape_rms_mirror"
+KINDS = ("kanatani2007", "christy1996")  # the paper experiments, as `paper:` of a suite
 
 
 def _cell_stats(rows: pd.DataFrame) -> dict:
@@ -141,7 +142,7 @@ def write_paper(kind: str, df: pd.DataFrame, folder: Path) -> dict[str, Path]:
     fig = text = None
     if kind in realdata.TABLES:
         table = realdata.TABLES[kind](df)
-        text = realdata.markdown(table, realdata.NOTES[kind])
+        text = realdata.markdown(table)
     elif kind == "kanatani2007":
         table = kanatani_table(df)
         fig = kanatani_figure(df, folder / f"{kind}.png")
@@ -149,8 +150,8 @@ def write_paper(kind: str, df: pd.DataFrame, folder: Path) -> dict[str, Path]:
         table = christy_table(df)
         fig = christy_figure(table, folder / f"{kind}.png")
     else:
-        raise ValueError(f"unknown paper experiment {kind!r}; valid: kanatani2007, "
-                         "christy1996, hopkins155, recorded")
+        raise ValueError(f"unknown paper experiment {kind!r}; valid: "
+                         f"{', '.join(KINDS + tuple(realdata.TABLES))}")
     md = folder / f"{kind}.md"
     md.write_text(text or table.to_markdown(index=False, floatfmt=".4g") + "\n",
                   encoding="utf-8")

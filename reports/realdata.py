@@ -74,19 +74,10 @@ def leaderboard(df: pd.DataFrame) -> pd.DataFrame:
 
 
 TABLES = {"hopkins155": hopkins_table, "recorded": leaderboard}
-NOTES = {
-    "hopkins155": "Median fit_px (px) over the motion groups of each category; inf: more "
-                  "than half failed; -: skipped (the method needs K: give an assumed focal "
-                  "length with dataset.f=PX).",
-    "recorded": "shape_rms_mirror where there is 3-D truth, truth_px (px) where there is "
-                "image truth, fit_px (px) everywhere; points: the points scored; / colmap: "
-                "the first of the three scores as a multiple of COLMAP's; inf: failed; "
-                "-: does not apply or skipped (see status).",
-}
 
 
-def markdown(table: pd.DataFrame, note: str) -> str:
-    """The table as Markdown, numbers to 4 significant digits ('-' for NaN), then `note`."""
+def markdown(table: pd.DataFrame) -> str:
+    """The table as Markdown, numbers to 4 significant digits ('-' for NaN)."""
     shown = table.apply(lambda col: col.map(lambda v: "-" if pd.isna(v) else number(v))
                         if col.dtype.kind == "f" else col)
-    return shown.to_markdown(index=False, disable_numparse=True) + "\n\n" + note + "\n"
+    return shown.to_markdown(index=False, disable_numparse=True) + "\n"
