@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -16,7 +17,8 @@ from datasets.hopkins import Hopkins, category, load_group, sequences
 from methods.para import Para
 from methods.weak import Weak
 from reports.realdata import hopkins_table, leaderboard
-from tests.test_pba import CONF
+
+CONF = Path(__file__).resolve().parents[1] / "bench" / "conf" / "dataset"
 
 
 @pytest.mark.recorded
