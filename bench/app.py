@@ -114,13 +114,17 @@ def run_suite(cfg: DictConfig, out_dir: Path) -> int:
 def main(cfg: DictConfig) -> int:
     out_dir = Path(HydraConfig.get().runtime.output_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
+    config = out_dir / "config.yaml"
+    previous = config.read_bytes() if config.exists() else None  # a run being resumed
+    config.write_text(OmegaConf.to_yaml(cfg, resolve=True))
     try:
         return run_suite(cfg, out_dir) if cfg.get("suite") else run_single(cfg, out_dir)
     except HarnessError as exc:
-        if not (out_dir / "results.csv").exists():
+        if previous is not None:
+            config.write_bytes(previous)  # e.g. a refused resume: the folder stays that run's
+        elif not (out_dir / "results.csv").exists():
             # nothing was computed: leave no half-made run folder behind
-            (out_dir / "config.yaml").unlink(missing_ok=True)
+            config.unlink(missing_ok=True)
             try:
                 out_dir.rmdir()
             except OSError:  # the folder holds other files: not ours to remove

@@ -4,11 +4,20 @@ One row per (method, dataset, trial), long form, one schema (bench.types.SCHEMA_
 Rows are appended as trials finish, each as one write(2) of a whole line: once it returns
 the row is the kernel's, so a killed run keeps every row it finished and no partial one
 (`sync` at the end of a cell also puts them on disk, against a power loss).
+
+Every row says what made it (its identity): `config_digest`, a digest of everything in the
+cell's config that changes numbers (the method's and the dataset's parameters, the seed,
+and `run_params`: the method's and dataset's classes, missing, ml_bound, timeout and, for a
+dataset that is not generated, a digest of its data), plus the code version (`version`,
+`commit`). Left out because they do not change a row: trials, save, progress, resume,
+out_root and where the data lives (the dataset keys in NOT_IDENTITY). resume=true counts a
+row as done only when its identity is this run's (ResultsFile.done).
 """
 from __future__ import annotations
 
 import csv
 import functools
+import hashlib
 import io
 import json
 import math
@@ -22,7 +31,13 @@ from pathlib import Path
 from bench.types import RESULT_COLUMNS, SCHEMA_VERSION, ConfigError, InputError
 
 EXTRA_COLUMNS = ("points_total", "ml_ratio", "completion_px", "ref_seconds", "method_params",
-                 "dataset_params", "info", "version", "commit", "schema")
+                 "dataset_params", "info", "config_digest", "run_params", "version", "commit",
+                 "schema")
+#: What a row's identity is made of: rows that differ here are never counted as each other.
+IDENTITY = ("config_digest", "version", "commit")
+#: Dataset parameters that say where the data is or how much memory it may take, not what it
+#: is (its digest in run_params covers that): they do not enter the config digest.
+NOT_IDENTITY = frozenset({"root", "max_bytes"})
 COLUMNS = RESULT_COLUMNS + EXTRA_COLUMNS
 _HEADER = (",".join(COLUMNS) + "\n").encode()  # what csv.DictWriter.writeheader writes
 _json = json.JSONEncoder(sort_keys=True, default=str).encode  # json.dumps makes one per call
@@ -36,15 +51,49 @@ def package_version() -> str:
         return "unknown"
 
 
+def _git(*args: str) -> subprocess.CompletedProcess | None:
+    try:
+        return subprocess.run(["git", *args], cwd=Path(__file__).parent, capture_output=True,
+                              timeout=5)
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
 @functools.cache
 def git_commit() -> str:
-    """The commit of the source tree the harness runs from, or '' when unknown."""
-    try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).parent,
-                             capture_output=True, text=True, timeout=5)
-    except (OSError, subprocess.SubprocessError):
+    """The commit of the source tree the harness runs from, or '' when unknown.
+
+    A tree whose code differs from that commit (tracked files of the packages and
+    pyproject.toml; untracked files are not seen) gets `+dirty.` and a digest of the
+    difference appended: the same edits give the same version, other edits another."""
+    head = _git("rev-parse", "HEAD")
+    if head is None or head.returncode != 0:
         return ""
-    return out.stdout.strip() if out.returncode == 0 else ""
+    commit = head.stdout.decode().strip()
+    diff = _git("diff", "HEAD", "--no-ext-diff", "--binary", "--", ":/bench", ":/methods",
+                ":/datasets", ":/reports", ":/pyproject.toml")
+    if diff is not None and diff.returncode == 0 and diff.stdout:
+        commit += "+dirty." + hashlib.sha256(diff.stdout).hexdigest()[:12]
+    return commit
+
+
+def sequence_digest(sequence) -> str:
+    """A digest of a sequence's data (name, tracks, camera, truth): the identity of input
+    that the config does not determine (a file, recorded data)."""
+    h = hashlib.sha256(str(sequence.name).encode())
+    truth = sequence.truth
+    for a in (sequence.tracks, sequence.K, sequence.principal_point,
+              *((truth.points, truth.R, truth.t) if truth is not None else ())):
+        h.update(b"-" if a is None else repr(a.shape).encode() + a.tobytes())
+    return h.hexdigest()[:16]
+
+
+def identity(method_params: dict, dataset_params: dict, seed: int, run_params: dict) -> dict:
+    """The identity fields of a cell's records: run_params and its config_digest."""
+    dataset = {k: v for k, v in dataset_params.items() if k not in NOT_IDENTITY}
+    text = _json({"method": method_params, "dataset": dataset, "seed": seed, "run": run_params})
+    return {"run_params": run_params,
+            "config_digest": hashlib.sha256(text.encode()).hexdigest()[:16]}
 
 
 @dataclass
@@ -75,6 +124,8 @@ class Record:
     method_params: dict = field(default_factory=dict)
     dataset_params: dict = field(default_factory=dict)
     info: dict = field(default_factory=dict)
+    config_digest: str = ""
+    run_params: dict = field(default_factory=dict)
     version: str = field(default_factory=package_version)
     commit: str = field(default_factory=git_commit)
     schema: int = SCHEMA_VERSION
@@ -116,16 +167,45 @@ def one_line(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text}"
 
 
+FRESH = ("start a fresh folder (another hydra.run.dir, or none for a new dated one) or "
+         "resume with that run's settings")
+
+
+def differences(stored: dict, current: dict) -> str:
+    """What differs between two rows' identities (CSV text rows), e.g.
+    `seed 0 (this run: 7)`, `dataset.D 5 (this run: 3)`, `the code version ...`."""
+    out = [] if stored["seed"] == current["seed"] else [
+        f"seed {stored['seed']} (this run: {current['seed']})"]
+    for column, prefix in (("method_params", "method."), ("dataset_params", "dataset."),
+                           ("run_params", "")):
+        a, b = json.loads(stored[column] or "{}"), json.loads(current[column] or "{}")
+        for key in sorted(set(a) | set(b)):
+            if a.get(key) != b.get(key) and not (prefix == "dataset." and key in NOT_IDENTITY):
+                what = "the input data" if key == "data" else prefix + key
+                out.append(f"{what} {_json(a.get(key))} (this run: {_json(b.get(key))})")
+    code = [stored[k] != current[k] for k in ("version", "commit")]
+    if any(code):
+        out.append(f"the code version {stored['version']} {stored['commit'] or '-'} (this run: "
+                   f"{current['version']} {current['commit'] or '-'})")
+    if not out:
+        out.append(f"config digest {stored['config_digest']} (this run: "
+                   f"{current['config_digest']})")
+    return ", ".join(out)
+
+
 class ResultsFile:
     """results.csv of one run: header once, then whole rows appended and synced."""
 
     def __init__(self, path: Path):
         self.path = Path(path)
 
-    def done(self) -> set[tuple[str, str, int]]:
-        """(method, dataset, trial) of the rows already written, for resume=true.
+    def done(self, like: Record) -> set[int]:
+        """The trials of like's cell (method, dataset) already written with like's identity
+        (IDENTITY), for resume=true.
 
-        A trailing partial line (a run killed inside a write) is cut off first."""
+        Raises ConfigError, naming what differs, when the cell has rows of another identity:
+        they are not this run's, and counting them would pass them off as its result. A
+        trailing partial line (a run killed inside a write) is cut off first."""
         if not self.path.exists():
             return set()
         data = self.path.read_bytes()
@@ -135,9 +215,18 @@ class ResultsFile:
                 fh.truncate(end)
         rows = csv.DictReader(io.StringIO(data[:end].decode()))
         if rows.fieldnames and tuple(rows.fieldnames) != COLUMNS:
-            raise ConfigError(f"{self.path}: its columns are not those of schema "
-                              f"{SCHEMA_VERSION}; resume needs a results.csv of this version")
-        return {(r["method"], r["dataset"], int(r["trial"])) for r in rows}
+            raise ConfigError(f"{self.path}: its columns are not those of results schema "
+                              f"{SCHEMA_VERSION}, so resume=true cannot continue it; {FRESH}")
+        want, trials = like.row(), set()
+        for r in rows:
+            if r["method"] != like.method or r["dataset"] != like.dataset:
+                continue
+            if any(r[k] != want[k] for k in IDENTITY):
+                raise ConfigError(f"{self.path}: resume=true, but its rows of {like.method} on "
+                                  f"{like.dataset} were made with {differences(r, want)}; "
+                                  f"resume continues only the same config and code: {FRESH}")
+            trials.add(int(r["trial"]))
+        return trials
 
     def append(self, record: Record) -> None:
         row, buf = record.row(), io.StringIO()

@@ -22,7 +22,8 @@ from omegaconf.errors import MissingMandatoryValue
 from tqdm import tqdm
 
 from bench import guard, scoring
-from bench.records import Record, ResultsFile, file_name, one_line, scalar_info
+from bench.records import (Record, ResultsFile, file_name, identity, one_line, scalar_info,
+                           sequence_digest)
 from bench.types import (MIN_POINTS, ConfigError, HarnessError, InputError, Method,
                          Reconstruction, Sequence, unmet_camera, unmet_needs)
 
@@ -222,8 +223,16 @@ def run_cell(cfg: DictConfig, method_label: str, dataset_label: str, results: Re
                     method_params=params_of(cfg.method), dataset_params=params_of(cfg.dataset),
                     ref_seconds=ref_seconds)
     first = dataset.sequence(trial_rng(seed, 0))  # bad data fails here, before any output
-    done = results.done() if cfg.resume else set()
-    todo = [k for k in range(trials) if (method_label, dataset_label, k) not in done]
+    run_params = {"method._target_": cfg.method.get("_target_"),
+                  "dataset._target_": cfg.dataset.get("_target_"), "missing": cfg.missing,
+                  "ml_bound": bool(cfg.ml_bound), "timeout": timeout,
+                  # generated data follows from the config; other data is digested
+                  "data": None if getattr(dataset, "stochastic", True)
+                  else sequence_digest(first)}
+    template.update(identity(template["method_params"], template["dataset_params"], seed,
+                             run_params))
+    done = results.done(Record(**template, trial=0)) if cfg.resume else set()
+    todo = [k for k in range(trials) if k not in done]
     records = []
     bar = tqdm(total=len(todo), desc=f"{method_label} on {dataset_label}", unit="trial",
                delay=2.0, disable=not cfg.progress, leave=False)

@@ -11,12 +11,15 @@ Conventions (used everywhere):
 from __future__ import annotations
 
 import dataclasses
+import logging
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, Literal
 
 import numpy as np
 
-SCHEMA_VERSION = 1
+log = logging.getLogger(__name__)
+
+SCHEMA_VERSION = 2
 
 #: The columns that other tools rely on, in this order (DESIGN.md "Results").
 RESULT_COLUMNS = (
@@ -170,6 +173,33 @@ class Sequence:
                 tr.t = check_array("t", tr.t, (M, 3))
             if (tr.R is None) != (tr.t is None):
                 raise InputError("R and t: give both camera-from-world poses or neither")
+        if nan.any():
+            self._check_observed(nan[..., 0])
+
+    def _check_observed(self, unseen: np.ndarray) -> None:
+        """Refuse a frame with no observed point (nothing to fit its camera to); drop, with
+        a warning, the tracks never observed (no method can place them, and a points3d list
+        longer than the tracked points is common). unseen: (M, N) mask."""
+        empty = np.flatnonzero(unseen.all(axis=1))
+        if empty.size:
+            raise InputError(f"tracks: frame {int(empty[0])} has no observed point "
+                             f"({empty.size} of {len(unseen)} frames are empty); every frame "
+                             "needs at least one")
+        lost = np.flatnonzero(unseen.all(axis=0))
+        if lost.size == 0:
+            return
+        keep = np.flatnonzero(~unseen.all(axis=0))
+        log.warning("tracks: %d of %d points are never observed (first: point %d); they are "
+                    "dropped and the others keep their order", lost.size, unseen.shape[1],
+                    lost[0])
+        if keep.size < MIN_POINTS:
+            raise InputError(f"tracks: only {keep.size} of {unseen.shape[1]} points are ever "
+                             f"observed; at least {MIN_POINTS} are needed")
+        self.tracks = self.tracks[:, keep]
+        if self.truth is not None and self.truth.points is not None:  # a new Truth: the
+            # caller's may belong to other sequences too
+            self.truth = dataclasses.replace(self.truth, points=self.truth.points[keep])
+        self.meta["unobserved_points"] = lost.tolist()
 
     def intrinsics(self) -> np.ndarray | None:
         """Per-frame intrinsics (M, 3, 3), or None when K is unknown."""

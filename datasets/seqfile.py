@@ -36,10 +36,15 @@ import numpy as np
 
 from bench.types import ConfigError, InputError, Sequence, Truth, check_array
 
-#: Largest number of array elements (or CSV cells) a file may declare: a 2**25-element
-#: float64 array is 256 MB, far beyond any tracked sequence, and refusing more keeps an
-#: absurd declared size from allocating memory.
-MAX_ELEMENTS = 2**25
+#: A file's arrays (as float64) may take at most this share of the memory available when
+#: it is read: a run needs about as much again for W, the methods' products and the scoring
+#: (measured: a 1000 x 20000 file peaks at 3.4 times its arrays, the affine iterations).
+MEMORY_SHARE = 0.25
+#: A limit of its own (bytes, or with K, M, G, T: binary multiples) for shared machines:
+#: the config key max_file_bytes, else this environment variable.
+LIMIT_ENV = "BENCH_MAX_FILE_BYTES"
+#: Python objects per parsed CSV row (ids, values, line number), for the memory limit.
+CSV_ROW_BYTES = 320
 MAX_JSON_BYTES = 64 * 2**20
 
 NPZ_KEYS = ("tracks", "K", "principal_point", "points3d", "R", "t", "name")
@@ -58,22 +63,97 @@ def _short(text: str, limit: int = 40) -> str:
     return repr(text if len(text) <= limit else text[:limit] + "...")
 
 
+# --------------------------------------------------------------------------- memory
+@dataclass(frozen=True)
+class Budget:
+    """How many bytes a file's arrays may take, and why (for the error message)."""
+
+    bytes: int
+    why: str
+
+
+def _size(n: float) -> str:
+    return f"{n / 1e9:.3g} GB" if n >= 1e8 else f"{n / 1e6:.3g} MB"
+
+
+def parse_bytes(value, key: str = "max_file_bytes") -> int | None:
+    """A byte count from an int or a text like 2000000, 512M or 2G (binary multiples)."""
+    if value is None or value == "":
+        return None
+    text = str(value).strip().upper().removesuffix("B")
+    scale = 1024 ** (" KMGT".index(text[-1])) if text and text[-1] in "KMGT" else 1
+    try:
+        number = float(text[:-1] if scale > 1 else text)
+    except ValueError:
+        number = math.nan
+    if isinstance(value, bool) or not number > 0 or math.isinf(number):
+        raise ConfigError(f"{key}={value!r}; give a positive number of bytes, e.g. 2000000000 "
+                          "or 2G")
+    return int(number * scale)
+
+
+def available_memory() -> int | None:
+    """Bytes of memory this process can still get: MemAvailable (Linux), bounded by a
+    cgroup v2 limit; free physical pages elsewhere; None where unknown."""
+    avail = None
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    avail = int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    if avail is None:
+        try:
+            avail = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+        except (ValueError, OSError, AttributeError):
+            return None
+    try:
+        with open("/sys/fs/cgroup/memory.max") as fh:
+            cap = fh.read().strip()
+        with open("/sys/fs/cgroup/memory.current") as fh:
+            used = int(fh.read())
+        if cap != "max":
+            avail = min(avail, int(cap) - used)
+    except (OSError, ValueError):
+        pass
+    return max(avail, 0)
+
+
+def budget(max_bytes=None) -> Budget:
+    """The limit of a file read now: MEMORY_SHARE of the available memory, or `max_bytes`
+    (else env BENCH_MAX_FILE_BYTES) when that is lower."""
+    own = parse_bytes(max_bytes) if max_bytes is not None else parse_bytes(
+        os.environ.get(LIMIT_ENV), LIMIT_ENV)
+    avail = available_memory()
+    share = None if avail is None else int(avail * MEMORY_SHARE)
+    if own is not None and (share is None or own <= share):
+        return Budget(own, f"max_file_bytes={own}, from the config or {LIMIT_ENV}")
+    if share is None:  # nothing known: only the declared-size and truncation checks hold
+        return Budget(2**63, "no memory limit known")
+    return Budget(share, f"{MEMORY_SHARE:g} of the {_size(avail)} of memory available; the "
+                         "run needs the rest")
+
+
 # --------------------------------------------------------------------------- loading
-def load_sequence(path: str | os.PathLike) -> Sequence:
-    """Read a sequence from an .npz file, a CSV folder or its tracks .csv file."""
+def load_sequence(path: str | os.PathLike, max_bytes=None) -> Sequence:
+    """Read a sequence from an .npz file, a CSV folder or its tracks .csv file.
+
+    max_bytes: a limit for the file's arrays below the memory-based one (see budget)."""
     p = os.path.expanduser(os.fspath(path))
+    limit = budget(max_bytes)
     if os.path.isdir(p):
-        return _load_csv(os.path.join(p, "tracks.csv"))
+        return _load_csv(os.path.join(p, "tracks.csv"), limit)
     if not os.path.isfile(p):
         raise _fail(p, "no such file or folder; give an .npz file, a folder holding "
                        "tracks.csv, or a tracks .csv file")
     if p.lower().endswith(".csv"):
-        return _load_csv(p)
-    return _load_npz(p)
+        return _load_csv(p, limit)
+    return _load_npz(p, limit)
 
 
-def _load_npz(path: str) -> Sequence:
-    arrays = _read_npz(path)
+def _load_npz(path: str, limit: Budget) -> Sequence:
+    arrays = _read_npz(path, limit)
     if "tracks" not in arrays:
         raise _fail(path, f"no `tracks` array (found keys: {', '.join(arrays) or 'none'})")
     name = os.path.splitext(os.path.basename(path))[0]
@@ -86,9 +166,9 @@ def _load_npz(path: str) -> Sequence:
                      arrays.get("principal_point"), truth, "npz")
 
 
-def _read_npz(path: str) -> dict[str, np.ndarray]:
+def _read_npz(path: str, limit: Budget) -> dict[str, np.ndarray]:
     """The arrays of an .npz archive, each checked before it is read: numeric (or, for
-    `name`, a 0-d string), no objects, at most MAX_ELEMENTS elements, not truncated."""
+    `name`, a 0-d string), no objects, all of them within `limit`, not truncated."""
     if not zipfile.is_zipfile(path):
         raise _fail(path, "not a readable .npz archive (a zip of .npy arrays): damaged, "
                           "truncated or another format")
@@ -105,8 +185,10 @@ def _read_npz(path: str) -> dict[str, np.ndarray]:
                 if key in keys:
                     raise _fail(path, f"key {key!r} appears twice")
                 keys.append(key)
+            left = limit.bytes
             for key, info in zip(keys, infos):
-                arr = _read_member(zf, info, path, key)
+                arr = _read_member(zf, info, path, key, Budget(left, limit.why))
+                left -= arr.nbytes
                 if key not in IGNORED_KEYS:
                     arrays[key] = arr
     except InputError:
@@ -119,7 +201,8 @@ def _read_npz(path: str) -> dict[str, np.ndarray]:
     return arrays
 
 
-def _read_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo, path: str, key: str) -> np.ndarray:
+def _read_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo, path: str, key: str,
+                 limit: Budget) -> np.ndarray:
     fmt = np.lib.format
     with zf.open(info) as fp:
         version = fmt.read_magic(fp)
@@ -138,22 +221,34 @@ def _read_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo, path: str, key: str
         elif dtype.kind not in "fiu":
             raise _fail(path, f"{key}: expected a numeric (float or integer) array, found dtype "
                               f"{dtype}")
+        if any(d < 0 for d in shape):
+            raise _fail(path, f"{key}: declared shape {shape} has a negative size")
         count = math.prod(shape)
         nbytes = count * dtype.itemsize
-        if count > MAX_ELEMENTS or nbytes > 8 * MAX_ELEMENTS:
-            raise _fail(path, f"{key}: declared shape {shape} of {dtype} is larger than the "
-                              f"limit of {MAX_ELEMENTS} elements")
+        # as read, plus its float64 copy unless it is float64 already
+        need = nbytes + (0 if dtype == np.float64 or key == "name" else 8 * count)
+        if need > limit.bytes:
+            raise _fail(path, f"{key}: declared shape {shape} of {dtype} needs {_size(need)}, "
+                              f"more than the {_size(max(limit.bytes, 0))} left under the limit "
+                              f"({limit.why})")
         if dtype.itemsize == 0:
             raise _fail(path, f"{key}: dtype {dtype} has no size")
-        data = fp.read(nbytes)
-        if len(data) != nbytes:
+        data, got = bytearray(nbytes), 0
+        view = memoryview(data)
+        while got < nbytes:  # in pieces: one read of it all would hold the bytes twice
+            chunk = fp.read(min(nbytes - got, 2**24))
+            if not chunk:
+                break
+            view[got:got + len(chunk)] = chunk
+            got += len(chunk)
+        if got != nbytes:
             raise _fail(path, f"{key}: truncated: shape {shape} needs {nbytes} bytes, found "
-                              f"{len(data)}")
+                              f"{got}")
         if fp.read(1):  # reading to the end also checks the member's CRC
             raise _fail(path, f"{key}: unexpected data after the array")
     arr = np.frombuffer(data, dtype=dtype, count=count) if count else np.empty(0, dtype)
     arr = arr.reshape(shape, order="F" if fortran else "C")
-    return arr.copy() if key == "name" else arr.astype(np.float64)
+    return arr.copy() if key == "name" else arr.astype(np.float64, copy=False)
 
 
 def _sequence(path: str, name: str, tracks, K, principal_point, truth: Truth | None,
@@ -175,11 +270,11 @@ def _sequence(path: str, name: str, tracks, K, principal_point, truth: Truth | N
 
 
 # --------------------------------------------------------------------------- CSV
-def _read_table(path: str, header: tuple[str, ...], ids: int
+def _read_table(path: str, header: tuple[str, ...], ids: int, limit: Budget
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Rows of a CSV file with `header`: the first `ids` columns non-negative integers,
-    the rest finite floats. Returns ids (R, ids) int64, values (R, rest) float64 and the
-    line number of each row (R,)."""
+    """Rows of a CSV file with `header`: the first `ids` columns non-negative integers
+    (below what `limit` can hold), the rest finite floats. Returns ids (R, ids) int64,
+    values (R, rest) float64 and the line number of each row (R,)."""
     want = ",".join(header)
     id_rows, value_rows, lines = [], [], []
     try:
@@ -201,12 +296,14 @@ def _read_table(path: str, header: tuple[str, ...], ids: int
                 if len(row) != len(header):
                     raise _fail(path, f"expected {len(header)} values ({want}), found "
                                       f"{len(row)}", line)
-                id_rows.append([_index(path, line, header[i], row[i]) for i in range(ids)])
+                id_rows.append([_index(path, line, header[i], row[i], limit)
+                                for i in range(ids)])
                 value_rows.append([_value(path, line, header[i], row[i])
                                    for i in range(ids, len(header))])
                 lines.append(line)
-                if len(lines) > MAX_ELEMENTS // len(header):
-                    raise _fail(path, f"more than {MAX_ELEMENTS // len(header)} rows", line)
+                if len(lines) * CSV_ROW_BYTES > limit.bytes:
+                    raise _fail(path, f"more than {len(lines) - 1} rows: above the limit "
+                                      f"({limit.why})", line)
     except InputError:
         raise
     except UnicodeDecodeError as exc:
@@ -228,7 +325,7 @@ def _numeric(row: list[str]) -> bool:
     return True
 
 
-def _index(path: str, line: int, column: str, text: str) -> int:
+def _index(path: str, line: int, column: str, text: str, limit: Budget) -> int:
     try:
         value = int(text)
     except ValueError:
@@ -236,9 +333,9 @@ def _index(path: str, line: int, column: str, text: str) -> int:
                     line) from None
     if value < 0:
         raise _fail(path, f"{column} must be a non-negative integer, found {value}", line)
-    if value >= MAX_ELEMENTS:
-        raise _fail(path, f"{column} {value} is absurdly large (ids must be below "
-                          f"{MAX_ELEMENTS})", line)
+    if 16 * value >= limit.bytes:  # its frame or point alone would not fit
+        raise _fail(path, f"{column} {value} is absurdly large: ids must be below "
+                          f"{limit.bytes // 16} under the limit ({limit.why})", line)
     return value
 
 
@@ -302,17 +399,17 @@ def _depth(value) -> int:
     return depth
 
 
-def _load_csv(tracks_path: str) -> Sequence:
+def _load_csv(tracks_path: str, limit: Budget) -> Sequence:
     folder = os.path.dirname(tracks_path)
     if not os.path.isfile(tracks_path):
         raise _fail(tracks_path, "no such file; a CSV sequence needs tracks.csv (header "
                                  "`frame,point,x,y`)")
-    ids, xy, lines = _read_table(tracks_path, TRACKS_HEADER, 2)
+    ids, xy, lines = _read_table(tracks_path, TRACKS_HEADER, 2, limit)
     points_path = os.path.join(folder, "points3d.csv")
     camera_path = os.path.join(folder, "camera.json")
     points3d = None
     if os.path.isfile(points_path):
-        pid, P, plines = _read_table(points_path, POINTS_HEADER, 1)
+        pid, P, plines = _read_table(points_path, POINTS_HEADER, 1, limit)
         dup = _first_duplicate(pid[:, 0])
         if dup is not None:
             raise _fail(points_path, f"point {pid[dup[0], 0]} appears twice (first on line "
@@ -343,9 +440,9 @@ def _load_csv(tracks_path: str) -> Sequence:
             raise _fail(tracks_path, f"point {N - 1} has no row in points3d.csv (which has "
                                      f"{len(points3d)} points)", lines[r])
         N = len(points3d)
-    if 2 * M * N > MAX_ELEMENTS:
-        raise _fail(tracks_path, f"{M} frames x {N} points is more than the limit of "
-                                 f"{MAX_ELEMENTS // 2} observations")
+    if 16 * M * N > limit.bytes:
+        raise _fail(tracks_path, f"{M} frames x {N} points need {_size(16 * M * N)}, above "
+                                 f"the limit of {_size(limit.bytes)} ({limit.why})")
     dup = _first_duplicate(ids[:, 0] * N + ids[:, 1])
     if dup is not None:
         f, p = ids[dup[0]]
@@ -450,13 +547,15 @@ class FileDataset:
     the same sequence.
 
     Parameters: path (mandatory): an .npz file, a CSV folder or its tracks .csv file
-    (relative paths are taken from the current folder).
+    (relative paths are taken from the current folder); max_bytes: a limit of the file's
+    arrays below the memory-based one (load_sequence).
     """
 
     path: str
+    max_bytes: int | str | None = None
     stochastic: ClassVar[bool] = False
 
     def sequence(self, rng: np.random.Generator | None = None) -> Sequence:
         if not isinstance(self.path, (str, os.PathLike)):
             raise ConfigError(f"file: `path` must be a file or folder path, got {self.path!r}")
-        return load_sequence(self.path)
+        return load_sequence(self.path, self.max_bytes)

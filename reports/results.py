@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from bench.records import IDENTITY
 from bench.types import RESULT_COLUMNS, SCHEMA_VERSION, InputError
 
 log = logging.getLogger(__name__)
@@ -135,13 +136,41 @@ def load_raw(path: str | Path) -> pd.DataFrame:
     return concat_tables(find_tables(path))
 
 
+def split_identities(raw: pd.DataFrame, where: str = "results") -> pd.DataFrame:
+    """The text table with rows of one (dataset, method) label but different identities
+    (bench.records.IDENTITY: config digest, code version) shown apart: the method label gets
+    `(config <digest>)` and/or `(code <commit>)`, and a warning says so. Tables without
+    identity columns are returned as they are."""
+    cols = [c for c in IDENTITY if c in raw.columns]
+    if not cols:
+        return raw
+    out = raw
+    for (dataset, method), rows in raw.groupby(["dataset", "method"], sort=False):
+        kinds = [c for c in cols if rows[c].nunique() > 1]
+        if not kinds:
+            continue
+        out = raw.copy() if out is raw else out
+        code = any(c != "config_digest" for c in kinds)
+        for _, part in rows.groupby(kinds, sort=False):
+            first = part.iloc[0]
+            tags = [f"config {first['config_digest'][:8]}"] if "config_digest" in kinds else []
+            if code:
+                tags.append(f"code {first.get('commit', '')[:10] or first.get('version')}")
+            out.loc[part.index, "method"] = f"{method} ({', '.join(tags)})"
+        log.warning("%s: %s on %s holds rows made with %d different %s; they are shown apart, "
+                    "each label tagged with its own", where, method, dataset,
+                    rows.groupby(kinds).ngroups, "code versions" if code else "configs")
+    return out
+
+
 def load_results(path: str | Path) -> pd.DataFrame:
     """Load a results.csv, a run folder or a sweep folder (all results.csv combined).
 
     Refuses (InputError) a table of another schema version, one that lacks result
-    columns, and tables of different column sets. Returns the typed table.
+    columns, and tables of different column sets. Rows of one label made with different
+    configs or code are told apart (split_identities). Returns the typed table.
     """
-    df = typed(load_raw(path), where=str(path))
+    df = typed(split_identities(load_raw(path), str(path)), where=str(path))
     log.debug("loaded %d result rows from %s", len(df), path)
     return df
 

@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from bench.types import ConfigError, InputError, Sequence, Truth
-from datasets.seqfile import MAX_ELEMENTS, FileDataset, load_sequence, save_sequence
+from datasets.seqfile import FileDataset, load_sequence, save_sequence
 from datasets.synthetic import Approach
 
 
@@ -105,7 +105,9 @@ def test_csv_refuses_what_it_cannot_store(tmp_path):
     with pytest.raises(InputError, match="save as .npz"):
         save_sequence(seq, tmp_path)
     save_sequence(seq, tmp_path / "s.npz")
-    assert_identical(seq, load_sequence(tmp_path / "s.npz"))
+    back = load_sequence(tmp_path / "s.npz")  # read back, the never-seen point is dropped
+    assert back.meta["unobserved_points"] == [seq.points - 1]
+    assert back.tracks.tobytes() == seq.tracks[:, :-1].tobytes()
 
 
 def test_file_dataset(tmp_path):
@@ -294,8 +296,8 @@ CORPUS = [
     ("csv-negative-point", text(HEADER + csv_rows() + "1,-3,1.0,1.0\n"), "non-negative", 14),
     ("csv-fractional-id", text(HEADER + "0,1.5,1.0,1.0\n"), "integer", 2),
     ("csv-absurd-frame", text(HEADER + csv_rows() + f"{10**12},0,1.0,1.0\n"), "absurd", 14),
-    ("csv-absurd-area", text(HEADER + csv_rows() + f"{MAX_ELEMENTS - 1},{MAX_ELEMENTS - 1},"
-                             "1.0,1.0\n"), "limit", None),
+    ("csv-absurd-area", text(HEADER + csv_rows() + f"{10**6},{10**6},1.0,1.0\n"), "limit",
+     None),
     ("csv-too-few-columns", text(HEADER + "0,0,1.0\n"), "expected 4 values", 2),
     ("csv-too-many-columns", text(HEADER + "0,0,1.0,2.0,3.0\n"), "expected 4 values", 2),
     ("csv-not-utf8", raw(HEADER.encode() + b"\xff\xfe\x00garbage\n", name="tracks.csv"),
