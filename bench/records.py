@@ -174,7 +174,7 @@ FRESH = ("start a fresh folder (another hydra.run.dir, or none for a new dated o
 def differences(stored: dict, current: dict) -> str:
     """What differs between two rows' identities (CSV text rows), e.g.
     `seed 0 (this run: 7)`, `dataset.D 5 (this run: 3)`, `the code version ...`."""
-    out = [] if stored["seed"] == current["seed"] else [
+    out = [] if str(stored["seed"]) == str(current["seed"]) else [
         f"seed {stored['seed']} (this run: {current['seed']})"]
     for column, prefix in (("method_params", "method."), ("dataset_params", "dataset."),
                            ("run_params", "")):
@@ -182,7 +182,7 @@ def differences(stored: dict, current: dict) -> str:
         for key in sorted(set(a) | set(b)):
             if a.get(key) != b.get(key) and not (prefix == "dataset." and key in NOT_IDENTITY):
                 what = "the input data" if key == "data" else prefix + key
-                out.append(f"{what} {_json(a.get(key))} (this run: {_json(b.get(key))})")
+                out.append(f"{what} {_shown(a, key)} (this run: {_shown(b, key)})")
     code = [stored[k] != current[k] for k in ("version", "commit")]
     if any(code):
         out.append(f"the code version {stored['version']} {stored['commit'] or '-'} (this run: "
@@ -191,6 +191,10 @@ def differences(stored: dict, current: dict) -> str:
         out.append(f"config digest {stored['config_digest']} (this run: "
                    f"{current['config_digest']})")
     return ", ".join(out)
+
+
+def _shown(params: dict, key: str) -> str:
+    return _json(params[key]) if key in params else "unset"
 
 
 class ResultsFile:

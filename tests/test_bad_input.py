@@ -147,6 +147,14 @@ CASES = {
     "npz-tracks-inf": npz(npz_bytes(**with_value("tracks", (1, 2, 0), np.inf)), "tracks",
                           "inf"),
     "npz-half-nan-point": npz(npz_bytes(**with_value("tracks", (1, 2, 0), np.nan)), "tracks"),
+    # nothing observed: refused at load, naming the frame
+    "npz-all-nan": npz(npz_bytes(tracks=np.full((M, N, 2), np.nan)), "tracks", "frame 0",
+                       "no observed point"),
+    "npz-frame-nan": npz(npz_bytes(**with_value("tracks", 3, np.nan)), "frame 3",
+                         "no observed point"),
+    "npz-over-max-file-bytes": Case({"big.npz": GOOD}, ("dataset=file", "dataset.path=big.npz",
+                                                        "max_file_bytes=1K"),
+                                    ("big.npz", "limit", "max_file_bytes=1024")),
     "npz-zero-frames": npz(npz_bytes(tracks=np.zeros((0, N, 2)), R=None, t=None), "tracks"),
     "npz-zero-points": npz(npz_bytes(tracks=np.zeros((M, 0, 2)), points3d=None), "tracks"),
     "npz-two-frames": npz(npz_bytes(tracks=np.ones((2, N, 2)), R=None, t=None), "frames"),
@@ -184,6 +192,9 @@ CASES = {
     "csv-empty-file": csvcase("", "tracks.csv"),
     "csv-header-only": csvcase("frame,point,x,y\n", "tracks.csv"),
     "csv-not-utf8": csvcase(TRACKS_OK.encode() + b"0,8,\xff\xfe,1\n", "tracks.csv"),
+    "csv-empty-frame": csvcase("frame,point,x,y\n" + "".join(
+        f"{m},{n},1.0,{n}\n" for m in (0, 1, 3) for n in range(N)), "tracks.csv",
+        "frame 2 has no observed point"),
     "csv-two-frames": csvcase("frame,point,x,y\n" + "".join(
         f"{m},{n},1.0,2.0\n" for m in range(2) for n in range(N)), "tracks.csv", "frames"),
     "csv-points3d-duplicate": csvcase(
@@ -288,7 +299,8 @@ CLI = {
     "npz-truncated-half", "npz-empty-file", "npz-object-array", "npz-pickle-file",
     "npz-pickle-member", "npz-complex", "npz-tracks-3-coords", "npz-points3d-nan",
     "npz-tracks-inf", "npz-zero-frames", "npz-absurd-shape", "npz-no-tracks",
-    "npz-missing-file",
+    "npz-missing-file", "npz-all-nan", "npz-frame-nan", "npz-over-max-file-bytes",
+    "csv-empty-frame",
     "csv-missing-header", "csv-duplicate-row", "csv-non-numeric-x", "csv-negative-frame",
     "csv-absurd-id", "csv-not-utf8", "csv-camera-bad-json", "csv-camera-huge-integer",
     "vgg-nview-index-beyond-corners", "vgg-P-short", "merton-nview-index-beyond-corners",

@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from bench.types import RESULT_COLUMNS
+from bench.types import RESULT_COLUMNS, SCHEMA_VERSION
 
 pytestmark = pytest.mark.slow
 
@@ -35,7 +35,7 @@ def test_single_run_writes_results_summary_config_and_report(tmp_path):
     assert (df["shape_rms_mirror"] <= df["shape_rms"] + 1e-12).all()
     assert df["fit_px"].between(0.5, 1.5).all() and df["reproj_px"].isna().all()
     assert (df["points"] == 50).all() and (df["frames"] == 11).all()
-    assert (df["schema"] == 1).all() and (df["seconds"] > 0).all()
+    assert (df["schema"] == SCHEMA_VERSION).all() and (df["seconds"] > 0).all()
     for name in ("summary.md", "config.yaml", "report.html"):
         assert (run / name).is_file()
     assert "| weak" in r.stdout and "approach" in r.stdout

@@ -12,6 +12,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -52,8 +53,8 @@ class Hang(Weak):
 def start(tmp: Path, run_dir: Path, log: Path, slow: float, *extra: str) -> subprocess.Popen:
     (tmp / "mods").mkdir(exist_ok=True)
     (tmp / "mods" / "slowmethods.py").write_text(METHODS)
-    env = dict(os.environ, PYTHONPATH=str(tmp / "mods"), CALL_LOG=str(log),
-               SLOW_SECONDS=str(slow))
+    path = os.pathsep.join(p for p in (str(tmp / "mods"), os.environ.get("PYTHONPATH")) if p)
+    env = dict(os.environ, PYTHONPATH=path, CALL_LOG=str(log), SLOW_SECONDS=str(slow))
     cmd = [sys.executable, "-m", "bench", "method=weak", "method._target_=slowmethods.Slow",
            "dataset=approach", "dataset.frames=5", "dataset.points=8", f"trials={TRIALS}",
            "progress=false", f"hydra.run.dir={run_dir}", *extra]
@@ -153,3 +154,93 @@ def test_killed_run_leaves_no_method_process(tmp_path):
     (child,) = calls(log)
     assert child != proc.pid  # it ran under the time limit, in a child process
     wait_for(lambda: not is_running(child), 10.0)
+
+
+# --------------------------------------------------------------------------- run identity
+def bench(cwd: Path, run_dir: Path, *args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "bench", "method=weak", "trials=4",
+                           "progress=false", f"hydra.run.dir={run_dir}", *args], cwd=cwd,
+                          capture_output=True, text=True, timeout=120)
+
+
+def refused(proc: subprocess.CompletedProcess, *needles: str) -> None:
+    """Exit 2, one line on stderr naming what differs and how to start afresh."""
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    assert len(lines) == 1 and lines[0].startswith("error: "), proc.stderr[-2000:]
+    assert "Traceback" not in proc.stderr + proc.stdout
+    for text in needles + ("resume=true", "start a fresh folder"):
+        assert text in lines[0], lines[0]
+
+
+@pytest.fixture
+def mine(tmp_path):
+    """A user's config folder with a dataset `mine` (5 frames x 8 points), on the search path."""
+    (tmp_path / "conf" / "dataset").mkdir(parents=True)
+    path = tmp_path / "conf" / "dataset" / "mine.yaml"
+    path.write_text("_target_: datasets.synthetic.Approach\nframes: 5\npoints: 8\n")
+    return path, (f"hydra.searchpath=[file://{tmp_path / 'conf'}]", "dataset=mine")
+
+
+def test_resume_refuses_another_seed_or_an_edited_parameter(tmp_path, mine):
+    config, args = mine
+    run = tmp_path / "run"
+    assert bench(tmp_path, run, *args).returncode == 0
+    before = {p.name: p.read_bytes() for p in run.iterdir() if p.is_file()}
+
+    refused(bench(tmp_path, run, *args, "trials=6", "seed=7", "resume=true"),
+            "weak on mine", "seed 0 (this run: 7)")
+    config.write_text(config.read_text() + "noise: 2.0\n")  # the config file edited
+    refused(bench(tmp_path, run, *args, "trials=6", "resume=true"),
+            "dataset.noise unset (this run: 2.0)")
+    after = {p.name: p.read_bytes() for p in run.iterdir() if p.is_file()}
+    assert after == before, "a refused resume changed the run folder"
+
+    # the same edited config in a fresh folder: fresh rows, not the old ones
+    fresh = tmp_path / "fresh"
+    assert bench(tmp_path, fresh, *args).returncode == 0
+    old, new = table(run / "results.csv"), table(fresh / "results.csv")
+    assert (old["config_digest"] != new["config_digest"]).all()
+    assert (old["shape_rms"] != new["shape_rms"]).all()
+
+
+def test_resume_refuses_rows_of_another_code_version(tmp_path):
+    run = tmp_path / "run"
+    assert bench(tmp_path, run, "dataset=approach").returncode == 0
+    df = pd.read_csv(run / "results.csv", dtype=str, keep_default_na=False)
+    df["commit"] = "0123abc"
+    df.to_csv(run / "results.csv", index=False)
+    refused(bench(tmp_path, run, "dataset=approach", "resume=true"),
+            "the code version", "0123abc (this run:")
+
+
+def test_resume_refuses_an_edited_sequence_file(tmp_path):
+    from datasets.seqfile import save_sequence
+    from datasets.synthetic import Approach
+
+    seq = Approach(frames=5, points=8).sequence(np.random.default_rng(0))
+    save_sequence(seq, tmp_path / "s.npz")
+    run, args = tmp_path / "run", ("dataset=file", "dataset.path=s.npz")
+    assert bench(tmp_path, run, *args).returncode == 0
+    assert bench(tmp_path, run, *args, "resume=true").returncode == 0  # same file: done
+    assert data_lines(run / "results.csv") == 1
+    seq.tracks[0, 0] += 0.5
+    save_sequence(seq, tmp_path / "s.npz")
+    refused(bench(tmp_path, run, *args, "resume=true"), "the input data")
+
+
+def test_resume_keeps_rows_of_its_identity_and_of_other_cells(tmp_path, mine):
+    """A folder holding another cell (other labels) and part of this one: only the missing
+    trials of this cell are computed."""
+    _, args = mine
+    run = tmp_path / "run"
+    assert bench(tmp_path, run, "dataset=approach", "trials=2").returncode == 0
+    assert bench(tmp_path, run, *args, "trials=2", "resume=true").returncode == 0
+    assert bench(tmp_path, run, *args, "trials=5", "resume=true").returncode == 0
+    rows = whole_rows(run / "results.csv")
+    assert [(r["dataset"], int(r["trial"])) for r in rows] == \
+        [("approach", 0), ("approach", 1)] + [("mine", k) for k in range(5)]
+    reference = tmp_path / "reference"
+    assert bench(tmp_path, reference, *args, "trials=5").returncode == 0
+    mine_rows = table(run / "results.csv").query("dataset == 'mine'").reset_index(drop=True)
+    pd.testing.assert_frame_equal(mine_rows, table(reference / "results.csv"))

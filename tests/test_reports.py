@@ -7,7 +7,7 @@ import pandas as pd
 import pytest
 from omegaconf import OmegaConf
 
-from bench.types import InputError
+from bench.types import SCHEMA_VERSION, InputError
 from reports import stats
 from reports.__main__ import main
 from reports.report import build, combine
@@ -102,7 +102,7 @@ def test_load_round_trip_types(run_dir):
 def test_stale_schema_is_refused(tmp_path):
     df = fixed_results().assign(schema=0)
     df.to_csv(tmp_path / "results.csv", index=False)
-    with pytest.raises(InputError, match=r"schema '0'; this version reads schema 1"):
+    with pytest.raises(InputError, match=rf"schema '0'; this version reads schema {SCHEMA_VERSION}"):
         load_results(tmp_path)
     fixed_results().drop(columns=["schema"]).to_csv(tmp_path / "results.csv", index=False)
     with pytest.raises(InputError, match="no 'schema' column"):
