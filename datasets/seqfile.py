@@ -37,9 +37,10 @@ import numpy as np
 from bench.types import ConfigError, InputError, Sequence, Truth, check_array
 
 #: A file's arrays (as float64) may take at most this share of the memory available when
-#: it is read: a run needs about as much again for W, the methods' products and the scoring
-#: (measured: a 1000 x 20000 file peaks at 3.4 times its arrays, the affine iterations).
-MEMORY_SHARE = 0.25
+#: it is read: a trial needs several times as much again for W, the methods' products and
+#: the scoring's residuals (measured on a 1000 x 20000 file: a peak of 5.1 times its arrays
+#: for every affine method, tests/test_big_file.py).
+MEMORY_SHARE = 1 / 6
 #: A limit of its own (bytes, or with K, M, G, T: binary multiples) for shared machines:
 #: the config key max_file_bytes, else this environment variable.
 LIMIT_ENV = "BENCH_MAX_FILE_BYTES"
@@ -133,8 +134,8 @@ def budget(max_bytes=None) -> Budget:
         return Budget(own, f"max_file_bytes={own}, from the config or {LIMIT_ENV}")
     if share is None:  # nothing known: only the declared-size and truncation checks hold
         return Budget(2**63, "no memory limit known")
-    return Budget(share, f"{MEMORY_SHARE:g} of the {_size(avail)} of memory available; the "
-                         "run needs the rest")
+    return Budget(share, f"1/{round(1 / MEMORY_SHARE)} of the {_size(avail)} of memory "
+                         "available; a run needs the rest")
 
 
 # --------------------------------------------------------------------------- loading

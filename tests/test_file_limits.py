@@ -86,9 +86,9 @@ def test_parse_bytes_refuses_what_is_not_a_size(text):
 
 
 def test_the_limit_is_the_lower_of_memory_and_max_file_bytes(monkeypatch):
-    monkeypatch.setattr(seqfile, "available_memory", lambda: 8_000_000)
+    monkeypatch.setattr(seqfile, "available_memory", lambda: 12_000_000)
     monkeypatch.delenv(seqfile.LIMIT_ENV, raising=False)
-    assert budget().bytes == 2_000_000 and "of the 8 MB of memory available" in budget().why
+    assert budget().bytes == 2_000_000 and "1/6 of the 12 MB of memory available" in budget().why
     assert budget("1M").bytes == 2**20 and "max_file_bytes=1048576" in budget("1M").why
     assert budget("1G").bytes == 2_000_000  # a limit above the memory's does not raise it
     monkeypatch.setenv(seqfile.LIMIT_ENV, "1K")
@@ -99,11 +99,11 @@ def test_the_limit_is_the_lower_of_memory_and_max_file_bytes(monkeypatch):
 def test_a_file_beyond_the_memory_limit_is_refused_before_reading(tmp_path, monkeypatch):
     save_sequence(approach(), tmp_path / "s.npz")  # tracks: 6 x 10 x 2 float64, 960 bytes
     monkeypatch.delenv(seqfile.LIMIT_ENV, raising=False)
-    monkeypatch.setattr(seqfile, "available_memory", lambda: 4 * 1500)
+    monkeypatch.setattr(seqfile, "available_memory", lambda: 6 * 1500)
     with pytest.raises(InputError) as info:
         load_sequence(tmp_path / "s.npz")  # 960 + K + truth > 1500 bytes
     assert "s.npz: " in str(info.value) and "of memory available" in str(info.value)
-    monkeypatch.setattr(seqfile, "available_memory", lambda: 4 * 10**6)
+    monkeypatch.setattr(seqfile, "available_memory", lambda: 6 * 10**6)
     assert load_sequence(tmp_path / "s.npz").points == 10
 
 

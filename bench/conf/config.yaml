@@ -17,7 +17,7 @@ resume: false       # with the same output folder: compute only what is missing
 progress: true      # progress bar on runs longer than a couple of seconds
 data_root: ${oc.env:BENCH_DATA_ROOT,../shared/data/recorded}
 max_file_bytes: null  # a sequence file's arrays may take at most this (e.g. 2G; null: env
-                      #   BENCH_MAX_FILE_BYTES, else a quarter of the available memory)
+                      #   BENCH_MAX_FILE_BYTES, else 1/6 of the available memory)
 out_root: outputs
 
 hydra:
