@@ -167,8 +167,7 @@ def one_line(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text}"
 
 
-FRESH = ("start a fresh folder (another hydra.run.dir, or none for a new dated one) or "
-         "resume with that run's settings")
+FRESH = "start a fresh folder (another hydra.run.dir, or none for a new dated one)"
 
 
 def differences(stored: dict, current: dict) -> str:
@@ -203,13 +202,15 @@ class ResultsFile:
     def __init__(self, path: Path):
         self.path = Path(path)
 
-    def done(self, like: Record) -> set[int]:
+    def done(self, like: Record, resume: bool = True) -> set[int]:
         """The trials of like's cell (method, dataset) already written with like's identity
-        (IDENTITY), for resume=true.
+        (IDENTITY): what resume=true need not compute again.
 
         Raises ConfigError, naming what differs, when the cell has rows of another identity:
-        they are not this run's, and counting them would pass them off as its result. A
-        trailing partial line (a run killed inside a write) is cut off first."""
+        they are not this run's, and counting them would pass them off as its result; and,
+        with resume=False, when the cell has rows at all (a second run appended to them
+        would count its trials twice). A trailing partial line (a run killed inside a
+        write) is cut off first."""
         if not self.path.exists():
             return set()
         data = self.path.read_bytes()
@@ -220,15 +221,20 @@ class ResultsFile:
         rows = csv.DictReader(io.StringIO(data[:end].decode()))
         if rows.fieldnames and tuple(rows.fieldnames) != COLUMNS:
             raise ConfigError(f"{self.path}: its columns are not those of results schema "
-                              f"{SCHEMA_VERSION}, so resume=true cannot continue it; {FRESH}")
+                              f"{SCHEMA_VERSION}, so this run cannot add to it; {FRESH}")
         want, trials = like.row(), set()
         for r in rows:
             if r["method"] != like.method or r["dataset"] != like.dataset:
                 continue
+            if not resume:
+                raise ConfigError(f"{self.path}: already holds rows of {like.method} on "
+                                  f"{like.dataset}; add resume=true to continue that run (the "
+                                  f"same config and code), or {FRESH}")
             if any(r[k] != want[k] for k in IDENTITY):
                 raise ConfigError(f"{self.path}: resume=true, but its rows of {like.method} on "
                                   f"{like.dataset} were made with {differences(r, want)}; "
-                                  f"resume continues only the same config and code: {FRESH}")
+                                  f"resume continues only the same config and code: {FRESH}, or "
+                                  "resume with that run's settings")
             trials.add(int(r["trial"]))
         return trials
 

@@ -231,7 +231,7 @@ def run_cell(cfg: DictConfig, method_label: str, dataset_label: str, results: Re
                   else sequence_digest(first)}
     template.update(identity(template["method_params"], template["dataset_params"], seed,
                              run_params))
-    done = results.done(Record(**template, trial=0)) if cfg.resume else set()
+    done = results.done(Record(**template, trial=0), resume=bool(cfg.resume))
     todo = [k for k in range(trials) if k not in done]
     records = []
     bar = tqdm(total=len(todo), desc=f"{method_label} on {dataset_label}", unit="trial",

@@ -76,7 +76,7 @@ class Budget:
 def _size(n: float) -> str:
     if n < 1e6:
         return f"{int(n)} bytes"
-    return f"{n / 1e9:.3g} GB" if n >= 1e8 else f"{n / 1e6:.3g} MB"
+    return f"{n / 1e9:.3g} GB" if n >= 1e9 else f"{n / 1e6:.3g} MB"
 
 
 def parse_bytes(value, key: str = "max_file_bytes") -> int | None:

@@ -64,6 +64,11 @@ def test_done_counts_only_rows_of_the_same_identity(tmp_path):
     with pytest.raises(ConfigError, match=r"rows of para on christy were made with seed 0 "
                                           r"\(this run: 3\); .*start a fresh folder"):
         results.done(record(seed=3))
+    # a run without resume=true would append its trials to these: refused too
+    with pytest.raises(ConfigError, match="already holds rows of para on christy; add "
+                                          "resume=true"):
+        results.done(record(), resume=False)
+    assert results.done(record(method="weak"), resume=False) == set()
 
 
 def table_with(identities: list[dict]) -> pd.DataFrame:

@@ -1,7 +1,8 @@
 """Interrupted runs lose nothing: a real `python -m bench` killed with SIGKILL mid-run leaves
 a results.csv of whole rows; `resume=true` into the same folder computes only what is
 missing and ends with the table of an uninterrupted run; a killed run leaves no method
-process behind."""
+process behind. Resume continues only the same run: rows of another seed, config file,
+code version or input file are refused with one line naming the difference."""
 from __future__ import annotations
 
 import csv
@@ -190,6 +191,7 @@ def test_resume_refuses_another_seed_or_an_edited_parameter(tmp_path, mine):
 
     refused(bench(tmp_path, run, *args, "trials=6", "seed=7", "resume=true"),
             "weak on mine", "seed 0 (this run: 7)")
+    refused(bench(tmp_path, run, *args), "already holds rows of weak on mine")  # no resume
     config.write_text(config.read_text() + "noise: 2.0\n")  # the config file edited
     refused(bench(tmp_path, run, *args, "trials=6", "resume=true"),
             "dataset.noise unset (this run: 2.0)")
