@@ -3,10 +3,12 @@ the reports keep rows of one label but different identities apart."""
 from __future__ import annotations
 
 import logging
+import subprocess
 
 import pandas as pd
 import pytest
 
+from bench import records
 from bench.records import Record, ResultsFile, differences, identity
 from bench.types import ConfigError
 from reports.report import combine
@@ -118,3 +120,33 @@ def test_a_combined_sweep_keeps_rows_and_tells_identities_apart(tmp_path):
     for label in ("para (config aaaa1111)", "para (config 99998888)",
                   "affine_iterative (config aaaa1111)"):
         assert f"| {label} " in summary, summary
+
+
+class Git:
+    """Stands in for the git command: `rev-parse HEAD` and `diff HEAD` answers."""
+
+    def __init__(self, head: bytes | None, diff: bytes = b""):
+        self.head, self.diff = head, diff
+
+    def __call__(self, *args):
+        if self.head is None:
+            return None  # no git on the machine
+        out = self.head if args[0] == "rev-parse" else self.diff
+        return subprocess.CompletedProcess(args, 0, stdout=out, stderr=b"")
+
+
+@pytest.mark.parametrize("diff", [b"", b"-a\n+b\n"], ids=["clean", "dirty"])
+def test_the_code_version_sees_a_dirty_tree(monkeypatch, diff):
+    def commit(head, changes):
+        monkeypatch.setattr(records, "_git", Git(head, changes))
+        return records.git_commit.__wrapped__()
+
+    sha = "0123456789abcdef0123456789abcdef01234567"
+    version = commit(sha.encode() + b"\n", diff)
+    if not diff:
+        assert version == sha
+    else:
+        assert version.startswith(sha + "+dirty.") and len(version) == 40 + 7 + 12
+        assert commit(sha.encode(), diff) == version  # the same edits: the same version
+        assert commit(sha.encode(), diff + b"+c\n") != version
+    assert commit(None, b"") == ""
