@@ -75,7 +75,8 @@ def test_every_affine_method_runs_on_a_1000_x_20000_file(big_file):
     print(f"\n{M} x {N} file, arrays {arrays / 1e6:.0f} MB; peak while loading "
           f"{loaded / arrays:.2f} x; peak during a trial (the sequence included):")
     for name, peak in peaks.items():
-        print(f"  {name}: {peak / 1e6:.0f} MB = {peak / arrays:.2f} x the arrays")
+        print(f"  {name}: {peak / 1e6:.0f} MB = {peak / arrays:.2f} x the arrays; "
+              f"shape_rms_mirror {records[name].shape_rms_mirror:.3g}")
     for name, rec in records.items():
         assert rec.status == "ok", (name, rec.error)
         assert rec.points == N and rec.frames == M
