@@ -458,7 +458,7 @@ def _load_csv(tracks_path: str, limit: Budget) -> Sequence:
                                  f"line {lines[dup[1]]})", lines[dup[0]])
     tracks = np.full((M, N, 2), np.nan)
     tracks[ids[:, 0], ids[:, 1]] = xy
-    images = _read_images(os.path.join(folder, "tracks_true.csv"), M, N)
+    images = _read_images(os.path.join(folder, "tracks_true.csv"), M, N, limit)
     truth = None
     if points3d is not None or "R" in cam or "t" in cam or images is not None:
         truth = Truth(points3d, cam.get("R"), cam.get("t"), images)
@@ -469,12 +469,12 @@ def _load_csv(tracks_path: str, limit: Budget) -> Sequence:
                      truth, "csv")
 
 
-def _read_images(path: str, M: int, N: int) -> np.ndarray | None:
+def _read_images(path: str, M: int, N: int, limit: Budget) -> np.ndarray | None:
     """The image truth (M, N, 2) from tracks_true.csv (every frame and point once), or
     None when there is no such file."""
     if not os.path.isfile(path):
         return None
-    ids, xy, lines = _read_table(path, TRACKS_HEADER, 2)
+    ids, xy, lines = _read_table(path, TRACKS_HEADER, 2, limit)
     over = np.nonzero((ids[:, 0] >= M) | (ids[:, 1] >= N))[0]
     if over.size:
         f, p = ids[over[0]]
