@@ -22,7 +22,8 @@ from omegaconf.errors import MissingMandatoryValue
 from tqdm import tqdm
 
 from bench import guard, scoring
-from bench.records import Record, ResultsFile, file_name, one_line, scalar_info
+from bench.records import (Record, ResultsFile, file_name, identity, one_line, scalar_info,
+                           sequence_digest)
 from bench.types import (MIN_POINTS, ConfigError, HarnessError, InputError, Method,
                          Reconstruction, Sequence, unmet_camera, unmet_needs)
 
@@ -149,7 +150,7 @@ def run_trial(method: Method, sequence: Sequence, rec_template: dict, missing: s
         log.debug("trial %s failed", rec_template["trial"], exc_info=True)
         record.status, record.error = "failed", one_line(exc)
         for k in ("shape_rms", "shape_rms_mirror", "mirror_ok", "rot_err_deg", "fit_px",
-                  "reproj_px", "points", "ml_ratio"):
+                  "reproj_px", "truth_px", "points", "ml_ratio"):
             setattr(record, k, None)
         result = None
     if bound is not None and record.shape_rms_mirror is not None:
@@ -177,7 +178,8 @@ def save_reconstruction(path: Path, sequence: Sequence, result: Reconstruction) 
         arrays["K"] = np.asarray(sequence.K)
     tr = sequence.truth
     if tr is not None:
-        for key, val in (("points3d", tr.points), ("R", tr.R), ("t", tr.t)):
+        for key, val in (("points3d", tr.points), ("R", tr.R), ("t", tr.t),
+                         ("tracks_true", tr.images)):
             if val is not None:
                 arrays[key] = val
     if result.R is not None:
@@ -222,8 +224,16 @@ def run_cell(cfg: DictConfig, method_label: str, dataset_label: str, results: Re
                     method_params=params_of(cfg.method), dataset_params=params_of(cfg.dataset),
                     ref_seconds=ref_seconds)
     first = dataset.sequence(trial_rng(seed, 0))  # bad data fails here, before any output
-    done = results.done() if cfg.resume else set()
-    todo = [k for k in range(trials) if (method_label, dataset_label, k) not in done]
+    run_params = {"method._target_": cfg.method.get("_target_"),
+                  "dataset._target_": cfg.dataset.get("_target_"), "missing": cfg.missing,
+                  "ml_bound": bool(cfg.ml_bound), "timeout": timeout,
+                  # generated data follows from the config; other data is digested
+                  "data": None if getattr(dataset, "stochastic", True)
+                  else sequence_digest(first)}
+    template.update(identity(template["method_params"], template["dataset_params"], seed,
+                             run_params))
+    done = results.done(Record(**template, trial=0), resume=bool(cfg.resume))
+    todo = [k for k in range(trials) if k not in done]
     records = []
     bar = tqdm(total=len(todo), desc=f"{method_label} on {dataset_label}", unit="trial",
                delay=2.0, disable=not cfg.progress, leave=False)

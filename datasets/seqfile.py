@@ -5,6 +5,8 @@ NPZ (read with allow_pickle=False semantics; no pickle is ever unpickled): keys
 - `K` (3, 3) or (M, 3, 3) intrinsics; `principal_point` (2,) when only that is known;
 - `points3d` (N, 3), `R` (M, 3, 3), `t` (M, 3): the truth, camera-from-world
   x_cam = R X + t;
+- `tracks_true` (M, N, 2): the noise-free true images of every point in every frame,
+  seen or not (image truth, for `truth_px`);
 - `name`: a 0-d string;
 - `rec_points3d`, `rec_R`, `rec_t`: the result part of a saved reconstruction
   (runner, `save=true`); accepted and ignored, so such files load as their sequence.
@@ -12,6 +14,8 @@ NPZ (read with allow_pickle=False semantics; no pickle is ever unpickled): keys
 CSV: a folder (or its tracks file, any *.csv) holding
 - `tracks.csv`, header `frame,point,x,y`, one row per observation (ids from 0);
 - optional `points3d.csv`, header `point,X,Y,Z`, one row per point;
+- optional `tracks_true.csv`, header `frame,point,x,y`, one row per frame and point: the
+  image truth;
 - optional `camera.json`, an object with `K`, and optionally `principal_point`, `R`,
   `t`, `name` (arrays as nested lists).
 
@@ -36,13 +40,19 @@ import numpy as np
 
 from bench.types import ConfigError, InputError, Sequence, Truth, check_array
 
-#: Largest number of array elements (or CSV cells) a file may declare: a 2**25-element
-#: float64 array is 256 MB, far beyond any tracked sequence, and refusing more keeps an
-#: absurd declared size from allocating memory.
-MAX_ELEMENTS = 2**25
+#: A file's arrays (as float64) may take at most this share of the memory available when
+#: it is read: a trial needs several times as much again for W, the methods' products and
+#: the scoring's residuals (measured on a 1000 x 20000 file: a peak of 5.1 times its arrays
+#: for every affine method, tests/test_big_file.py).
+MEMORY_SHARE = 1 / 6
+#: A limit of its own (bytes, or with K, M, G, T: binary multiples) for shared machines:
+#: the config key max_file_bytes, else this environment variable.
+LIMIT_ENV = "BENCH_MAX_FILE_BYTES"
+#: Python objects per parsed CSV row (ids, values, line number), for the memory limit.
+CSV_ROW_BYTES = 320
 MAX_JSON_BYTES = 64 * 2**20
 
-NPZ_KEYS = ("tracks", "K", "principal_point", "points3d", "R", "t", "name")
+NPZ_KEYS = ("tracks", "K", "principal_point", "points3d", "R", "t", "tracks_true", "name")
 IGNORED_KEYS = ("rec_points3d", "rec_R", "rec_t")
 CAMERA_KEYS = ("K", "principal_point", "R", "t", "name")
 TRACKS_HEADER = ("frame", "point", "x", "y")
@@ -58,37 +68,115 @@ def _short(text: str, limit: int = 40) -> str:
     return repr(text if len(text) <= limit else text[:limit] + "...")
 
 
+# --------------------------------------------------------------------------- memory
+@dataclass(frozen=True)
+class Budget:
+    """How many bytes a file's arrays may take, and why (for the error message)."""
+
+    bytes: int
+    why: str
+
+
+def _size(n: float) -> str:
+    if n < 1e6:
+        return f"{int(n)} bytes"
+    return f"{n / 1e9:.3g} GB" if n >= 1e9 else f"{n / 1e6:.3g} MB"
+
+
+def parse_bytes(value, key: str = "max_file_bytes") -> int | None:
+    """A byte count from an int or a text like 2000000, 512M or 2G (binary multiples)."""
+    if value is None or value == "":
+        return None
+    text = str(value).strip().upper().removesuffix("B")
+    scale = 1024 ** (" KMGT".index(text[-1])) if text and text[-1] in "KMGT" else 1
+    try:
+        number = float(text[:-1] if scale > 1 else text)
+    except ValueError:
+        number = math.nan
+    if isinstance(value, bool) or not number > 0 or math.isinf(number):
+        raise ConfigError(f"{key}={value!r}; give a positive number of bytes, e.g. 2000000000 "
+                          "or 2G")
+    return int(number * scale)
+
+
+def available_memory() -> int | None:
+    """Bytes of memory this process can still get: MemAvailable (Linux), bounded by a
+    cgroup v2 limit; free physical pages elsewhere; None where unknown."""
+    avail = None
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    avail = int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    if avail is None:
+        try:
+            avail = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+        except (ValueError, OSError, AttributeError):
+            return None
+    try:
+        with open("/sys/fs/cgroup/memory.max") as fh:
+            cap = fh.read().strip()
+        with open("/sys/fs/cgroup/memory.current") as fh:
+            used = int(fh.read())
+        if cap != "max":
+            avail = min(avail, int(cap) - used)
+    except (OSError, ValueError):
+        pass
+    return max(avail, 0)
+
+
+def budget(max_bytes=None) -> Budget:
+    """The limit of a file read now: MEMORY_SHARE of the available memory, or `max_bytes`
+    (else env BENCH_MAX_FILE_BYTES) when that is lower."""
+    own = parse_bytes(max_bytes) if max_bytes is not None else parse_bytes(
+        os.environ.get(LIMIT_ENV), LIMIT_ENV)
+    avail = available_memory()
+    share = None if avail is None else int(avail * MEMORY_SHARE)
+    if own is not None and (share is None or own <= share):
+        return Budget(own, f"max_file_bytes={own}, from the config or {LIMIT_ENV}")
+    if share is None:  # nothing known: only the declared-size and truncation checks hold
+        return Budget(2**63, "no memory limit known")
+    return Budget(share, f"1/{round(1 / MEMORY_SHARE)} of the {_size(avail)} of memory "
+                         "available; a run needs the rest")
+
+
 # --------------------------------------------------------------------------- loading
-def load_sequence(path: str | os.PathLike) -> Sequence:
-    """Read a sequence from an .npz file, a CSV folder or its tracks .csv file."""
+def load_sequence(path: str | os.PathLike, max_bytes=None) -> Sequence:
+    """Read a sequence from an .npz file, a CSV folder or its tracks .csv file.
+
+    max_bytes: a limit for the file's arrays below the memory-based one (see budget)."""
     p = os.path.expanduser(os.fspath(path))
+    limit = budget(max_bytes)
     if os.path.isdir(p):
-        return _load_csv(os.path.join(p, "tracks.csv"))
+        return _load_csv(os.path.join(p, "tracks.csv"), limit)
     if not os.path.isfile(p):
         raise _fail(p, "no such file or folder; give an .npz file, a folder holding "
                        "tracks.csv, or a tracks .csv file")
     if p.lower().endswith(".csv"):
-        return _load_csv(p)
-    return _load_npz(p)
+        return _load_csv(p, limit)
+    return _load_npz(p, limit)
 
 
-def _load_npz(path: str) -> Sequence:
-    arrays = _read_npz(path)
+def _load_npz(path: str, limit: Budget) -> Sequence:
+    arrays = _read_npz(path, limit)
     if "tracks" not in arrays:
         raise _fail(path, f"no `tracks` array (found keys: {', '.join(arrays) or 'none'})")
     name = os.path.splitext(os.path.basename(path))[0]
     if "name" in arrays:
         name = str(arrays["name"][()])
     truth = None
-    if any(k in arrays for k in ("points3d", "R", "t")):
-        truth = Truth(arrays.get("points3d"), arrays.get("R"), arrays.get("t"))
+    if any(k in arrays for k in ("points3d", "R", "t", "tracks_true")):
+        truth = Truth(arrays.get("points3d"), arrays.get("R"), arrays.get("t"),
+                      arrays.get("tracks_true"))
     return _sequence(path, name, arrays["tracks"], arrays.get("K"),
                      arrays.get("principal_point"), truth, "npz")
 
 
-def _read_npz(path: str) -> dict[str, np.ndarray]:
+def _read_npz(path: str, limit: Budget) -> dict[str, np.ndarray]:
     """The arrays of an .npz archive, each checked before it is read: numeric (or, for
-    `name`, a 0-d string), no objects, at most MAX_ELEMENTS elements, not truncated."""
+    `name`, a 0-d string), no objects, all of them within `limit`, not truncated."""
     if not zipfile.is_zipfile(path):
         raise _fail(path, "not a readable .npz archive (a zip of .npy arrays): damaged, "
                           "truncated or another format")
@@ -105,8 +193,10 @@ def _read_npz(path: str) -> dict[str, np.ndarray]:
                 if key in keys:
                     raise _fail(path, f"key {key!r} appears twice")
                 keys.append(key)
+            left = limit.bytes
             for key, info in zip(keys, infos):
-                arr = _read_member(zf, info, path, key)
+                arr = _read_member(zf, info, path, key, Budget(left, limit.why))
+                left -= arr.nbytes
                 if key not in IGNORED_KEYS:
                     arrays[key] = arr
     except InputError:
@@ -119,7 +209,8 @@ def _read_npz(path: str) -> dict[str, np.ndarray]:
     return arrays
 
 
-def _read_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo, path: str, key: str) -> np.ndarray:
+def _read_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo, path: str, key: str,
+                 limit: Budget) -> np.ndarray:
     fmt = np.lib.format
     with zf.open(info) as fp:
         version = fmt.read_magic(fp)
@@ -138,22 +229,34 @@ def _read_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo, path: str, key: str
         elif dtype.kind not in "fiu":
             raise _fail(path, f"{key}: expected a numeric (float or integer) array, found dtype "
                               f"{dtype}")
+        if any(d < 0 for d in shape):
+            raise _fail(path, f"{key}: declared shape {shape} has a negative size")
         count = math.prod(shape)
         nbytes = count * dtype.itemsize
-        if count > MAX_ELEMENTS or nbytes > 8 * MAX_ELEMENTS:
-            raise _fail(path, f"{key}: declared shape {shape} of {dtype} is larger than the "
-                              f"limit of {MAX_ELEMENTS} elements")
+        # as read, plus its float64 copy unless it is float64 already
+        need = nbytes + (0 if dtype == np.float64 or key == "name" else 8 * count)
+        if need > limit.bytes:
+            raise _fail(path, f"{key}: declared shape {shape} of {dtype} needs {_size(need)}, "
+                              f"more than the {_size(max(limit.bytes, 0))} left under the limit "
+                              f"({limit.why})")
         if dtype.itemsize == 0:
             raise _fail(path, f"{key}: dtype {dtype} has no size")
-        data = fp.read(nbytes)
-        if len(data) != nbytes:
+        data, got = bytearray(nbytes), 0
+        view = memoryview(data)
+        while got < nbytes:  # in pieces: one read of it all would hold the bytes twice
+            chunk = fp.read(min(nbytes - got, 2**24))
+            if not chunk:
+                break
+            view[got:got + len(chunk)] = chunk
+            got += len(chunk)
+        if got != nbytes:
             raise _fail(path, f"{key}: truncated: shape {shape} needs {nbytes} bytes, found "
-                              f"{len(data)}")
+                              f"{got}")
         if fp.read(1):  # reading to the end also checks the member's CRC
             raise _fail(path, f"{key}: unexpected data after the array")
     arr = np.frombuffer(data, dtype=dtype, count=count) if count else np.empty(0, dtype)
     arr = arr.reshape(shape, order="F" if fortran else "C")
-    return arr.copy() if key == "name" else arr.astype(np.float64)
+    return arr.copy() if key == "name" else arr.astype(np.float64, copy=False)
 
 
 def _sequence(path: str, name: str, tracks, K, principal_point, truth: Truth | None,
@@ -175,11 +278,11 @@ def _sequence(path: str, name: str, tracks, K, principal_point, truth: Truth | N
 
 
 # --------------------------------------------------------------------------- CSV
-def _read_table(path: str, header: tuple[str, ...], ids: int
+def _read_table(path: str, header: tuple[str, ...], ids: int, limit: Budget
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Rows of a CSV file with `header`: the first `ids` columns non-negative integers,
-    the rest finite floats. Returns ids (R, ids) int64, values (R, rest) float64 and the
-    line number of each row (R,)."""
+    """Rows of a CSV file with `header`: the first `ids` columns non-negative integers
+    (below what `limit` can hold), the rest finite floats. Returns ids (R, ids) int64,
+    values (R, rest) float64 and the line number of each row (R,)."""
     want = ",".join(header)
     id_rows, value_rows, lines = [], [], []
     try:
@@ -201,12 +304,14 @@ def _read_table(path: str, header: tuple[str, ...], ids: int
                 if len(row) != len(header):
                     raise _fail(path, f"expected {len(header)} values ({want}), found "
                                       f"{len(row)}", line)
-                id_rows.append([_index(path, line, header[i], row[i]) for i in range(ids)])
+                id_rows.append([_index(path, line, header[i], row[i], limit)
+                                for i in range(ids)])
                 value_rows.append([_value(path, line, header[i], row[i])
                                    for i in range(ids, len(header))])
                 lines.append(line)
-                if len(lines) > MAX_ELEMENTS // len(header):
-                    raise _fail(path, f"more than {MAX_ELEMENTS // len(header)} rows", line)
+                if len(lines) * CSV_ROW_BYTES > limit.bytes:
+                    raise _fail(path, f"more than {len(lines) - 1} rows: above the limit "
+                                      f"({limit.why})", line)
     except InputError:
         raise
     except UnicodeDecodeError as exc:
@@ -228,7 +333,7 @@ def _numeric(row: list[str]) -> bool:
     return True
 
 
-def _index(path: str, line: int, column: str, text: str) -> int:
+def _index(path: str, line: int, column: str, text: str, limit: Budget) -> int:
     try:
         value = int(text)
     except ValueError:
@@ -236,9 +341,9 @@ def _index(path: str, line: int, column: str, text: str) -> int:
                     line) from None
     if value < 0:
         raise _fail(path, f"{column} must be a non-negative integer, found {value}", line)
-    if value >= MAX_ELEMENTS:
-        raise _fail(path, f"{column} {value} is absurdly large (ids must be below "
-                          f"{MAX_ELEMENTS})", line)
+    if 16 * value >= limit.bytes:  # its frame or point alone would not fit
+        raise _fail(path, f"{column} {value} is absurdly large: ids must be below "
+                          f"{limit.bytes // 16} under the limit ({limit.why})", line)
     return value
 
 
@@ -302,17 +407,17 @@ def _depth(value) -> int:
     return depth
 
 
-def _load_csv(tracks_path: str) -> Sequence:
+def _load_csv(tracks_path: str, limit: Budget) -> Sequence:
     folder = os.path.dirname(tracks_path)
     if not os.path.isfile(tracks_path):
         raise _fail(tracks_path, "no such file; a CSV sequence needs tracks.csv (header "
                                  "`frame,point,x,y`)")
-    ids, xy, lines = _read_table(tracks_path, TRACKS_HEADER, 2)
+    ids, xy, lines = _read_table(tracks_path, TRACKS_HEADER, 2, limit)
     points_path = os.path.join(folder, "points3d.csv")
     camera_path = os.path.join(folder, "camera.json")
     points3d = None
     if os.path.isfile(points_path):
-        pid, P, plines = _read_table(points_path, POINTS_HEADER, 1)
+        pid, P, plines = _read_table(points_path, POINTS_HEADER, 1, limit)
         dup = _first_duplicate(pid[:, 0])
         if dup is not None:
             raise _fail(points_path, f"point {pid[dup[0], 0]} appears twice (first on line "
@@ -343,9 +448,9 @@ def _load_csv(tracks_path: str) -> Sequence:
             raise _fail(tracks_path, f"point {N - 1} has no row in points3d.csv (which has "
                                      f"{len(points3d)} points)", lines[r])
         N = len(points3d)
-    if 2 * M * N > MAX_ELEMENTS:
-        raise _fail(tracks_path, f"{M} frames x {N} points is more than the limit of "
-                                 f"{MAX_ELEMENTS // 2} observations")
+    if 16 * M * N > limit.bytes:
+        raise _fail(tracks_path, f"{M} frames x {N} points need {_size(16 * M * N)}, above "
+                                 f"the limit of {_size(limit.bytes)} ({limit.why})")
     dup = _first_duplicate(ids[:, 0] * N + ids[:, 1])
     if dup is not None:
         f, p = ids[dup[0]]
@@ -353,14 +458,39 @@ def _load_csv(tracks_path: str) -> Sequence:
                                  f"line {lines[dup[1]]})", lines[dup[0]])
     tracks = np.full((M, N, 2), np.nan)
     tracks[ids[:, 0], ids[:, 1]] = xy
+    images = _read_images(os.path.join(folder, "tracks_true.csv"), M, N, limit)
     truth = None
-    if points3d is not None or "R" in cam or "t" in cam:
-        truth = Truth(points3d, cam.get("R"), cam.get("t"))
+    if points3d is not None or "R" in cam or "t" in cam or images is not None:
+        truth = Truth(points3d, cam.get("R"), cam.get("t"), images)
     name = cam["name"]
     if name is None:
         name = os.path.basename(os.path.abspath(folder))
     return _sequence(tracks_path, name, tracks, cam.get("K"), cam.get("principal_point"),
                      truth, "csv")
+
+
+def _read_images(path: str, M: int, N: int, limit: Budget) -> np.ndarray | None:
+    """The image truth (M, N, 2) from tracks_true.csv (every frame and point once), or
+    None when there is no such file."""
+    if not os.path.isfile(path):
+        return None
+    ids, xy, lines = _read_table(path, TRACKS_HEADER, 2, limit)
+    over = np.nonzero((ids[:, 0] >= M) | (ids[:, 1] >= N))[0]
+    if over.size:
+        f, p = ids[over[0]]
+        raise _fail(path, f"frame {f} point {p} is outside the {M} frames x {N} points of "
+                          "tracks.csv", lines[over[0]])
+    dup = _first_duplicate(ids[:, 0] * N + ids[:, 1])
+    if dup is not None:
+        f, p = ids[dup[0]]
+        raise _fail(path, f"duplicate row for frame {f} point {p} (first on line "
+                          f"{lines[dup[1]]})", lines[dup[0]])
+    if len(ids) != M * N:
+        raise _fail(path, f"{len(ids)} rows; the image truth needs one row for each of the "
+                          f"{M} frames x {N} points")
+    images = np.empty((M, N, 2))
+    images[ids[:, 0], ids[:, 1]] = xy
+    return images
 
 
 # --------------------------------------------------------------------------- saving
@@ -380,7 +510,8 @@ def _arrays(sequence: Sequence) -> dict[str, np.ndarray]:
     out = {"tracks": sequence.tracks}
     tr = sequence.truth or Truth()
     for key, value in (("K", sequence.K), ("principal_point", sequence.principal_point),
-                       ("points3d", tr.points), ("R", tr.R), ("t", tr.t)):
+                       ("points3d", tr.points), ("R", tr.R), ("t", tr.t),
+                       ("tracks_true", tr.images)):
         if value is not None:
             out[key] = np.asarray(value, dtype=np.float64)
     return out
@@ -406,9 +537,7 @@ def _save_csv(sequence: Sequence, tracks_path: str) -> None:
         raise _fail(tracks_path, f"cannot store as CSV: point {sequence.points - 1} is never "
                                  "seen and there is no points3d; save as .npz")
     m, n = np.nonzero(seen)
-    xy = sequence.tracks[m, n]
-    rows = [",".join(TRACKS_HEADER)]
-    rows += [f"{a},{b},{float(x)!r},{float(y)!r}" for a, b, (x, y) in zip(m, n, xy)]
+    rows = _track_rows(m, n, sequence.tracks[m, n])
     _write_atomic(tracks_path, "w", lambda fh: fh.write("\n".join(rows) + "\n"))
     points_path = os.path.join(folder, "points3d.csv")
     if "points3d" in arrays:
@@ -418,10 +547,25 @@ def _save_csv(sequence: Sequence, tracks_path: str) -> None:
         _write_atomic(points_path, "w", lambda fh: fh.write("\n".join(rows) + "\n"))
     elif os.path.exists(points_path):
         os.remove(points_path)  # stale: it would change the sequence read back
+    images_path = os.path.join(folder, "tracks_true.csv")
+    if "tracks_true" in arrays:
+        m, n = np.nonzero(np.ones_like(seen))
+        rows = _track_rows(m, n, arrays["tracks_true"][m, n])
+        _write_atomic(images_path, "w", lambda fh: fh.write("\n".join(rows) + "\n"))
+    elif os.path.exists(images_path):
+        os.remove(images_path)
     cam = {k: arrays[k].tolist() for k in CAMERA_KEYS if k in arrays}
     cam["name"] = str(sequence.name)
     _write_atomic(os.path.join(folder, "camera.json"), "w",
                   lambda fh: json.dump(cam, fh, indent=1))
+
+
+def _track_rows(m: np.ndarray, n: np.ndarray, xy: np.ndarray) -> list[str]:
+    """The lines of a tracks CSV: the header, then `frame,point,x,y` for frames m (R,),
+    points n (R,) and pixels xy (R, 2), exactly (repr of the floats)."""
+    rows = [",".join(TRACKS_HEADER)]
+    rows += [f"{a},{b},{float(x)!r},{float(y)!r}" for a, b, (x, y) in zip(m, n, xy)]
+    return rows
 
 
 def _write_atomic(path: str, mode: str, write) -> None:
@@ -450,13 +594,15 @@ class FileDataset:
     the same sequence.
 
     Parameters: path (mandatory): an .npz file, a CSV folder or its tracks .csv file
-    (relative paths are taken from the current folder).
+    (relative paths are taken from the current folder); max_bytes: a limit of the file's
+    arrays below the memory-based one (load_sequence).
     """
 
     path: str
+    max_bytes: int | str | None = None
     stochastic: ClassVar[bool] = False
 
     def sequence(self, rng: np.random.Generator | None = None) -> Sequence:
         if not isinstance(self.path, (str, os.PathLike)):
             raise ConfigError(f"file: `path` must be a file or folder path, got {self.path!r}")
-        return load_sequence(self.path)
+        return load_sequence(self.path, self.max_bytes)
