@@ -12,7 +12,7 @@ LARGEST = 2**31 - 1
 def keep_touched_memory() -> None:
     """glibc: serve large arrays from the heap and never hand freed memory back to the
     system, so that a trial's measurement matrix reuses pages the process has touched (the
-    loader's buffers, the previous trial's arrays) instead of fresh ones. Fresh pages cost
+    previous trial's arrays, freed temporaries) instead of fresh ones. Fresh pages cost
     a fault each, and on a virtual machine whose memory the host backs lazily (and takes
     back when freed) their first touch dominates a cold call (docs/performance.md). The
     limits are glibc's largest (2 GB); larger arrays are mapped as before. Elsewhere, or
