@@ -17,7 +17,7 @@ from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 
 from bench.records import ResultsFile
-from bench.runner import reference_seconds, run_cell
+from bench.runner import run_cell
 from bench.types import ConfigError, HarnessError
 
 log = logging.getLogger(__name__)
@@ -71,10 +71,15 @@ def run_single(cfg: DictConfig, out_dir: Path) -> int:
     overrides = list(hc.overrides.task)
     m = label("method", hc.runtime.choices["method"], overrides)
     d = label("dataset", hc.runtime.choices["dataset"], overrides)
-    run_cell(cfg, m, d, ResultsFile(out_dir / "results.csv"), out_dir, compose_method,
-             reference_seconds())
+    run_cell(cfg, m, d, ResultsFile(out_dir / "results.csv"), out_dir, compose_method)
     # In a sweep the cells only summarize; bench.callbacks builds one report at the end.
-    write_outputs(out_dir, full=HydraConfig.get().mode == RunMode.RUN)
+    single = HydraConfig.get().mode == RunMode.RUN
+    df = write_outputs(out_dir, full=single)
+    if single and cfg.get("record") and cfg.get("history"):
+        from reports.history import record_run
+
+        record_run(cfg.history, df, folder=str(out_dir))
+        print(f"recorded in {cfg.history}")
     return 0
 
 
@@ -84,7 +89,6 @@ def run_suite(cfg: DictConfig, out_dir: Path) -> int:
 
     suite = cfg.suite
     results = ResultsFile(out_dir / "results.csv")
-    ref = reference_seconds()
     # Command-line overrides apply to every cell, except the choices the cells make.
     base = [o for o in HydraConfig.get().overrides.task
             if o.split("=", 1)[0].lstrip("+~") not in ("suite", "method", "dataset")
@@ -100,7 +104,7 @@ def run_suite(cfg: DictConfig, out_dir: Path) -> int:
         d = label("dataset", overrides[1].split("=", 1)[1], overrides)
         log.info("[%d/%d] %s on %s", i, len(cells), m, d)
         try:
-            run_cell(cell_cfg, m, d, results, out_dir, compose_method, ref)
+            run_cell(cell_cfg, m, d, results, out_dir, compose_method)
         except ConfigError as exc:
             if not recorded:
                 raise
@@ -108,7 +112,7 @@ def run_suite(cfg: DictConfig, out_dir: Path) -> int:
     df = write_outputs(out_dir, full=False)
     if shard is not None:
         return 0  # bench.callbacks finishes the suite on the combined table
-    return finish_suite(suite, df, out_dir)
+    return finish_suite(suite, df, out_dir, cfg.history if cfg.get("record") else None)
 
 
 def main(cfg: DictConfig) -> int:

@@ -63,16 +63,22 @@ def params_of(node: DictConfig) -> dict:
             if k != "_target_"}
 
 
-def reference_seconds(repeats: int = 5) -> float:
-    """Median time of a fixed computation (SVD of a seeded 200 x 200 matrix): the yardstick
-    that turns method times into machine-independent ratios."""
-    a = np.random.default_rng(0).standard_normal((200, 200))
-    times = []
-    for _ in range(repeats + 1):
-        t0 = time.perf_counter()
-        np.linalg.svd(a)
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times[1:])
+_REFERENCE = np.random.default_rng(0).standard_normal((64, 64))
+
+
+def reference_seconds(seconds: float = 0.0, cap: float = 0.02) -> float:
+    """Seconds per SVD of a seeded 64 x 64 matrix (about as long as one trial of an affine
+    method), timed over a block of calls lasting about `seconds` (at least two calls, at
+    most about `cap` s): the yardstick that turns a method's time into a ratio that does not
+    depend on the machine. Timed right after each trial and about as long, so that both
+    lose the same share of time to the other processes of a loaded machine."""
+    calls, t0 = 0, time.perf_counter()
+    while True:
+        np.linalg.svd(_REFERENCE)
+        calls += 1
+        elapsed = time.perf_counter() - t0
+        if calls >= 2 and elapsed >= min(seconds, cap):
+            return elapsed / calls
 
 
 @dataclass
@@ -198,7 +204,7 @@ def resolve_init(method: Method, compose_method) -> Method:
 
 
 def run_cell(cfg: DictConfig, method_label: str, dataset_label: str, results: ResultsFile,
-             out_dir: Path, compose_method, ref_seconds: float | None = None) -> list[Record]:
+             out_dir: Path, compose_method) -> list[Record]:
     """All trials of one cell, appended to `results` as they finish.
 
     Raises HarnessError (exit status 2) when the method or dataset cannot be built or the
@@ -219,8 +225,7 @@ def run_cell(cfg: DictConfig, method_label: str, dataset_label: str, results: Re
         bound = Colmap(mode="bound")
     trials = wanted if getattr(dataset, "stochastic", True) else 1
     template = dict(method=method_label, dataset=dataset_label, seed=seed,
-                    method_params=params_of(cfg.method), dataset_params=params_of(cfg.dataset),
-                    ref_seconds=ref_seconds)
+                    method_params=params_of(cfg.method), dataset_params=params_of(cfg.dataset))
     first = dataset.sequence(trial_rng(seed, 0))  # bad data fails here, before any output
     done = results.done() if cfg.resume else set()
     todo = [k for k in range(trials) if (method_label, dataset_label, k) not in done]
@@ -236,6 +241,8 @@ def run_cell(cfg: DictConfig, method_label: str, dataset_label: str, results: Re
         else:
             record, result = run_trial(method, seq, dict(template, trial=k), cfg.missing,
                                        bound, timeout)
+            if record.seconds:  # the reference right after the trial, under the same load
+                record.ref_seconds = reference_seconds(record.seconds)
             if cfg.save and result is not None:
                 folder = out_dir / "reconstructions"
                 folder.mkdir(exist_ok=True)

@@ -1,17 +1,21 @@
-"""After a suite's cells ran: its report, its paper figures, its regression check.
+"""After a suite's cells ran: its report, its paper figures, its regression check, its history.
 
 A suite config (bench/conf/suite/*.yaml) has `name`, `trials`, `blocks` (cross products of
 methods x datasets x swept values, see bench.app.suite_cells) and optionally
 `paper` (kanatani2007 | christy1996: the paper's tables and figure), `baseline` (a file
-name under reports/baselines/: compare with it and exit 1 on a regression),
-`update_baseline` (write the baseline from this run instead), `accuracy_tol`, `speed_ratio`;
+name under reports/baselines/: compare with it, write regression.csv and regression.md,
+exit 1 on a regression), `update_baseline` (write the baseline from this run instead),
+`accuracy_relative`, `accuracy_floor`, `speed_threshold` (reports.regression), `history`
+(a history store to record every run of the suite in, e.g. `${history}`);
 and `shards` / `shard` to split the cells over the jobs of a multirun
 (`-m suite=nightly suite.shards=4 suite.shard=0,1,2,3`): job i runs every 4th cell from
-cell i, and the multirun's end (bench.callbacks) finishes the suite on the combined table.
+cell i, and the multirun's end (bench.callbacks) finishes the suite on the combined table,
+so a sharded nightly is checked and recorded once, by one process.
 """
 from __future__ import annotations
 
 import logging
+import os
 from pathlib import Path
 
 import pandas as pd
@@ -19,17 +23,21 @@ from omegaconf import DictConfig
 
 log = logging.getLogger(__name__)
 
-BASELINES = Path(__file__).resolve().parent.parent / "reports" / "baselines"
-
 
 def baseline_path(name: str) -> Path:
+    from reports.regression import BASELINES
+
     path = Path(name)
     return path if path.is_absolute() or path.parent != Path(".") else BASELINES / path
 
 
-def finish_suite(suite: DictConfig, df: pd.DataFrame, out_dir: Path) -> int:
-    """Write the report (and paper outputs); check the baseline. Returns the exit status."""
+def finish_suite(suite: DictConfig, df: pd.DataFrame, out_dir: Path,
+                 history: str | None = None) -> int:
+    """Check the baseline (or rewrite it), record the run in the history store (`history`,
+    else the suite's own `history`), write the report with the verdict first (and paper
+    outputs). Returns the exit status: 1 on a regression, else 0."""
     from reports import regression
+    from reports.history import provenance, record_run, write_page
     from reports.papers import write_paper
     from reports.report import build
 
@@ -37,19 +45,33 @@ def finish_suite(suite: DictConfig, df: pd.DataFrame, out_dir: Path) -> int:
         for path in write_paper(suite.paper, df, out_dir).values():
             log.info("wrote %s", path)
         print((out_dir / f"{suite.paper}.md").read_text())
-    print(f"report: {build(out_dir)['html']}")
-    if not suite.get("baseline"):
-        return 0
-    path = baseline_path(suite.baseline)
-    if suite.get("update_baseline"):
-        path.parent.mkdir(parents=True, exist_ok=True)
-        regression.write_baseline(df, path)
-        print(f"baseline rewritten: {path}")
-        return 0
-    verdict = regression.check(df, regression.read_baseline(path),
-                               accuracy_tol=suite.get("accuracy_tol", regression.ACCURACY_TOL),
-                               speed_ratio=suite.get("speed_ratio", regression.SPEED_RATIO))
-    text = verdict.markdown()
-    (out_dir / "regression.md").write_text(text, encoding="utf-8")
-    print(text)
-    return 1 if verdict.regressed else 0
+    verdict, label = None, None
+    meta = provenance(df)
+    if suite.get("baseline"):
+        path = baseline_path(suite.baseline)
+        if suite.get("update_baseline"):
+            path.parent.mkdir(parents=True, exist_ok=True)
+            regression.write_baseline(df, path, meta)
+            print(f"baseline rewritten: {path}")
+            label = "new baseline"
+        else:
+            verdict = regression.check(
+                df, regression.read_baseline(path),
+                rel=suite.get("accuracy_relative", regression.RELATIVE),
+                floor=suite.get("accuracy_floor", regression.FLOOR),
+                speed=suite.get("speed_threshold", regression.SPEED))
+            verdict.write(out_dir)
+            print(verdict.markdown())
+    store = history or suite.get("history")
+    page = None
+    if store:
+        record_run(store, df, None if verdict is None else verdict.table,
+                   suite=str(suite.get("name", "")), folder=str(out_dir), label=label,
+                   meta=meta)
+        baseline = suite.get("baseline")
+        page = write_page(store, baseline=regression.read_baseline(baseline_path(baseline))
+                          if baseline and baseline_path(baseline).is_file() else None)
+        print(f"history: {page}")
+    link = None if page is None else os.path.relpath(page.resolve(), out_dir.resolve())
+    print(f"report: {build(out_dir, history=link)['html']}")
+    return 1 if verdict is not None and verdict.regressed else 0

@@ -3,8 +3,10 @@
     python -m reports build RESULTS [--out DIR]
     python -m reports compare RESULTS [RESULTS_B] --a METHOD [--b METHOD]
         [--metric shape_rms_mirror] [--min-effect 0.005] [--dataset NAME ...]
-    python -m reports check RESULTS --baseline FILE [--accuracy-tol X] [--speed-ratio X]
-        [--write-baseline]
+    python -m reports check RESULTS --baseline FILE [--relative X] [--floor X] [--speed X]
+        [--out DIR] [--write-baseline]
+    python -m reports history [--history FILE] [--out FILE] [--baseline FILE]
+        [--add RESULTS ...]
 
 RESULTS is a results.csv, a run folder or a sweep folder. Exit status 0 on success,
 2 on bad input (one-line message), 1 on an internal error or a detected regression.
@@ -19,10 +21,10 @@ from pathlib import Path
 from bench.types import ConfigError, InputError
 from reports import stats
 from reports.compare import comparison_markdown, compare
-from reports.regression import (ACCURACY_TOL, SPEED_RATIO, check, read_baseline,
-                                write_baseline)
+from reports import history, regression
 from reports.report import build
 from reports.results import METRICS, load_results
+from reports.tables import markdown_table
 
 log = logging.getLogger("reports")
 
@@ -46,13 +48,28 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--resamples", type=int, default=stats.RESAMPLES)
     p.add_argument("--seed", type=int, default=stats.SEED)
 
-    p = sub.add_parser("check", help="regression check against a baseline file")
+    p = sub.add_parser("check", help="paired regression check against a baseline file")
     p.add_argument("results", type=Path)
     p.add_argument("--baseline", type=Path, required=True)
-    p.add_argument("--accuracy-tol", type=float, default=ACCURACY_TOL)
-    p.add_argument("--speed-ratio", type=float, default=SPEED_RATIO)
+    p.add_argument("--relative", type=float, default=regression.RELATIVE,
+                   help="accuracy threshold, share of the baseline mean")
+    p.add_argument("--floor", type=float, default=regression.FLOOR,
+                   help="accuracy threshold, absolute part")
+    p.add_argument("--speed", type=float, default=regression.SPEED,
+                   help="speed threshold: regressed beyond a growth of 1 + SPEED")
+    p.add_argument("--out", type=Path, help="write regression.csv and regression.md here")
     p.add_argument("--write-baseline", action="store_true",
                    help="rewrite the baseline from RESULTS instead of checking")
+
+    p = sub.add_parser("history", help="the history page (and --add: record runs first)")
+    p.add_argument("--history", type=Path, default=Path("outputs") / "history.sqlite",
+                   help="the history store (default: outputs/history.sqlite)")
+    p.add_argument("--out", type=Path, help=f"the page (default: {history.PAGE_FILE} "
+                   "beside the store)")
+    p.add_argument("--baseline", type=Path, default=regression.BASELINES / "nightly.csv",
+                   help="the baseline to mark (default: the nightly's)")
+    p.add_argument("--add", type=Path, action="append", default=[],
+                   help="record this results folder first (with its regression.csv)")
     return parser
 
 
@@ -74,13 +91,33 @@ def run(args: argparse.Namespace) -> int:
                                                        f"{args.results_b}:{b}")
         print(comparison_markdown(result, *names, args.metric, args.min_effect))
         return 0
+    if args.command == "history":
+        return show_history(args)
+    results = load_results(args.results)
     if args.write_baseline:
-        print(write_baseline(load_results(args.results), args.baseline))
+        print(regression.write_baseline(results, args.baseline, history.provenance(results)))
         return 0
-    verdict = check(load_results(args.results), read_baseline(args.baseline),
-                    args.accuracy_tol, args.speed_ratio)
+    verdict = regression.check(results, regression.read_baseline(args.baseline),
+                               args.relative, args.floor, args.speed)
+    if args.out:
+        args.out.mkdir(parents=True, exist_ok=True)
+        verdict.write(args.out)
     print(verdict.markdown())
     return 1 if verdict.regressed else 0
+
+
+def show_history(args: argparse.Namespace) -> int:
+    """Record the --add folders, write the page, print its path and the speed spread."""
+    for folder in args.add:
+        results = load_results(folder)
+        where = folder if folder.is_dir() else folder.parent
+        verdict = regression.load_verdict(where)
+        print(f"recorded run {history.record_run(args.history, results, verdict, folder=str(where))}")
+    baseline = regression.read_baseline(args.baseline) if args.baseline.is_file() else None
+    page = history.write_page(args.history, args.out, baseline)
+    print(markdown_table(history.speed_spread(history.load(args.history))))
+    print(page)
+    return 0
 
 
 def main(argv: list[str] | None = None) -> int:

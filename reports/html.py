@@ -9,6 +9,7 @@ import jinja2
 import pandas as pd
 
 from reports.plots import Plot
+from reports.regression import TIME_RATIO, anchor, notable
 from reports.tables import NOTE, failures_table, formatted
 
 PAGE = jinja2.Template("""<!DOCTYPE html>
@@ -21,12 +22,19 @@ th { background: #f0f0f0; }
 td:first-child, th:first-child { text-align: left; }
 img { max-width: 100%; }
 .note { color: #555; }
+.verdict li { margin: 0.2em 0; } .verdict a { color: inherit; }
+.regressed { color: #b00; font-weight: bold; } .improved { color: #070; }
+.changed, .not-comparable { color: #a60; } .new, .missing { color: #04a; }
 </style></head><body>
 <h1>{{ title }}</h1>
-<p class="note">{{ about }}</p>
+{% if verdict %}<section class="verdict" id="verdict"><h2 class="{{ verdict.css }}">Regression check: {{ verdict.title }}</h2>
+<ul>{% for item in verdict.rows %}<li class="{{ item.css }}"><a href="#{{ item.anchor }}">{{ item.text }}</a></li>
+{% else %}<li>every cell unchanged, no method slower</li>{% endfor %}</ul>
+<p>{{ verdict.counts }}; details in regression.md and regression.csv{% if history %}; <a href="{{ history }}">history of the runs</a>{% endif %}</p></section>
+{% endif %}<p class="note">{{ about }}</p>
 <p class="note">{{ note }}</p>
 {% for section in sections %}
-<h2>{{ section.dataset }}</h2>
+<h2 id="{{ section.anchor }}">{{ section.dataset }}</h2>
 <p>metric: {{ section.metric }}</p>
 {{ section.table|safe }}
 {% for image in section.images %}<figure><img alt="{{ image.title }}" src="data:image/png;base64,{{ image.data }}"><figcaption>{{ image.title }}</figcaption></figure>
@@ -57,27 +65,55 @@ def _about(df: pd.DataFrame) -> str:
             f"commit {values('commit')}; schema {values('schema')}")
 
 
+def _verdict(table: pd.DataFrame) -> dict:
+    """The banner of a verdict table (regression.csv): the rows that are not unchanged,
+    worst first, each linking to its dataset's section (speed rows to the banner)."""
+    items = []
+    for r in notable(table).itertuples():
+        numbers = "" if pd.isna(r.difference) else (
+            f": x{r.difference + 1:.3g}" if r.metric == TIME_RATIO else
+            f": {r.difference:+.3g} ({r.difference / r.baseline:+.1%})" if r.baseline else
+            f": {r.difference:+.3g}")
+        if r.new_failures or r.fixed_failures:
+            numbers += f", {r.new_failures:g} new / {r.fixed_failures:g} fixed failures"
+        where = "speed" if r.metric == TIME_RATIO else f"on {r.dataset}"
+        items.append({"css": r.verdict.replace(" ", "-"), "text":
+                      f"{r.verdict}: {r.method} {where} ({r.metric}{numbers})",
+                      "anchor": "verdict" if r.metric == TIME_RATIO else anchor("ds", r.dataset)})
+    regressed = bool((table["verdict"] == "regressed").any())
+    counts = table["verdict"].value_counts()
+    return {"title": "REGRESSED" if regressed else "passed",
+            "css": "regressed" if regressed else "improved", "rows": items,
+            "counts": ", ".join(f"{n} {v}" for v, n in counts.items()) + " rows"}
+
+
 def report_html(df: pd.DataFrame, summary: pd.DataFrame, plots: list[Plot],
-                title: str) -> str:
+                title: str, verdict: pd.DataFrame | None = None,
+                history: str | None = None) -> str:
     """The page for results `df`, its summary table (tables.summary_table) and the plots
     of plots.write_plots (distribution plots with their dataset, the others under
-    "Swept parameters")."""
+    "Swept parameters"); first the regression verdict (a regression.csv table) and the
+    link to the history page, when given."""
     sections = []
     for dataset, rows in summary.groupby("dataset", sort=False):
         images = [_image(p) for p in plots if p.dataset == dataset]
         table = formatted(rows.drop(columns=["dataset", "metric"]))
         sections.append({"dataset": dataset, "metric": rows["metric"].iloc[0],
-                         "table": table.to_html(index=False, border=0), "images": images})
+                         "table": table.to_html(index=False, border=0), "images": images,
+                         "anchor": anchor("ds", dataset)})
     sweeps = [_image(p) for p in plots if p.dataset is None]
     failures = failures_table(df)
     return PAGE.render(
         title=title, about=_about(df), note=NOTE, sections=sections, sweeps=sweeps,
-        failures=failures.to_html(index=False, border=0) if len(failures) else "")
+        failures=failures.to_html(index=False, border=0) if len(failures) else "",
+        verdict=None if verdict is None else _verdict(verdict), history=history)
 
 
 def write_html(df: pd.DataFrame, summary: pd.DataFrame, plots: list[Plot],
-               path: str | Path, title: str) -> Path:
+               path: str | Path, title: str, verdict: pd.DataFrame | None = None,
+               history: str | None = None) -> Path:
     """Write report_html(...) to `path`."""
     path = Path(path)
-    path.write_text(report_html(df, summary, plots, title), encoding="utf-8")
+    path.write_text(report_html(df, summary, plots, title, verdict, history),
+                    encoding="utf-8")
     return path

@@ -4,6 +4,7 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
+from reports.regression import load_verdict
 from reports.results import RESULTS_FILE, cell_tables, concat_tables, load_results, typed
 from reports.tables import summary_table, write_tables
 
@@ -12,11 +13,14 @@ log = logging.getLogger(__name__)
 REPORT_FILE = "report.html"
 
 
-def build(path: str | Path, out: str | Path | None = None) -> dict[str, Path]:
-    """Rebuild summary.md, summary.csv, summary.tex, plots/*.png and report.html.
+def build(path: str | Path, out: str | Path | None = None,
+          history: str | None = None) -> dict[str, Path]:
+    """Rebuild summary.md, summary.csv, summary.tex, plots/*.png and report.html (with the
+    verdict of the folder's regression.csv first, when there is one).
 
     path: a results.csv, a run folder or a sweep folder (see results.find_tables);
-    out: the folder to write into (default: the folder of the results).
+    out: the folder to write into (default: the folder of the results); history: a link
+    to the history page, shown with the verdict.
     Returns {"md", "csv", "tex", "html": path, "plot:<title>": path, ...}.
     """
     # matplotlib loads only when a report is built, not for every import of reports
@@ -31,7 +35,8 @@ def build(path: str | Path, out: str | Path | None = None) -> dict[str, Path]:
     plots = write_plots(df, out / "plots")
     paths.update({f"plot:{p.title}": p.path for p in plots})
     paths["html"] = write_html(df, summary, plots, out / REPORT_FILE,
-                               title=f"Benchmark report: {path.resolve().name}")
+                               title=f"Benchmark report: {path.resolve().name}",
+                               verdict=load_verdict(out), history=history)
     log.debug("report written to %s", paths["html"])
     return paths
 

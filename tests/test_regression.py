@@ -1,101 +1,173 @@
-"""Regression check against a baseline: unchanged runs pass, injected accuracy and speed
-regressions are caught and named, new cells are reported as new."""
+"""Paired regression check against a per-trial baseline: an unchanged run is unchanged
+everywhere, a 3% change of one cell is caught and named, new failures, new and missing
+cells, runs that cannot be paired, and speed changes of one method against a slower machine."""
 import numpy as np
 import pandas as pd
 import pytest
 
 from bench.types import InputError
 from reports.__main__ import main
-from reports.regression import BASELINE_COLUMNS, check, read_baseline, write_baseline
+from reports.regression import (BASELINE_COLUMNS, VERDICT_COLUMNS, Baseline, baseline_table,
+                                check, load_verdict, read_baseline, write_baseline)
 from reports.testing import Cell, synthetic_results
 
 CELLS = [Cell(m, d, e) for m, e in (("weak", 0.1), ("para", 0.06), ("affine_iterative", 0.02))
          for d in ("approach", "christy[D=3]")]
 
 
-def run(seed: int, cells=CELLS, ref_seconds: float = 0.01) -> pd.DataFrame:
-    """A nightly-like run: 30 trials per cell, fresh noise for each seed."""
-    return synthetic_results(cells, 30, np.random.default_rng(seed), ref_seconds)
+def run(cells=CELLS, trials: int = 30, ref_seconds: float = 0.01) -> pd.DataFrame:
+    """A nightly-like run: the same seeded trials every time it is called."""
+    return synthetic_results(cells, trials, np.random.default_rng(0), ref_seconds)
 
 
-@pytest.fixture
-def baseline(tmp_path):
-    return read_baseline(write_baseline(run(0), tmp_path / "baseline.csv"))
+def baseline_of(results: pd.DataFrame) -> Baseline:
+    return Baseline(baseline_table(results))
 
 
-def test_baseline_round_trip(tmp_path):
-    current = run(0, CELLS + [Cell("colmap", "approach", failed=2)])
-    base = read_baseline(write_baseline(current, tmp_path / "b.csv"))
-    assert list(base.columns) == list(BASELINE_COLUMNS)
-    assert base.loc[base["method"] == "colmap", "mean"].item() == np.inf  # survives the CSV
-    assert base["time_ratio"].to_numpy() == pytest.approx(0.2, rel=0.15)
+def verdicts(verdict) -> dict:
+    t = verdict.table
+    return dict(zip(zip(t["method"], t["dataset"], t["metric"]), t["verdict"]))
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_unchanged_runs_are_not_flagged(baseline, seed):
-    verdict = check(run(seed), baseline)
-    assert not verdict.regressed, verdict.markdown()
-    assert set(verdict.accuracy["status"]) <= {"ok"}
+def cell(df: pd.DataFrame, method: str, dataset: str) -> pd.Series:
+    return (df["method"] == method) & (df["dataset"] == dataset)
+
+
+def row(verdict, method: str, dataset: str):
+    t = verdict.table
+    return t[(t["method"] == method) & (t["dataset"] == dataset)].iloc[0]
+
+
+def test_an_unchanged_run_is_unchanged_through_the_rounded_file(tmp_path):
+    path = write_baseline(run(), tmp_path / "b.csv", {"commit": "0123abc", "dirty": False})
+    base = read_baseline(path)
+    assert base.meta == {"commit": "0123abc", "dirty": "False"}
+    assert list(base.table.columns) == list(BASELINE_COLUMNS)
+    assert len(base.table) == 6 * 30 + 6  # every trial, and one time ratio per cell
+    verdict = check(run(), base)
+    assert set(verdict.table["verdict"]) == {"unchanged"}, verdict.markdown()
+    assert not verdict.regressed
+    assert list(verdict.table.columns) == list(VERDICT_COLUMNS)
     assert "Regression check: passed" in verdict.markdown()
 
 
-def test_worse_method_is_flagged_by_name(baseline):
-    current = run(1)
-    worse = (current["method"] == "para") & (current["dataset"] == "christy[D=3]")
-    current.loc[worse, "shape_rms_mirror"] += 0.03  # a deliberately worsened variant
-    verdict = check(current, baseline)
-    assert verdict.regressed
+def test_a_three_percent_change_of_one_cell_is_caught_and_named():
+    base = run()
+    current = run()
+    worse = cell(current, "weak", "approach")
+    current.loc[worse, "shape_rms_mirror"] *= 1.03
+    verdict = check(current, baseline_of(base))
+    got = verdicts(verdict)
+    assert got.pop(("weak", "approach", "shape_rms_mirror")) == "regressed"
+    assert set(got.values()) == {"unchanged"}
+    r = row(verdict, "weak", "approach")
+    expected = 0.03 * base.loc[cell(base, "weak", "approach"), "shape_rms_mirror"].mean()
+    assert r["difference"] == pytest.approx(expected, rel=1e-6)
+    assert r["ci_low"] <= r["difference"] <= r["ci_high"]
+    assert r["threshold"] == pytest.approx(0.01 * expected / 0.03 + 1e-4, rel=1e-6)
+    assert r["pairs"] == 30
     [line] = verdict.regressions
-    assert line.startswith("accuracy: para on christy[D=3] (shape_rms_mirror mean 0.08")
-    assert "REGRESSED" in verdict.markdown() and "para on christy[D=3]" in verdict.markdown()
+    assert line.startswith("accuracy: weak on approach (shape_rms_mirror +")
 
 
-def test_new_failures_are_a_regression(baseline):
-    current = run(1)
-    first = current.index[(current["method"] == "weak") & (current["dataset"] == "approach")][0]
-    current.loc[first, ["status", "shape_rms_mirror"]] = ["failed", np.nan]
-    verdict = check(current, baseline)
-    assert [r.split(" (")[0] for r in verdict.regressions] == ["accuracy: weak on approach"]
-
-
-def test_slower_method_is_flagged_but_a_slower_machine_is_not(baseline):
-    current = run(1)
-    current.loc[current["method"] == "para", "seconds"] *= 3
-    verdict = check(current, baseline)
-    assert [r.split(" (")[0] for r in verdict.regressions] == ["speed: para"]
-    machine = run(1, ref_seconds=0.03)
-    machine["seconds"] *= 3  # everything 3x slower, the reference too
-    assert not check(machine, baseline).regressed
-
-
-def test_new_and_missing_cells_are_reported_not_regressions(baseline):
-    current = run(1, CELLS[1:] + [Cell("colmap", "approach", 0.5)])
-    verdict = check(current, baseline)
+@pytest.mark.parametrize("factor, expected", [(1.005, "changed"), (0.97, "improved"),
+                                              (1 + 1e-12, "unchanged")])
+def test_small_changes_and_improvements(factor, expected):
+    current = run()
+    current.loc[cell(current, "para", "christy[D=3]"), "shape_rms_mirror"] *= factor
+    verdict = check(current, baseline_of(run()))
+    assert verdicts(verdict)[("para", "christy[D=3]", "shape_rms_mirror")] == expected
     assert not verdict.regressed
-    status = dict(zip(zip(verdict.accuracy["method"], verdict.accuracy["dataset"]),
-                      verdict.accuracy["status"]))
-    assert status[("colmap", "approach")] == "new"
-    assert status[("weak", "approach")] == "missing"
-    assert "colmap on approach: new, not judged" in verdict.markdown()
 
 
-def test_baseline_with_other_columns_is_refused(tmp_path, baseline):
-    baseline.drop(columns=["time_ratio"]).assign(median=1).to_csv(tmp_path / "b.csv", index=False)
-    with pytest.raises(InputError, match="missing columns time_ratio, unknown columns median"):
+def test_a_new_failure_regresses_and_a_fixed_one_improves():
+    base = run([Cell("weak", "approach", 0.1), Cell("para", "approach", 0.06, failed=1)])
+    current = run([Cell("weak", "approach", 0.1, failed=1), Cell("para", "approach", 0.06)])
+    verdict = check(current, baseline_of(base))
+    weak, para = row(verdict, "weak", "approach"), row(verdict, "para", "approach")
+    assert (weak["verdict"], weak["new_failures"], weak["pairs"]) == ("regressed", 1, 29)
+    assert (para["verdict"], para["fixed_failures"]) == ("improved", 1)
+    assert verdict.regressions[0] == "accuracy: weak on approach (shape_rms_mirror 1 new failures)"
+
+
+def test_new_missing_and_not_comparable_cells_are_named_not_judged():
+    current = run(CELLS[1:] + [Cell("colmap", "approach", 0.5)])
+    current.loc[current["method"] == "para", "seed"] += 1  # another seed: nothing pairs
+    verdict = check(current, baseline_of(run()))
+    got = verdicts(verdict)
+    assert got[("colmap", "approach", "shape_rms_mirror")] == "new"
+    assert got[("weak", "approach", "shape_rms_mirror")] == "missing"
+    assert got[("para", "approach", "shape_rms_mirror")] == "not comparable"
+    assert got[("colmap", "*", "time_ratio")] == "new"
+    assert not verdict.regressed
+    assert "para on approach: not comparable" in verdict.markdown()
+    fewer = check(run(trials=20), baseline_of(run()))
+    assert set(fewer.table.loc[fewer.table["metric"] != "time_ratio", "verdict"]) == {
+        "not comparable"}
+
+
+def test_a_slower_method_is_caught_and_a_slower_machine_is_not():
+    current = run()
+    current.loc[current["method"] == "para", "seconds"] *= 1.6
+    verdict = check(current, baseline_of(run()))
+    got = {k[0]: v for k, v in verdicts(verdict).items() if k[2] == "time_ratio"}
+    assert got == {"weak": "unchanged", "para": "regressed", "affine_iterative": "unchanged"}
+    assert row(verdict, "para", "*")["difference"] == pytest.approx(0.6)
+    assert verdict.regressions == ["speed: para (time ratio x1.6 over its baseline, 2 cells)"]
+    machine = run(ref_seconds=0.03)
+    machine["seconds"] *= 3  # everything 3x slower, the reference too
+    assert not check(machine, baseline_of(run())).regressed
+    quick = run()
+    quick.loc[quick["method"] == "weak", "seconds"] /= 1.6
+    assert verdicts(check(quick, baseline_of(run())))[("weak", "*", "time_ratio")] == "improved"
+
+
+def test_cells_with_few_timed_trials_do_not_count_for_speed():
+    current = run(trials=5)
+    current["seconds"] *= 2
+    verdict = check(current, baseline_of(run(trials=5)))
+    speed = verdict.table[verdict.table["metric"] == "time_ratio"]
+    assert set(speed["verdict"]) == {"not comparable"} and not verdict.regressed
+
+
+def test_bad_baselines_and_thresholds_are_refused(tmp_path):
+    table = baseline_table(run())
+    table.drop(columns=["seed"]).assign(median=1).to_csv(tmp_path / "b.csv", index=False)
+    with pytest.raises(InputError, match="missing columns seed, unknown columns median"):
         read_baseline(tmp_path / "b.csv")
-    with pytest.raises(InputError, match="missing columns trials"):
-        check(run(1), baseline.drop(columns=["trials"]))
+    table.assign(value="x").to_csv(tmp_path / "c.csv", index=False)
+    with pytest.raises(InputError, match="column value holds text"):
+        read_baseline(tmp_path / "c.csv")
+    with pytest.raises(InputError, match="cannot read a baseline"):
+        read_baseline(tmp_path / "none.csv")
+    with pytest.raises(InputError, match="speed=-1"):
+        check(run(), Baseline(table), speed=-1)
+
+
+def test_verdict_files_round_trip(tmp_path):
+    current = run()
+    current.loc[cell(current, "weak", "approach"), "shape_rms_mirror"] *= 1.1
+    verdict = check(current, baseline_of(run()))
+    paths = verdict.write(tmp_path)
+    assert paths["md"].read_text().startswith("# Regression check: REGRESSED")
+    back = load_verdict(tmp_path)
+    pd.testing.assert_frame_equal(back, verdict.table, check_dtype=False)
+    assert load_verdict(tmp_path / "elsewhere") is None
 
 
 def test_command_line(tmp_path, capsys):
-    run(0).to_csv(tmp_path / "results.csv", index=False)
+    run().to_csv(tmp_path / "results.csv", index=False)
     base = tmp_path / "baseline.csv"
     assert main(["check", str(tmp_path), "--baseline", str(base), "--write-baseline"]) == 0
+    assert read_baseline(base).meta["commit"] == "0123abc"
     assert main(["check", str(tmp_path), "--baseline", str(base)]) == 0
-    worse = run(0)
-    worse.loc[worse["method"] == "weak", "shape_rms_mirror"] *= 2
+    worse = run()
+    worse.loc[worse["method"] == "weak", "shape_rms_mirror"] *= 1.02
     worse.to_csv(tmp_path / "results.csv", index=False)
     capsys.readouterr()
-    assert main(["check", str(tmp_path), "--baseline", str(base)]) == 1
+    out = tmp_path / "check"
+    assert main(["check", str(tmp_path), "--baseline", str(base), "--out", str(out)]) == 1
     assert "accuracy: weak on approach" in capsys.readouterr().out
+    table = pd.read_csv(out / "regression.csv")
+    assert set(table.loc[table["method"] == "weak", "verdict"]) == {"regressed", "unchanged"}
     assert main(["check", str(tmp_path), "--baseline", str(tmp_path / "none.csv")]) == 2

@@ -17,6 +17,8 @@ resume: false       # with the same output folder: compute only what is missing
 progress: true      # progress bar on runs longer than a couple of seconds
 data_root: ${oc.env:BENCH_DATA_ROOT,../shared/data/recorded}
 out_root: outputs
+history: ${out_root}/history.sqlite  # the history store (SQLite) that runs are recorded in
+record: false       # true: record this run in the history too (the nightly always is)
 
 hydra:
   callbacks:

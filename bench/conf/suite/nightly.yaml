@@ -1,13 +1,17 @@
 # The nightly regression matrix: every method on the generated sequences with enough trials
 # to be stable, COLMAP on two of them, and the recorded sequences when the data root is
-# there. Compared with reports/baselines/nightly.csv: exit 1 names the regressed cells.
-# Rewrite the baseline on purpose with: python -m bench suite=nightly suite.update_baseline=true
+# there. Compared trial by trial with reports/baselines/nightly.csv (regression.csv and
+# regression.md in the run folder; exit 1 on a regression) and recorded in the history
+# store. Rewrite the baseline on purpose with:
+#   python -m bench suite=nightly suite.update_baseline=true
 name: nightly
 trials: 40
 baseline: nightly.csv
 update_baseline: false
-accuracy_tol: 0.005       # shape_rms_mirror (units of the object's RMS radius)
-speed_ratio: 3.0          # a method's time / reference time may grow this much
+accuracy_relative: 0.01   # regressed: the paired interval lies above 1% of the baseline mean
+accuracy_floor: 0.0001    # ... plus this (units of the metric)
+speed_threshold: 0.3      # regressed: a method's time ratio grew beyond 1.3x its baseline
+history: ${history}       # every nightly is recorded in the history store
 blocks:
   - methods: [orthographic, weak, para, symmetric, affine_iterative]
     datasets: [approach, lateral, orbit, axial, deep, christy]
