@@ -63,18 +63,32 @@ def params_of(node: DictConfig) -> dict:
             if k != "_target_"}
 
 
-_REFERENCE = np.random.default_rng(0).standard_normal((64, 64))
+_rng = np.random.default_rng(0)
+_REF_W, _REF_A = _rng.standard_normal((22, 50)), _rng.standard_normal((30, 6))
+_REF_B, _REF_S = _rng.standard_normal(30), np.cov(_rng.standard_normal((3, 10)))
+del _rng
+
+
+def _reference() -> None:
+    """A fixed small factorization: centring, thin SVD of a 22 x 50 matrix, a 30 x 6
+    least-squares solve and a 3 x 3 eigendecomposition (the calls an affine method makes,
+    mostly interpreter and call overhead at these sizes, like the methods' trials)."""
+    w = _REF_W - _REF_W.mean(axis=1, keepdims=True)
+    u, s, vt = np.linalg.svd(w, full_matrices=False)
+    np.linalg.lstsq(_REF_A, _REF_B, rcond=None)
+    np.linalg.eigh(_REF_S)
+    (u[:, :3] * s[:3]) @ vt[:3]
 
 
 def reference_seconds(seconds: float = 0.0, cap: float = 0.02) -> float:
-    """Seconds per SVD of a seeded 64 x 64 matrix (about as long as one trial of an affine
-    method), timed over a block of calls lasting about `seconds` (at least two calls, at
-    most about `cap` s): the yardstick that turns a method's time into a ratio that does not
-    depend on the machine. Timed right after each trial and about as long, so that both
-    lose the same share of time to the other processes of a loaded machine."""
+    """Seconds per call of a fixed small factorization (_reference, about 0.1 ms), timed
+    over a block of calls lasting about `seconds` (at least two calls, at most about `cap`
+    s): the yardstick that turns a method's time into a ratio that does not depend on the
+    machine. Timed right after each trial and about as long, so that both lose the same
+    share of time to the other processes of a loaded machine."""
     calls, t0 = 0, time.perf_counter()
     while True:
-        np.linalg.svd(_REFERENCE)
+        _reference()
         calls += 1
         elapsed = time.perf_counter() - t0
         if calls >= 2 and elapsed >= min(seconds, cap):
