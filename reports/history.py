@@ -253,7 +253,7 @@ def speed_spread(hist: History) -> pd.DataFrame:
 
 
 def _svg(values: np.ndarray, labels: list[str], baseline: float, marks: set[int],
-         title: str, width: int = 560, height: int = 180) -> str:
+         title: str, width: int = 420, height: int = 170) -> str:
     """A line chart of values (n,) over runs 0..n-1 (NaN: no value, inf: failed) with the
     baseline dashed and the change points (indices in `marks`) in red."""
     left, right, top, bottom = 64, 12, 22, 56
@@ -261,7 +261,7 @@ def _svg(values: np.ndarray, labels: list[str], baseline: float, marks: set[int]
     finite = values[np.isfinite(values)]
     span = np.concatenate([finite, [baseline] if np.isfinite(baseline) else []])
     lo, hi = (float(span.min()), float(span.max())) if len(span) else (0.0, 1.0)
-    pad = (hi - lo) * 0.08 or abs(hi) * 0.05 or 1.0
+    pad = max((hi - lo) * 0.08, abs(hi) * 0.01) or 1.0  # rounding-level moves stay flat
     lo, hi = lo - pad, hi + pad
     n = len(values)
     x = (lambda i: left + (w * i / (n - 1) if n > 1 else w / 2))
@@ -305,7 +305,8 @@ table {{ border-collapse: collapse; margin: 0.5em 0 1.5em; font-size: 0.9em; }}
 th, td {{ border: 1px solid #ccc; padding: 0.2em 0.6em; text-align: right; }}
 th {{ background: #f0f0f0; }}
 td:first-child, th:first-child {{ text-align: left; }}
-.cell {{ display: inline-block; vertical-align: top; margin: 0 1.5em 1em 0; }}
+.cell {{ margin: 0 0 1em 0; }}
+.runs td {{ white-space: nowrap; }}
 .note {{ color: #555; }}
 </style></head><body>
 <h1>{title}</h1>
@@ -322,9 +323,9 @@ time ratio against the baseline, and the runs that judged it regressed.</p>
 <h2 id="runs">Runs</h2>
 {runs}
 <h2 id="cells">Cells</h2>
-<p class="note">Mean error (failures as inf) and time ratio (median seconds over the
-reference computation timed beside the cell) per run; the baseline dashed, change points in
-red.</p>
+<p class="note">Mean error (failures as inf) and time ratio (lower quartile of the trials'
+seconds over that of the reference computation timed after each trial) per run; the
+baseline dashed, change points in red.</p>
 {cells}
 </body></html>
 """
@@ -365,7 +366,7 @@ def history_html(hist: History, baseline: Baseline | None = None,
             f'<div class="cell" id="{anchor("cell", method, dataset)}"><h3>{html.escape(name)}</h3>'
             + _svg(err, labels, base_err.get(key, np.nan), marks,
                    f"mean {cell['metric'].iloc[0]}")
-            + "<br>" + _svg(ratio, labels, base_time.get(key, np.nan), marks, "time ratio")
+            + " " + _svg(ratio, labels, base_time.get(key, np.nan), marks, "time ratio")
             + "</div>")
     shown = points.assign(cell=[f'<a href="#{anchor("cell", m, d)}">{html.escape(m)} on '
                                 f'{html.escape(d)}</a>' for m, d in
@@ -377,10 +378,14 @@ def history_html(hist: History, baseline: Baseline | None = None,
     about = (f"{len(runs)} runs from {runs['time'].iloc[0] if len(runs) else '-'} to "
              f"{runs['time'].iloc[-1] if len(runs) else '-'}; commits marked + had "
              "uncommitted changes")
-    shown_runs = runs.rename(columns={"commit_id": "commit"}).drop(columns=["machine"])
+    compact = (lambda texts: [", ".join(f"{k} {v}" for k, v in json.loads(t or "{}").items())
+                              for t in texts])
+    shown_runs = runs.rename(columns={"commit_id": "commit"}).assign(
+        versions=compact(runs["versions"]), machine=compact(runs["machine"]))
     return PAGE.format(title=html.escape(title), about=html.escape(about),
                        rounding=ROUNDING, changes=changes_html,
-                       speed=_table(speed_spread(hist)), runs=_table(shown_runs),
+                       speed=_table(speed_spread(hist)),
+                       runs=_table(shown_runs).replace("<table", '<table class="runs"', 1),
                        cells="\n".join(sections))
 
 

@@ -74,7 +74,7 @@ def _verdict(table: pd.DataFrame) -> dict:
             f": x{r.difference + 1:.3g}" if r.metric == TIME_RATIO else
             f": {r.difference:+.3g} ({r.difference / r.baseline:+.1%})" if r.baseline else
             f": {r.difference:+.3g}")
-        if r.new_failures or r.fixed_failures:
+        if r.new_failures > 0 or r.fixed_failures > 0:
             numbers += f", {r.new_failures:g} new / {r.fixed_failures:g} fixed failures"
         where = "speed" if r.metric == TIME_RATIO else f"on {r.dataset}"
         items.append({"css": r.verdict.replace(" ", "-"), "text":
