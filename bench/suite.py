@@ -5,7 +5,8 @@ methods x datasets x swept values, see bench.app.suite_cells) and optionally
 `paper` (kanatani2007 | christy1996: the paper's tables and figure), `baseline` (a file
 name under reports/baselines/: compare with it, write regression.csv and regression.md,
 exit 1 on a regression), `update_baseline` (write the baseline from this run instead),
-`accuracy_relative`, `accuracy_floor`, `speed_threshold` (reports.regression), `history`
+`accuracy_relative`, `accuracy_floor`, `speed_threshold`, `speed_threshold_long`
+(reports.regression), `history`
 (a history store to record every run of the suite in, e.g. `${history}`);
 and `shards` / `shard` to split the cells over the jobs of a multirun
 (`-m suite=nightly suite.shards=4 suite.shard=0,1,2,3`): job i runs every 4th cell from
@@ -59,7 +60,8 @@ def finish_suite(suite: DictConfig, df: pd.DataFrame, out_dir: Path,
                 df, regression.read_baseline(path),
                 rel=suite.get("accuracy_relative", regression.RELATIVE),
                 floor=suite.get("accuracy_floor", regression.FLOOR),
-                speed=suite.get("speed_threshold", regression.SPEED))
+                speed=suite.get("speed_threshold", regression.SPEED),
+                speed_long=suite.get("speed_threshold_long", regression.SPEED_LONG))
             verdict.write(out_dir)
             print(verdict.markdown())
     store = history or suite.get("history")

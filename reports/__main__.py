@@ -4,7 +4,7 @@
     python -m reports compare RESULTS [RESULTS_B] --a METHOD [--b METHOD]
         [--metric shape_rms_mirror] [--min-effect 0.005] [--dataset NAME ...]
     python -m reports check RESULTS --baseline FILE [--relative X] [--floor X] [--speed X]
-        [--out DIR] [--write-baseline]
+        [--speed-long X] [--out DIR] [--write-baseline]
     python -m reports history [--history FILE] [--out FILE] [--baseline FILE]
         [--add RESULTS ...]
 
@@ -57,6 +57,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="accuracy threshold, absolute part")
     p.add_argument("--speed", type=float, default=regression.SPEED,
                    help="speed threshold: regressed beyond a growth of 1 + SPEED")
+    p.add_argument("--speed-long", type=float, default=regression.SPEED_LONG,
+                   help="speed threshold of methods with trials of milliseconds")
     p.add_argument("--out", type=Path, help="write regression.csv and regression.md here")
     p.add_argument("--write-baseline", action="store_true",
                    help="rewrite the baseline from RESULTS instead of checking")
@@ -98,7 +100,7 @@ def run(args: argparse.Namespace) -> int:
         print(regression.write_baseline(results, args.baseline, history.provenance(results)))
         return 0
     verdict = regression.check(results, regression.read_baseline(args.baseline),
-                               args.relative, args.floor, args.speed)
+                               args.relative, args.floor, args.speed, args.speed_long)
     if args.out:
         args.out.mkdir(parents=True, exist_ok=True)
         verdict.write(args.out)

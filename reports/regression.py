@@ -24,8 +24,11 @@ seconds over that of their ref_seconds (a fixed reference computation timed righ
 each trial and about as long, so that the machine's speed and load cancel). Over the
 method's cells with at least MIN_TIMED timed trials in both runs, the growth G is the
 median over cells of current / baseline ratio (paired by cell: one cell hit by a burst of
-load does not decide); the interval is the bootstrap of that median over cells. Regressed if G > 1 + `speed`, improved if
-G < 1 / (1 + `speed`), else unchanged (timings never repeat exactly).
+load does not decide); the interval is the bootstrap of that median over cells. With
+t = `speed` (`speed_long` for a method whose baseline time ratio is at least LONG: trials of
+milliseconds, which lose time slices on a loaded machine in a way the reference does not
+fully share): regressed if G > 1 + t, improved if G < 1 / (1 + t), else unchanged (timings
+never repeat exactly).
 """
 from __future__ import annotations
 
@@ -62,6 +65,9 @@ FLOOR = 1e-4
 SPEED = 0.3
 #: The quantile of a cell's trial times (and of its reference times) in its time ratio.
 QUARTILE = 0.25
+#: Speed threshold of methods whose trials take LONG reference calls or more (about 1 ms).
+SPEED_LONG = 0.6
+LONG = 10.0
 #: Timed trials a cell needs to count for speed (a single timing is too noisy).
 MIN_TIMED = 10
 #: Values equal to this relative precision are the same number (the baseline keeps 10
@@ -231,8 +237,8 @@ def _accuracy(current: pd.DataFrame, baseline: pd.DataFrame, rel: float, floor: 
                           seed) for m, d in cells]
 
 
-def _speed(current: pd.DataFrame, baseline: pd.DataFrame, speed: float, resamples: int,
-           seed: int) -> list[dict]:
+def _speed(current: pd.DataFrame, baseline: pd.DataFrame, speed: float, speed_long: float,
+           resamples: int, seed: int) -> list[dict]:
     cur = time_ratios(current)
     base = baseline[baseline["metric"] == TIME_RATIO]
     cells = cur[cur["timed"] >= MIN_TIMED].merge(base, on=["method", "dataset"])
@@ -242,8 +248,7 @@ def _speed(current: pd.DataFrame, baseline: pd.DataFrame, speed: float, resample
     ran, timed = set(cur["method"]), set(base["method"])
     for method in dict.fromkeys([*cur["method"], *base["method"]]):
         one = cells[cells["method"] == method]
-        row = dict(method=method, dataset=ALL_DATASETS, metric=TIME_RATIO, pairs=len(one),
-                   threshold=speed)
+        row = dict(method=method, dataset=ALL_DATASETS, metric=TIME_RATIO, pairs=len(one))
         if one.empty:  # no cell timed in both runs
             verdict = ("missing" if method not in ran else "new" if method not in timed
                        else "not comparable")
@@ -252,10 +257,11 @@ def _speed(current: pd.DataFrame, baseline: pd.DataFrame, speed: float, resample
         g = one["growth"].to_numpy()
         low, high = _median_ci(g, resamples, seed)
         growth = float(np.exp(np.median(g)))
-        verdict = ("regressed" if growth > 1 + speed else
-                   "improved" if growth < 1 / (1 + speed) else "unchanged")
-        rows.append(dict(row, verdict=verdict,
-                         baseline=float(np.exp(np.median(np.log(one["value"])))),
+        base = float(np.exp(np.median(np.log(one["value"]))))
+        limit = speed if base < LONG else speed_long
+        verdict = ("regressed" if growth > 1 + limit else
+                   "improved" if growth < 1 / (1 + limit) else "unchanged")
+        rows.append(dict(row, verdict=verdict, threshold=limit, baseline=base,
                          current=float(np.exp(np.median(np.log(one[TIME_RATIO])))),
                          difference=growth - 1, ci_low=np.exp(low) - 1,
                          ci_high=np.exp(high) - 1))
@@ -288,6 +294,7 @@ class Verdict:
     rel: float
     floor: float
     speed: float
+    speed_long: float
     notes: list[str] = field(default_factory=list)
 
     @property
@@ -326,7 +333,8 @@ class Verdict:
         lines += [markdown_table(shown), ""] if len(shown) else ["Every cell unchanged.", ""]
         lines += [f"Speed: regressed when a method's time ratio (lower quartile of seconds over "
                   f"that of ref_seconds) grew beyond x{1 + self.speed:g} against the "
-                  "baseline (median over its cells).", ""]
+                  f"baseline (median over its cells; x{1 + self.speed_long:g} for methods "
+                  f"whose time ratio is {LONG:g} or more).", ""]
         lines += [markdown_table(speed)] if len(speed) else ["No timings compared."]
         lines += [""] + [f"Note: {n}" for n in self.notes]
         return "\n".join(lines).rstrip() + "\n"
@@ -341,17 +349,19 @@ class Verdict:
 
 
 def check(current: pd.DataFrame, baseline: Baseline, rel: float = RELATIVE,
-          floor: float = FLOOR, speed: float = SPEED, resamples: int = stats.RESAMPLES,
+          floor: float = FLOOR, speed: float = SPEED, speed_long: float = SPEED_LONG,
+          resamples: int = stats.RESAMPLES,
           seed: int = stats.SEED) -> Verdict:
     """Compare results table `current` with `baseline` (read_baseline), cell by cell and
     trial by trial (see the module docstring)."""
-    for name, value in (("rel", rel), ("floor", floor), ("speed", speed)):
+    for name, value in (("rel", rel), ("floor", floor), ("speed", speed),
+                        ("speed_long", speed_long)):
         if not value >= 0:
             raise InputError(f"regression threshold {name}={value}; give a number >= 0")
     base = check_baseline(baseline.table)
     rows = (_accuracy(trial_table(current), base[base["metric"] != TIME_RATIO], rel, floor,
                       resamples, seed)
-            + _speed(current, base, speed, resamples, seed))
+            + _speed(current, base, speed, speed_long, resamples, seed))
     table = pd.DataFrame(rows, columns=list(VERDICT_COLUMNS))
     notes = []
     if current["ref_seconds"].isna().all():
@@ -359,7 +369,7 @@ def check(current: pd.DataFrame, baseline: Baseline, rel: float = RELATIVE,
     for r in table[table["verdict"] == "not comparable"].itertuples():
         notes.append(f"{r.method} on {r.dataset}: not comparable (its trials, seeds or "
                      "metric differ from the baseline's); rewrite the baseline on purpose")
-    return Verdict(table, rel, floor, speed, notes)
+    return Verdict(table, rel, floor, speed, speed_long, notes)
 
 
 def load_verdict(folder: str | Path) -> pd.DataFrame | None:
