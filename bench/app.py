@@ -79,7 +79,6 @@ def run_single(cfg: DictConfig, out_dir: Path) -> int:
         from reports.history import record_run
 
         record_run(cfg.history, df, folder=str(out_dir))
-        print(f"recorded in {cfg.history}")
     return 0
 
 

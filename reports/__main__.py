@@ -117,7 +117,8 @@ def show_history(args: argparse.Namespace) -> int:
         print(f"recorded run {history.record_run(args.history, results, verdict, folder=str(where))}")
     baseline = regression.read_baseline(args.baseline) if args.baseline.is_file() else None
     page = history.write_page(args.history, args.out, baseline)
-    print(markdown_table(history.speed_spread(history.load(args.history))))
+    spread = history.speed_spread(history.load(args.history))
+    print(markdown_table(spread) if len(spread) else "No checked runs in the store.")
     print(page)
     return 0
 

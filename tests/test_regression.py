@@ -181,3 +181,22 @@ def test_command_line(tmp_path, capsys):
     table = pd.read_csv(out / "regression.csv")
     assert set(table.loc[table["method"] == "weak", "verdict"]) == {"regressed", "unchanged"}
     assert main(["check", str(tmp_path), "--baseline", str(tmp_path / "none.csv")]) == 2
+
+
+def test_the_report_opens_with_the_verdict(tmp_path):
+    from reports.report import build
+
+    current = run()
+    current.loc[cell(current, "weak", "approach"), "shape_rms_mirror"] *= 1.1
+    current.loc[current["method"] == "para", "seconds"] *= 2
+    current.to_csv(tmp_path / "results.csv", index=False)
+    check(current, baseline_of(run())).write(tmp_path)
+    text = build(tmp_path, history="../history.html")["html"].read_text()
+    head, sections = text.split("</section>", 1)
+    assert "Regression check: REGRESSED" in head
+    assert ('<li class="regressed"><a href="#ds-approach">regressed: weak on approach '
+            '(shape_rms_mirror: +') in head
+    assert '<li class="regressed"><a href="#verdict">regressed: para speed (time_ratio: x2)' in head
+    assert '<a href="../history.html">history of the runs</a>' in head
+    assert '<h2 id="ds-approach">approach</h2>' in sections
+    assert "unchanged" not in head.split("<ul>")[1].split("</ul>")[0]
