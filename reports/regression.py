@@ -66,7 +66,7 @@ SPEED = 0.3
 #: The quantile of a cell's trial times (and of its reference times) in its time ratio.
 QUARTILE = 0.25
 #: Speed threshold of methods whose trials take LONG reference calls or more (about 1 ms).
-SPEED_LONG = 0.6
+SPEED_LONG = 0.8
 LONG = 10.0
 #: Timed trials a cell needs to count for speed (a single timing is too noisy).
 MIN_TIMED = 10

@@ -122,14 +122,14 @@ def test_a_slower_method_is_caught_and_a_slower_machine_is_not():
     assert verdicts(check(quick, baseline_of(run())))[("weak", "*", "time_ratio")] == "improved"
 
 
-@pytest.mark.parametrize("factor, expected", [(1.4, "unchanged"), (1.7, "regressed")])
+@pytest.mark.parametrize("factor, expected", [(1.7, "unchanged"), (1.9, "regressed")])
 def test_methods_with_long_trials_get_the_wider_speed_threshold(factor, expected):
     slow = [Cell("colmap", d, 0.01, seconds=0.3) for d in ("approach", "christy")]
     current = run(slow)
     current["seconds"] *= factor
     verdict = check(current, baseline_of(run(slow)))
     assert verdicts(verdict)[("colmap", "*", "time_ratio")] == expected
-    assert row(verdict, "colmap", "*")["threshold"] == 0.6
+    assert row(verdict, "colmap", "*")["threshold"] == 0.8
 
 
 def test_cells_with_few_timed_trials_do_not_count_for_speed():
