@@ -114,7 +114,8 @@ def show_history(args: argparse.Namespace) -> int:
         results = load_results(folder)
         where = folder if folder.is_dir() else folder.parent
         verdict = regression.load_verdict(where)
-        print(f"recorded run {history.record_run(args.history, results, verdict, folder=str(where))}")
+        run = history.record_run(args.history, results, verdict, folder=str(where))
+        print(f"recorded run {run}")
     baseline = regression.read_baseline(args.baseline) if args.baseline.is_file() else None
     page = history.write_page(args.history, args.out, baseline)
     spread = history.speed_spread(history.load(args.history))

@@ -157,7 +157,8 @@ def record_run(path: str | Path, results: pd.DataFrame, verdict: pd.DataFrame | 
                          _rows(trials, ["method", "dataset", "trial", "seed", "status",
                                         "value", "seconds", "ref_seconds"], run))
         if verdict is not None:
-            conn.executemany(f"INSERT INTO verdicts VALUES ({', '.join('?' * (len(VERDICT_COLUMNS) + 1))})",
+            marks = ", ".join("?" * (len(VERDICT_COLUMNS) + 1))
+            conn.executemany(f"INSERT INTO verdicts VALUES ({marks})",
                              _rows(verdict, list(VERDICT_COLUMNS), run))
         conn.execute("COMMIT")
     except BaseException:

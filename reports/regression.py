@@ -174,10 +174,6 @@ def check_baseline(table: pd.DataFrame, where: str = "baseline") -> pd.DataFrame
     return table
 
 
-def _pairs(cur: pd.DataFrame, base: pd.DataFrame) -> pd.DataFrame:
-    return cur.merge(base, on=["trial", "seed"], suffixes=("_c", "_b"))
-
-
 def _scored(rows: pd.DataFrame, side: str) -> pd.Series:
     return rows[f"status_{side}"].isin(SCORED) & rows[f"value_{side}"].notna()
 
@@ -203,7 +199,7 @@ def _accuracy_row(method: str, dataset: str, cur: pd.DataFrame | None,
     keys = (lambda t: set(zip(t["trial"], t["seed"])))
     if cur["metric"].iloc[0] != base["metric"].iloc[0] or keys(cur) != keys(base):
         return dict(row, verdict="not comparable")
-    p = _pairs(cur, base)
+    p = cur.merge(base, on=["trial", "seed"], suffixes=("_c", "_b"))
     sc, sb = _scored(p, "c"), _scored(p, "b")
     new, fixed = int((sb & ~sc).sum()), int((sc & ~sb).sum())
     both = p[sc & sb]
@@ -257,11 +253,11 @@ def _speed(current: pd.DataFrame, baseline: pd.DataFrame, speed: float, speed_lo
         g = one["growth"].to_numpy()
         low, high = _median_ci(g, resamples, seed)
         growth = float(np.exp(np.median(g)))
-        base = float(np.exp(np.median(np.log(one["value"]))))
-        limit = speed if base < LONG else speed_long
+        before = float(np.exp(np.median(np.log(one["value"]))))
+        limit = speed if before < LONG else speed_long
         verdict = ("regressed" if growth > 1 + limit else
                    "improved" if growth < 1 / (1 + limit) else "unchanged")
-        rows.append(dict(row, verdict=verdict, threshold=limit, baseline=base,
+        rows.append(dict(row, verdict=verdict, threshold=limit, baseline=before,
                          current=float(np.exp(np.median(np.log(one[TIME_RATIO])))),
                          difference=growth - 1, ci_low=np.exp(low) - 1,
                          ci_high=np.exp(high) - 1))
