@@ -153,7 +153,8 @@ def read_baseline(path: str | Path) -> Baseline:
                                    "metric": str}, keep_default_na=False,
                             na_values={"trial": [""], "seed": [""], "value": [""]})
     except (OSError, UnicodeDecodeError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
-        raise InputError(f"{path}: cannot read a baseline ({exc})") from None
+        raise InputError(f"{path}: cannot read a baseline ({exc}); write one on purpose with "
+                         "suite.update_baseline=true") from None
     meta = dict(ln[1:].strip().split(": ", 1) for ln in header if ": " in ln)
     return Baseline(check_baseline(table, str(path)), meta)
 
