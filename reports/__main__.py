@@ -1,6 +1,6 @@
 """Command line of the reports, built from stored results only.
 
-    python -m reports build RESULTS [--out DIR]
+    python -m reports build RESULTS [--out DIR] [--history PAGE]
     python -m reports compare RESULTS [RESULTS_B] --a METHOD [--b METHOD]
         [--metric shape_rms_mirror] [--min-effect 0.005] [--dataset NAME ...]
     python -m reports check RESULTS --baseline FILE [--relative X] [--floor X] [--speed X]
@@ -36,6 +36,7 @@ def _parser() -> argparse.ArgumentParser:
     p = sub.add_parser("build", help="rebuild summary.md/.csv/.tex, plots and report.html")
     p.add_argument("results", type=Path)
     p.add_argument("--out", type=Path, help="folder to write into (default: the results')")
+    p.add_argument("--history", help="a link to the history page, shown with the verdict")
 
     p = sub.add_parser("compare", help="paired comparison of two methods")
     p.add_argument("results", type=Path)
@@ -78,7 +79,7 @@ def _parser() -> argparse.ArgumentParser:
 def run(args: argparse.Namespace) -> int:
     """Do the command; the exit status."""
     if args.command == "build":
-        paths = build(args.results, args.out)
+        paths = build(args.results, args.out, history=args.history)
         print(paths["html"])
         return 0
     if args.command == "compare":
