@@ -92,15 +92,17 @@ def connect(path: str | Path, create: bool = True) -> sqlite3.Connection:
         raise InputError(f"{path}: no history store there; record runs with `python -m "
                          "bench suite=nightly` (or record=true), or give --history FILE")
     path.parent.mkdir(parents=True, exist_ok=True)
+    has_meta = "SELECT 1 FROM sqlite_master WHERE name = 'meta'"
     try:
         conn = sqlite3.connect(path, timeout=BUSY_SECONDS, isolation_level=None)
-        conn.execute("BEGIN IMMEDIATE")  # two first writers must not both create the tables
-        if not conn.execute("SELECT 1 FROM sqlite_master WHERE name = 'meta'").fetchone():
-            for statement in _TABLES.strip().split(";"):
-                if statement.strip():
-                    conn.execute(statement)
-            conn.execute("INSERT INTO meta VALUES ('schema', ?)", (str(SCHEMA),))
-        conn.execute("COMMIT")
+        if create and not conn.execute(has_meta).fetchone():
+            conn.execute("BEGIN IMMEDIATE")  # two first writers must not both make the tables
+            if not conn.execute(has_meta).fetchone():
+                for statement in _TABLES.strip().split(";"):
+                    if statement.strip():
+                        conn.execute(statement)
+                conn.execute("INSERT INTO meta VALUES ('schema', ?)", (str(SCHEMA),))
+            conn.execute("COMMIT")
         (found,) = conn.execute("SELECT value FROM meta WHERE key = 'schema'").fetchone()
     except sqlite3.DatabaseError as exc:
         raise InputError(f"{path}: not a history store of this harness ({exc})") from None
