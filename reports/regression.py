@@ -353,8 +353,8 @@ def check(current: pd.DataFrame, baseline: Baseline, rel: float = RELATIVE,
     trial by trial (see the module docstring)."""
     for name, value in (("rel", rel), ("floor", floor), ("speed", speed),
                         ("speed_long", speed_long)):
-        if not value >= 0:
-            raise InputError(f"regression threshold {name}={value}; give a number >= 0")
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0:
+            raise InputError(f"regression threshold {name}={value!r}; give a number >= 0")
     base = check_baseline(baseline.table)
     rows = (_accuracy(trial_table(current), base[base["metric"] != TIME_RATIO], rel, floor,
                       resamples, seed)

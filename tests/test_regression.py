@@ -152,6 +152,8 @@ def test_bad_baselines_and_thresholds_are_refused(tmp_path):
         read_baseline(tmp_path / "none.csv")
     with pytest.raises(InputError, match="speed=-1"):
         check(run(), Baseline(table), speed=-1)
+    with pytest.raises(InputError, match="rel='abc'; give a number >= 0"):
+        check(run(), Baseline(table), rel="abc")
 
 
 def test_verdict_files_round_trip(tmp_path):
