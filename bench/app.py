@@ -84,9 +84,10 @@ def run_single(cfg: DictConfig, out_dir: Path) -> int:
 
 def run_suite(cfg: DictConfig, out_dir: Path) -> int:
     """Every cell of the suite into one results.csv, then its report and regression check."""
-    from bench.suite import finish_suite
+    from bench.suite import finish_suite, thresholds
 
     suite = cfg.suite
+    thresholds(suite)
     results = ResultsFile(out_dir / "results.csv")
     # Command-line overrides apply to every cell, except the choices the cells make.
     base = [o for o in HydraConfig.get().overrides.task

@@ -32,6 +32,19 @@ def baseline_path(name: str) -> Path:
     return path if path.is_absolute() or path.parent != Path(".") else BASELINES / path
 
 
+def thresholds(suite: DictConfig) -> dict:
+    """The regression check's thresholds from the suite config (InputError if one is not a
+    number >= 0): checked before the cells run, so that a typo does not cost a run."""
+    from reports import regression
+
+    values = dict(rel=suite.get("accuracy_relative", regression.RELATIVE),
+                  floor=suite.get("accuracy_floor", regression.FLOOR),
+                  speed=suite.get("speed_threshold", regression.SPEED),
+                  speed_long=suite.get("speed_threshold_long", regression.SPEED_LONG))
+    regression.check_thresholds(**values)
+    return values
+
+
 def finish_suite(suite: DictConfig, df: pd.DataFrame, out_dir: Path,
                  history: str | None = None) -> int:
     """Check the baseline (or rewrite it), record the run in the history store (`history`,
@@ -56,12 +69,7 @@ def finish_suite(suite: DictConfig, df: pd.DataFrame, out_dir: Path,
             print(f"baseline rewritten: {path}")
             label = "new baseline"
         else:
-            verdict = regression.check(
-                df, regression.read_baseline(path),
-                rel=suite.get("accuracy_relative", regression.RELATIVE),
-                floor=suite.get("accuracy_floor", regression.FLOOR),
-                speed=suite.get("speed_threshold", regression.SPEED),
-                speed_long=suite.get("speed_threshold_long", regression.SPEED_LONG))
+            verdict = regression.check(df, regression.read_baseline(path), **thresholds(suite))
             verdict.write(out_dir)
             print(verdict.markdown())
     store = history or suite.get("history")

@@ -345,16 +345,20 @@ class Verdict:
         return paths
 
 
+def check_thresholds(**values) -> None:
+    """InputError unless every value is a number >= 0 (the thresholds of `check`)."""
+    for name, value in values.items():
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0:
+            raise InputError(f"regression threshold {name}={value!r}; give a number >= 0")
+
+
 def check(current: pd.DataFrame, baseline: Baseline, rel: float = RELATIVE,
           floor: float = FLOOR, speed: float = SPEED, speed_long: float = SPEED_LONG,
           resamples: int = stats.RESAMPLES,
           seed: int = stats.SEED) -> Verdict:
     """Compare results table `current` with `baseline` (read_baseline), cell by cell and
     trial by trial (see the module docstring)."""
-    for name, value in (("rel", rel), ("floor", floor), ("speed", speed),
-                        ("speed_long", speed_long)):
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0:
-            raise InputError(f"regression threshold {name}={value!r}; give a number >= 0")
+    check_thresholds(rel=rel, floor=floor, speed=speed, speed_long=speed_long)
     base = check_baseline(baseline.table)
     rows = (_accuracy(trial_table(current), base[base["metric"] != TIME_RATIO], rel, floor,
                       resamples, seed)

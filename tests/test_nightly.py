@@ -144,3 +144,13 @@ def test_nightly_catches_injected_changes_and_remembers_them(tmp_path):
     assert set(first["commit"]) == {changed} and set(first["run"]) == {3}
     page = (out / "history.html").read_text()
     assert changed in page.split('id="change-points"')[1].split('id="speed"')[0]
+
+
+def test_a_bad_threshold_is_refused_before_any_cell_runs(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "bench", "suite=nightly",
+                        "suite.speed_threshold=fast", f"out_root={tmp_path}"], cwd=tmp_path,
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2
+    assert r.stderr.strip().splitlines()[-1] == (
+        "error: regression threshold speed='fast'; give a number >= 0")
+    assert not list(tmp_path.rglob("results.csv"))
