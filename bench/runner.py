@@ -168,7 +168,7 @@ def run_trial(method: Method, sequence: Sequence, rec_template: dict, missing: s
         log.debug("trial %s failed", rec_template["trial"], exc_info=True)
         record.status, record.error = "failed", one_line(exc)
         for k in ("shape_rms", "shape_rms_mirror", "mirror_ok", "rot_err_deg", "fit_px",
-                  "reproj_px", "points", "ml_ratio"):
+                  "reproj_px", "truth_px", "points", "ml_ratio"):
             setattr(record, k, None)
         result = None
     if bound is not None and record.shape_rms_mirror is not None:
@@ -196,7 +196,8 @@ def save_reconstruction(path: Path, sequence: Sequence, result: Reconstruction) 
         arrays["K"] = np.asarray(sequence.K)
     tr = sequence.truth
     if tr is not None:
-        for key, val in (("points3d", tr.points), ("R", tr.R), ("t", tr.t)):
+        for key, val in (("points3d", tr.points), ("R", tr.R), ("t", tr.t),
+                         ("tracks_true", tr.images)):
             if val is not None:
                 arrays[key] = val
     if result.R is not None:

@@ -7,6 +7,7 @@
         [--speed-long X] [--out DIR] [--write-baseline]
     python -m reports history [--history FILE] [--out FILE] [--baseline FILE]
         [--add RESULTS ...]
+    python -m reports docs RUN_FOLDER [--page docs/papers.md]
 
 RESULTS is a results.csv, a run folder or a sweep folder. Exit status 0 on success,
 2 on bad input (one-line message), 1 on an internal error or a detected regression.
@@ -73,6 +74,10 @@ def _parser() -> argparse.ArgumentParser:
                    help="the baseline to mark (default: the nightly's)")
     p.add_argument("--add", type=Path, action="append", default=[],
                    help="record this results folder first (with its regression.csv)")
+
+    p = sub.add_parser("docs", help="put a paper suite's tables into a docs page")
+    p.add_argument("folder", type=Path, help="the run folder of python -m bench suite=KIND")
+    p.add_argument("--page", type=Path, default=Path("docs/papers.md"))
     return parser
 
 
@@ -93,6 +98,11 @@ def run(args: argparse.Namespace) -> int:
         names = (args.a, b) if results_b is None else (f"{args.results}:{args.a}",
                                                        f"{args.results_b}:{b}")
         print(comparison_markdown(result, *names, args.metric, args.min_effect))
+        return 0
+    if args.command == "docs":
+        from reports.docs import include_tables  # loads matplotlib (reports.papers)
+        for kind in include_tables(args.folder, args.page):
+            print(f"{args.page}: {kind} table from {args.folder / (kind + '.md')}")
         return 0
     if args.command == "history":
         return show_history(args)
