@@ -106,17 +106,28 @@ def reversals(R: np.ndarray, t: np.ndarray, points: np.ndarray) -> dict:
     return {"given": (R, t, points), "mirrored": (Rm, t + R @ c - Rm @ c, 2 * c - points)}
 
 
-def without_skew(sequence: Sequence) -> Sequence:
-    """The sequence seen by zero-skew cameras with the same focal lengths and principal
-    points: u' = K0 K^-1 u, an exact affine change of image coordinates per frame that keeps
-    the normalized coordinates (so the poses and points are those of the original), since
-    COLMAP's pinhole models have no skew. Reprojection is then minimized in u' (distances
-    differ from u by about skew / f, e.g. 3% on Model House). Unchanged when K has no skew."""
+def pinhole_view(sequence: Sequence) -> Sequence:
+    """The sequence (tracks (M, N, 2), K (3, 3) or (M, 3, 3)) seen by zero-skew cameras
+    with the same focal lengths whose principal points lie among the tracks: u' = K0 K^-1 u,
+    an exact affine change of image coordinates per frame that keeps the normalized
+    coordinates (so the poses and points are those of the original). COLMAP's pinhole
+    models have no skew, and its mapper reconstructs nothing from a principal point far
+    outside the image (the VGG dinosaur's K puts it at y = -1071 px on 576-px images): a
+    principal point outside the bounding box of the observed tracks moves to the box's
+    centre. Reprojection is then minimized in u': a shift keeps distances, removing skew
+    changes them by about skew / f (3% on Model House). Unchanged when nothing moves."""
     Ks = sequence.intrinsics()
-    if Ks is None or not np.any(Ks[:, 0, 1]):
+    if Ks is None:
+        return sequence
+    seen = sequence.tracks[sequence.observed()]  # (P, 2)
+    low, high = seen.min(axis=0), seen.max(axis=0)
+    pp = Ks[:, :2, 2]  # (M, 2)
+    outside = ((pp < low) | (pp > high)).any(axis=1)
+    if not np.any(Ks[:, 0, 1]) and not outside.any():
         return sequence
     K0 = Ks.copy()
     K0[:, 0, 1] = 0.0
+    K0[outside, :2, 2] = (low + high) / 2
     A = K0 @ np.linalg.inv(Ks)  # (M, 3, 3), last row (0, 0, 1)
     tracks = np.einsum("mij,mnj->mni", A[:, :2, :2], sequence.tracks) + A[:, None, :2, 2]
     K = K0[0] if np.ndim(sequence.K) == 2 else K0
@@ -152,7 +163,7 @@ class Colmap(Method):
         """tracks: (M, N, 2), K: (3, 3) or (M, 3, 3) -> R (M,3,3), t (M,3), points (N,3)."""
         self._check()
         check_array("tracks", sequence.tracks, (None, None, 2), allow_nan=True)
-        given, sequence = sequence, without_skew(sequence)
+        given, sequence = sequence, pinhole_view(sequence)
         quiet()
         pycolmap.set_random_seed(self.seed)
         if self.mode == "mapper":

@@ -16,7 +16,7 @@ from datasets.synthetic import Approach
 
 pycolmap = pytest.importorskip("pycolmap")
 from methods import colmap_db  # noqa: E402
-from methods.colmap import MIRROR, Colmap  # noqa: E402
+from methods.colmap import MIRROR, Colmap, pinhole_view  # noqa: E402
 
 K = np.array([[600.0, 0, 300], [0, 600, 300], [0, 0, 1]])
 
@@ -212,3 +212,69 @@ def test_skewed_intrinsics_are_handled_by_an_exact_change_of_image_coordinates()
     for mode in ("mapper", "bound"):
         out = score(seq, Colmap(mode=mode).reconstruct(seq))
         assert out["shape_rms"] < 1e-6 and out["reproj_px"] < 1e-6, (mode, out)
+
+
+def off_axis(K: np.ndarray) -> Sequence:
+    """An object seen 0.9 focal lengths below the principal point (K's y = -350): its tracks
+    lie in y 59 to 432 px, as the VGG dinosaur's lie 0.5 to 0.7 focal lengths below its K's."""
+    rng = np.random.default_rng(6)
+    X = rng.uniform(-1, 1, (40, 3))
+    X -= X.mean(axis=0)
+    R = np.stack([rotation_y(5.0 * m - 20) for m in range(8)])
+    t = np.tile([0.1, 5.4, 6.0], (8, 1))
+    return Sequence("off axis", project(X, R, t, K), K, truth=Truth(X, R, t))
+
+
+def test_principal_point_far_outside_the_tracks_moves_to_their_centre_exactly():
+    K = np.array([[600.0, 0, 300], [0, 610, -350], [0, 0, 1]])
+    seq = off_axis(K)
+    view = pinhole_view(seq)
+    low, high = np.nanmin(seq.tracks, axis=(0, 1)), np.nanmax(seq.tracks, axis=(0, 1))
+    assert low[1] > 50  # the principal point lies far outside the tracks
+    assert view.K.shape == (3, 3)
+    np.testing.assert_array_equal(view.K[:2, :2], K[:2, :2])
+    np.testing.assert_allclose(view.K[:2, 2], (low + high) / 2, rtol=0, atol=1e-12)
+    back = K @ np.linalg.inv(view.K)  # u' = K0 K^-1 u, so u = K K0^-1 u'
+    u = np.einsum("ij,mnj->mni", back[:2, :2], view.tracks) + back[:2, 2]
+    np.testing.assert_allclose(u, seq.tracks, rtol=0, atol=1e-10)
+    for mode in ("mapper", "bound"):
+        rec = Colmap(mode=mode).reconstruct(seq)
+        out = score(seq, rec)  # in the original K and pixels
+        assert out["shape_rms"] < 1e-6 and out["rot_err_deg"] < 1e-6, (mode, out)
+        assert out["reproj_px"] < 1e-6 and out["fit_px"] < 1e-6, (mode, out)
+        assert out["points"] == 40 and not rec.info["partial"]
+
+
+def test_per_frame_intrinsics_keep_their_shape():
+    K = np.array([[600.0, 0, 300], [0, 610, -350], [0, 0, 1]])
+    seq = off_axis(K)
+    seq = Sequence(seq.name, seq.tracks, np.tile(K, (8, 1, 1)), truth=seq.truth)
+    view = pinhole_view(seq)
+    assert view.K.shape == (8, 3, 3)
+    np.testing.assert_array_equal(view.K, np.tile(pinhole_view(off_axis(K)).K, (8, 1, 1)))
+
+
+def test_a_pinhole_view_of_a_pinhole_sequence_is_the_sequence(clean):
+    assert pinhole_view(clean) is clean
+    assert pinhole_view(Sequence("no K", clean.tracks)).K is None
+
+
+@pytest.mark.recorded
+def test_dino_with_its_cameras(data_root):
+    from bench.runner import run_trial
+    from datasets.recorded import Dino
+
+    seq = Dino(data_root).sequence(None)  # principal point (290, -1071): outside the images
+    template = dict(method="colmap", dataset="dino", trial=0, seed=0)
+    record, _ = run_trial(Colmap(), seq, template, "block")
+    assert record.status == "ok", record.error
+    assert record.points == 314
+    assert 0 < record.shape_rms_mirror < 0.1 and 0 < record.rot_err_deg < 180
+    assert 0.3 < record.reproj_px < 1.0
+    # The mapper's seed decides the basin: seed 0 ends in a local minimum at 0.90 px (shape
+    # error 0.068 with the mirror), seed 1 in the truth's, at the bound's 0.344 px.
+    best = score(seq, Colmap(seed=1).reconstruct(seq))
+    bound = score(seq, Colmap(mode="bound").reconstruct(seq))
+    assert best["shape_rms"] == pytest.approx(bound["shape_rms"], rel=1e-4)
+    assert best["shape_rms"] < 0.006 and best["rot_err_deg"] < 1.1 and best["mirror_ok"]
+    assert best["reproj_px"] == pytest.approx(bound["reproj_px"], rel=1e-6)
