@@ -108,26 +108,26 @@ def reversals(R: np.ndarray, t: np.ndarray, points: np.ndarray) -> dict:
 
 def pinhole_view(sequence: Sequence) -> Sequence:
     """The sequence (tracks (M, N, 2), K (3, 3) or (M, 3, 3)) seen by zero-skew cameras
-    with the same focal lengths whose principal points lie among the tracks: u' = K0 K^-1 u,
+    with the same focal lengths whose principal points lie in COLMAP's image: u' = K0 K^-1 u,
     an exact affine change of image coordinates per frame that keeps the normalized
     coordinates (so the poses and points are those of the original). COLMAP's pinhole
-    models have no skew, and its mapper reconstructs nothing from a principal point far
-    outside the image (the VGG dinosaur's K puts it at y = -1071 px on 576-px images): a
-    principal point outside the bounding box of the observed tracks moves to the box's
-    centre. Reprojection is then minimized in u': a shift keeps distances, removing skew
-    changes them by about skew / f (3% on Model House). Unchanged when nothing moves."""
+    models have no skew, and its mapper reconstructed nothing (on the VGG dinosaur, whose K
+    has y = -1071 px, and in tests/test_colmap.py) from a principal point outside the image
+    it is given ([0, 2 c] grown to the tracks, methods.colmap_ba), i.e. with a negative
+    coordinate: such a principal point moves to the centre of the observed tracks' bounding
+    box (one outside that box but in the image, as on `orbit`, stays). Reprojection
+    is then minimized in u': a shift keeps distances, removing skew changes them by about
+    skew / f (3% on Model House). The sequence itself when nothing changes."""
     Ks = sequence.intrinsics()
     if Ks is None:
         return sequence
-    seen = sequence.tracks[sequence.observed()]  # (P, 2)
-    low, high = seen.min(axis=0), seen.max(axis=0)
-    pp = Ks[:, :2, 2]  # (M, 2)
-    outside = ((pp < low) | (pp > high)).any(axis=1)
+    outside = (Ks[:, :2, 2] < 0).any(axis=1)  # (M,)
     if not np.any(Ks[:, 0, 1]) and not outside.any():
         return sequence
+    seen = sequence.tracks[sequence.observed()]  # (P, 2)
     K0 = Ks.copy()
     K0[:, 0, 1] = 0.0
-    K0[outside, :2, 2] = (low + high) / 2
+    K0[outside, :2, 2] = (seen.min(axis=0) + seen.max(axis=0)) / 2
     A = K0 @ np.linalg.inv(Ks)  # (M, 3, 3), last row (0, 0, 1)
     tracks = np.einsum("mij,mnj->mni", A[:, :2, :2], sequence.tracks) + A[:, None, :2, 2]
     K = K0[0] if np.ndim(sequence.K) == 2 else K0

@@ -12,7 +12,7 @@ from bench.scoring import score
 from bench.types import (ConfigError, DegenerateError, InputError, Method, Reconstruction,
                          Sequence, Truth)
 from datasets.projection import project
-from datasets.synthetic import Approach
+from datasets.synthetic import Approach, Orbit
 
 pycolmap = pytest.importorskip("pycolmap")
 from methods import colmap_db  # noqa: E402
@@ -256,6 +256,9 @@ def test_per_frame_intrinsics_keep_their_shape():
 
 def test_a_pinhole_view_of_a_pinhole_sequence_is_the_sequence(clean):
     assert pinhole_view(clean) is clean
+    orbit = Orbit().sequence(np.random.default_rng(0))  # off-axis: (300, 300) left of x 301+
+    assert np.nanmin(orbit.tracks[..., 0]) > orbit.K[0, 2]
+    assert pinhole_view(orbit) is orbit
     assert pinhole_view(Sequence("no K", clean.tracks)).K is None
 
 
