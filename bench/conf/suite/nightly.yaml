@@ -1,7 +1,7 @@
 # The nightly regression matrix: every method on the generated sequences with enough trials
-# to be stable, COLMAP on two of them, and the recorded sequences when the data root is
-# there. Compared trial by trial with reports/baselines/nightly.csv (regression.csv and
-# regression.md in the run folder; exit 1 on a regression) and recorded in the history
+# to be stable, COLMAP on two of them, and a small block of the recorded sequences (3-D,
+# image and pixel truth) when the data root is there. Compared trial by trial with
+# reports/baselines/nightly.csv (regression.csv and regression.md in the run folder; exit 1 on a regression) and recorded in the history
 # store. Rewrite the baseline on purpose with:
 #   python -m bench suite=nightly suite.update_baseline=true
 name: nightly
@@ -29,9 +29,16 @@ blocks:
     datasets: [house]
     overrides: [dataset.frames=null, dataset.complete=false, missing=complete]
     recorded: true
-  - methods: [orthographic]
+  - methods: [orthographic, para]
     datasets: [dino]
     overrides: [missing=complete]
+    recorded: true
+  - methods: [weak, colmap]
+    datasets: [wadham]
+    overrides: [missing=complete]
+    recorded: true
+  - methods: [weak, symmetric]
+    datasets: [hopkins, cmu_house]
     recorded: true
 shards: 1           # with -m suite.shard=0,...,shards-1: the cells split over jobs
 shard: null
