@@ -1,8 +1,8 @@
 # The nightly regression matrix: every method on the generated sequences with enough trials
 # to be stable, COLMAP on two of them, and a small block of the recorded sequences (3-D,
 # image and pixel truth) when the data root is there. Compared trial by trial with
-# reports/baselines/nightly.csv (regression.csv and regression.md in the run folder; exit 1 on a regression) and recorded in the history
-# store. Rewrite the baseline on purpose with:
+# reports/baselines/nightly.csv (regression.csv and regression.md in the run folder; exit 1
+# on a regression) and recorded in the history store. Rewrite the baseline on purpose with:
 #   python -m bench suite=nightly suite.update_baseline=true
 name: nightly
 trials: 40
