@@ -18,7 +18,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from bench import reportproc
 from bench.records import ResultsFile
-from bench.runner import reference_seconds, run_cell
+from bench.runner import run_cell
 from bench.types import ConfigError, HarnessError
 
 if TYPE_CHECKING:
@@ -79,25 +79,30 @@ def run_single(cfg: DictConfig, out_dir: Path) -> int:
     overrides = list(hc.overrides.task)
     m = label("method", hc.runtime.choices["method"], overrides)
     d = label("dataset", hc.runtime.choices["dataset"], overrides)
-    run_cell(cfg, m, d, ResultsFile(out_dir / "results.csv"), out_dir, compose_method,
-             reference_seconds())
+    run_cell(cfg, m, d, ResultsFile(out_dir / "results.csv"), out_dir, compose_method)
     # In a sweep the cells only summarize; bench.callbacks builds one report at the end.
     if HydraConfig.get().mode != RunMode.RUN:
         write_outputs(out_dir, full=False)
-    elif reportproc.build(out_dir):  # the report process started with the command built it
+        return 0
+    if reportproc.build(out_dir):  # the report process started with the command built it
         print_summary(out_dir / "summary.md", out_dir)
     else:
         write_outputs(out_dir)
+    if cfg.get("record") and cfg.get("history"):
+        from reports.history import record_run
+        from reports.results import load_results
+
+        record_run(cfg.history, load_results(out_dir / "results.csv"), folder=str(out_dir))
     return 0
 
 
 def run_suite(cfg: DictConfig, out_dir: Path) -> int:
     """Every cell of the suite into one results.csv, then its report and regression check."""
-    from bench.suite import finish_suite
+    from bench.suite import finish_suite, thresholds
 
     suite = cfg.suite
+    thresholds(suite)
     results = ResultsFile(out_dir / "results.csv")
-    ref = reference_seconds()
     # Command-line overrides apply to every cell, except the choices the cells make.
     base = [o for o in HydraConfig.get().overrides.task
             if o.split("=", 1)[0].lstrip("+~") not in ("suite", "method", "dataset")
@@ -113,7 +118,7 @@ def run_suite(cfg: DictConfig, out_dir: Path) -> int:
         d = label("dataset", overrides[1].split("=", 1)[1], overrides)
         log.info("[%d/%d] %s on %s", i, len(cells), m, d)
         try:
-            run_cell(cell_cfg, m, d, results, out_dir, compose_method, ref)
+            run_cell(cell_cfg, m, d, results, out_dir, compose_method)
         except ConfigError as exc:
             if not recorded:
                 raise
@@ -121,7 +126,7 @@ def run_suite(cfg: DictConfig, out_dir: Path) -> int:
     df = write_outputs(out_dir, full=False)
     if shard is not None:
         return 0  # bench.callbacks finishes the suite on the combined table
-    return finish_suite(suite, df, out_dir)
+    return finish_suite(suite, df, out_dir, cfg.history if cfg.get("record") else None)
 
 
 def main(cfg: DictConfig) -> int:

@@ -20,6 +20,8 @@ data_root: ${oc.env:BENCH_DATA_ROOT,null}  # recorded data; null: the per-user c
 max_file_bytes: null  # a sequence file's arrays may take at most this (e.g. 2G; null: env
                       #   BENCH_MAX_FILE_BYTES, else 1/6 of the available memory)
 out_root: outputs
+history: ${out_root}/history.sqlite  # the history store (SQLite) that runs are recorded in
+record: false       # true: record this run in the history too (the nightly always is)
 
 hydra:
   callbacks:
