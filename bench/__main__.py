@@ -58,6 +58,13 @@ def cli() -> None:
     except (HydraException, OmegaConfBaseException) as exc:
         print(f"error: {_one_line(exc)}", file=sys.stderr)
         sys.exit(2)
+    except Exception as exc:
+        from bench.callbacks import launch_failure
+
+        code = launch_failure(exc)  # cluster jobs that died: an incomplete sweep, no traceback
+        if code is None:
+            raise
+        sys.exit(code)
 
 
 if __name__ == "__main__":

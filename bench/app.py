@@ -52,6 +52,33 @@ def suite_cells(suite: DictConfig) -> list[tuple[list[str], int, bool]]:
     return cells
 
 
+def shard_cells(cells: list, shards, shard) -> list:
+    """The cells that job `shard` of a suite split over `shards` jobs runs: every
+    shards-th cell from cell `shard` (all of them when `shard` is None).
+
+    Raises ConfigError unless `shards` is an integer from 1 to len(cells) and `shard`
+    None or an integer in [0, shards).
+    """
+    def whole(x) -> bool:
+        return isinstance(x, int) and not isinstance(x, bool)
+
+    if not whole(shards) or not 1 <= shards <= len(cells):
+        raise ConfigError(f"suite.shards={shards!r} is not valid; valid: an integer from 1 "
+                          f"to {len(cells)} (the suite's cells)")
+    if shard is None:
+        return cells
+    if not whole(shard) or not 0 <= shard < shards:
+        raise ConfigError(f"suite.shard={shard!r} is not valid; valid: an integer from 0 to "
+                          f"{shards - 1} (suite.shards={shards})")
+    return cells[shard::shards]
+
+
+def cell_labels(overrides: list[str]) -> tuple[str, str]:
+    """(method label, dataset label) of a suite cell's overrides (see suite_cells)."""
+    return (label("method", overrides[0].split("=", 1)[1], overrides),
+            label("dataset", overrides[1].split("=", 1)[1], overrides))
+
+
 def write_outputs(out_dir: Path, full: bool = True) -> pd.DataFrame:
     """summary.md (with full=True also the plots and report.html) from the run's
     results.csv; print the summary table."""
@@ -89,15 +116,12 @@ def run_suite(cfg: DictConfig, out_dir: Path) -> int:
     base = [o for o in HydraConfig.get().overrides.task
             if o.split("=", 1)[0].lstrip("+~") not in ("suite", "method", "dataset")
             and not o.startswith("suite.")]
-    cells = suite_cells(suite)
-    shard = suite.get("shard")
-    if shard is not None:  # one job of a sharded suite: every shards-th cell
-        cells = cells[int(shard)::int(suite.get("shards", 1))]
+    shard = suite.get("shard")  # one job of a sharded suite: every shards-th cell
+    cells = shard_cells(suite_cells(suite), suite.get("shards", 1), shard)
     for i, (overrides, trials, recorded) in enumerate(cells, 1):
         cell_cfg = compose(config_name="config", overrides=base + overrides +
                            [f"trials={trials}"])
-        m = label("method", overrides[0].split("=", 1)[1], overrides)
-        d = label("dataset", overrides[1].split("=", 1)[1], overrides)
+        m, d = cell_labels(overrides)
         log.info("[%d/%d] %s on %s", i, len(cells), m, d)
         try:
             run_cell(cell_cfg, m, d, results, out_dir, compose_method, ref)

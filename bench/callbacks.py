@@ -1,4 +1,5 @@
-"""Hydra callbacks of the harness.
+"""Hydra callbacks of the harness: one table and one report for a whole multirun, and the
+multirun's exit status.
 
 Enable in the config with::
 
@@ -6,40 +7,220 @@ Enable in the config with::
       callbacks:
         combine_report:
           _target_: bench.callbacks.CombineReport
+
+Exit status of a multirun: 0 passed, 1 regressed (a suite's regression check), 2 bad input
+or configuration (a shard setting is checked before any job starts), 3 incomplete: a shard
+of a sharded suite did not finish or a cluster job died. An incomplete sweep still combines
+and checks what finished, and says what is missing and how to resume it.
 """
 from __future__ import annotations
 
 import logging
+import shlex
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
+from hydra.core.override_parser.overrides_parser import OverridesParser
+from hydra.core.utils import JobReturn, JobStatus
 from hydra.experimental.callback import Callback
+from hydra.types import RunMode
 from omegaconf import DictConfig
 
+from bench.app import cell_labels, shard_cells, suite_cells
+from bench.types import ConfigError, HarnessError
 from reports.report import combine
 
 log = logging.getLogger(__name__)
 
+INCOMPLETE = 3
+#: Written into a shard job's folder when the job finished all its cells: "K of N".
+SHARD_DONE = "shard-done"
+#: How often to ask the cluster whether the jobs still running have ended.
+POLL_SECONDS = 2.0
 
-class CombineReport(Callback):
-    """At the end of a multirun, combine the cells' results.csv into one table and one
-    report at the sweep folder (reports.report.combine) and print the report's path."""
+# The config of the multirun running in this process (for launch_failure) and its start.
+_running: tuple[DictConfig, float] | None = None
 
-    def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
-        sweep_dir = Path(config.hydra.sweep.dir)
-        if not any(sweep_dir.glob("*/results.csv")):
-            # every cell failed before its first trial (each said why): exit as bad input.
-            # SystemExit passes Hydra's callback guard, which turns exceptions into warnings.
-            print(f"error: no cell of the sweep {sweep_dir} produced results", file=sys.stderr)
-            raise SystemExit(2)
+
+def sweep_shards(config: DictConfig) -> tuple[int, list[int]] | None:
+    """(suite.shards, the shards the sweep runs) for a multirun of a sharded suite, None for
+    any other multirun. Reads the sweep's overrides, so it needs no launcher.
+
+    Raises ConfigError when suite.shards or a swept suite.shard is not valid (see
+    bench.app.shard_cells).
+    """
+    if config.get("suite") is None:
+        return None
+    values = {"suite.shards": [config.suite.get("shards", 1)],
+              "suite.shard": [config.suite.get("shard")]}
+    for override in OverridesParser.create().parse_overrides(list(config.hydra.overrides.task)):
+        key = override.key_or_group.lstrip("+~")
+        if key in values:
+            values[key] = (list(override.sweep_iterator()) if override.is_sweep_override()
+                           else [override.value()])
+    if len(values["suite.shards"]) != 1:
+        raise ConfigError(f"suite.shards takes one value in a sweep, not "
+                          f"{','.join(map(str, values['suite.shards']))}; valid: one positive "
+                          "integer, with the shards swept as suite.shard")
+    (shards,) = values["suite.shards"]
+    cells = suite_cells(config.suite)
+    for shard in values["suite.shard"]:
+        shard_cells(cells, shards, shard)
+    run = [s for s in values["suite.shard"] if s is not None]
+    return (shards, run) if run else None
+
+
+def missing_shards(sweep_dir: Path, shards: int) -> list[int]:
+    """The shards of 0..shards-1 whose job did not write SHARD_DONE below `sweep_dir`."""
+    done = set()
+    for marker in sweep_dir.glob(f"*/{SHARD_DONE}"):
+        shard, _, total = marker.read_text().split()
+        if int(total) == shards:
+            done.add(int(shard))
+    return sorted(set(range(shards)) - done)
+
+
+def resume_command(config: DictConfig, shards: int | None) -> str:
+    """The command line that reruns this multirun into its own folder, computing only what
+    is missing (resume=true); with `shards`, over all the suite's shards."""
+    drop = ("resume", "hydra.sweep.dir", "hydra.mode", "suite.shard")
+    keep = [o for o in list(config.hydra.overrides.hydra) + list(config.hydra.overrides.task)
+            if o.split("=", 1)[0].lstrip("+~") not in drop]
+    if shards is not None:
+        keep.append(f"suite.shard=range({shards})")
+    words = ["python", "-m", "bench", "-m", *keep, "resume=true",
+             f"hydra.sweep.dir={config.hydra.sweep.dir}"]
+    return " ".join(shlex.quote(w) for w in words)
+
+
+def incomplete_message(config: DictConfig, sharding: tuple[int, list[int]] | None,
+                       missing: list[int], failed: list[str]) -> str:
+    """What is missing (shards and their cells, failed jobs) and how to complete it."""
+    lines = [f"failed {line}" for line in failed]
+    shards = sharding[0] if sharding else None
+    if missing:
+        cells = suite_cells(config.suite)
+        lines.append(f"incomplete: shard{'s' if len(missing) > 1 else ''} "
+                     f"{', '.join(map(str, missing))} of suite.shards={shards} did not finish")
+        for shard in missing:
+            names = [" on ".join(cell_labels(o)) for o, _, _ in shard_cells(cells, shards, shard)]
+            lines.append(f"  shard {shard}: {', '.join(names)}")
+    else:
+        lines.append("incomplete: some jobs of the sweep did not finish")
+    lines.append(f"resume (computes only what is missing): {resume_command(config, shards)}")
+    return "\n".join(lines)
+
+
+def finish_sweep(config: DictConfig, failed: list[str]) -> int:
+    """Combine what the sweep's jobs wrote, finish a suite on it, and return the exit
+    status; `failed` holds one line per cluster job that died."""
+    sweep_dir = Path(config.hydra.sweep.dir)
+    sharding = sweep_shards(config)
+    missing = missing_shards(sweep_dir, sharding[0]) if sharding else []
+    code = 0
+    if any(sweep_dir.glob("*/results.csv")):
         report = combine(sweep_dir)
         if config.get("suite") is not None:  # a sharded suite: its report and regression check
             from bench.suite import finish_suite
             from reports.results import load_results
 
             code = finish_suite(config.suite, load_results(sweep_dir), sweep_dir)
-            if code:
-                raise SystemExit(code)
         # the command's answer for the user, like Hydra's own launch lines
         log.info("combined report: %s", report)
+    elif not (missing or failed):
+        # every cell failed before its first trial (each said why): exit as bad input
+        print(f"error: no cell of the sweep {sweep_dir} produced results", file=sys.stderr)
+        return 2
+    if missing or failed:
+        print(incomplete_message(config, sharding, missing, failed), file=sys.stderr)
+        return INCOMPLETE
+    return code
+
+
+def _job_shard(config: DictConfig) -> int | None:
+    suite = config.get("suite")
+    return suite.get("shard") if suite is not None else None
+
+
+class CombineReport(Callback):
+    """Checks a sharded suite's shards before any job starts; marks each shard job that
+    finished; at the end of the multirun, finish_sweep. The exit statuses pass Hydra's
+    callback guard (which turns exceptions into warnings) as SystemExit."""
+
+    def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
+        global _running
+        try:
+            sweep_shards(config)
+        except ConfigError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            raise SystemExit(exc.exit_code) from None
+        _running = (config, time.time())
+
+    def on_job_start(self, config: DictConfig, **kwargs: Any) -> None:
+        if config.hydra.mode == RunMode.MULTIRUN and _job_shard(config) is not None:
+            # a resumed sweep: the job's folder may hold the mark of an earlier run
+            (Path(config.hydra.runtime.output_dir) / SHARD_DONE).unlink(missing_ok=True)
+
+    def on_job_end(self, config: DictConfig, job_return: JobReturn, **kwargs: Any) -> None:
+        shard = _job_shard(config)
+        if (config.hydra.mode == RunMode.MULTIRUN and shard is not None
+                and job_return.status == JobStatus.COMPLETED and job_return._return_value == 0):
+            (Path(config.hydra.runtime.output_dir) / SHARD_DONE).write_text(
+                f"{shard} of {config.suite.shards}\n")
+
+    def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
+        global _running
+        _running = None
+        try:
+            code = finish_sweep(config, [])
+        except HarnessError as exc:
+            print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
+            code = exc.exit_code
+        except Exception:  # Hydra would turn it into a warning and exit 0
+            log.exception("finishing the sweep failed")
+            code = 1
+        if code:
+            raise SystemExit(code)
+
+
+def launch_failure(exc: BaseException) -> int | None:
+    """After the launcher of this process's multirun raised because cluster jobs died
+    (submitit's UncompletedJobError): wait for the sweep's other jobs to end, report each
+    dead job in one line (job id, state, shard), finish the sweep; return its exit status.
+    None when `exc` is anything else (the caller re-raises it)."""
+    global _running
+    if _running is None or type(exc).__name__ != "UncompletedJobError":
+        return None
+    config, started = _running
+    _running = None
+    failed = []
+    if str(config.hydra.launcher.get("_target_", "")).endswith("SlurmLauncher"):
+        failed = [f"job {job_id}: {state} ({overrides})" for job_id, state, overrides in
+                  dead_jobs(Path(config.hydra.launcher.submitit_folder).parent, started)]
+    return finish_sweep(config, failed or [" ".join(str(exc).split())])
+
+
+def dead_jobs(folder: Path, since: float) -> list[tuple[str, str, str]]:
+    """(job id, cluster state, the job's overrides) of the submitit jobs under `folder`
+    submitted after `since` that ended without a result; waits for all to end."""
+    import submitit
+    from submitit.core.utils import DelayedSubmission
+
+    submitted = sorted((p for p in folder.glob("*/*_submitted.pkl")
+                        if p.stat().st_mtime >= since), key=lambda p: p.parent.name)
+    jobs = {p.parent.name: submitit.SlurmJob(folder / p.parent.name, p.parent.name)
+            for p in submitted}
+    while not all(job.done(force_check=True) for job in jobs.values()):
+        time.sleep(POLL_SECONDS)
+    dead = []
+    for path in submitted:
+        job = jobs[path.parent.name]
+        if job.paths.result_pickle.exists():
+            continue
+        overrides = DelayedSubmission.load(path).args[0]
+        dead.append((job.job_id, job.state, " ".join(o for o in overrides
+                                                     if o.startswith("suite.shard="))
+                     or " ".join(overrides)))
+    return dead
