@@ -7,13 +7,15 @@
 # Everything (configs, state, spool, logs, pid files, the accounting database) lives under
 # DIR (default: $SLURM_CLUSTER_DIR, else $TMPDIR/affine-bench-slurm); nothing goes through
 # systemd or /etc. Commands reach the cluster with `export SLURM_CONF=DIR/slurm.conf`, which
-# `start` prints. Needs root and Debian's slurm-wlm, munge, slurmdbd and mariadb-server.
+# `start` prints. Two clusters on one machine need different ports (SLURM_CLUSTER_PORT).
+# Needs root and Debian's slurm-wlm, munge, slurmdbd and mariadb-server.
 # Accounting matters: without it submitit cannot see that a job died (it waits forever).
 set -euo pipefail
 
 cmd=${1:-}
 dir=${2:-${SLURM_CLUSTER_DIR:-${TMPDIR:-/tmp}/affine-bench-slurm}}
-db_port=${SLURM_CLUSTER_DB_PORT:-13306}
+# slurmctld, slurmd, slurmdbd and mariadbd listen on PORT .. PORT+3 (127.0.0.1 for mariadbd)
+port=${SLURM_CLUSTER_PORT:-6817}
 # started last, stopped first
 daemons=(slurmd slurmctld slurmdbd mariadbd munged)
 
@@ -37,6 +39,9 @@ write_configs() {
     cpus=$(nproc)
     cat >"$dir/slurm.conf" <<EOF
 ClusterName=affinebench
+SlurmctldPort=$port
+SlurmdPort=$((port + 1))
+AccountingStoragePort=$((port + 2))
 SlurmctldHost=$host(127.0.0.1)
 SlurmUser=root
 AuthType=auth/munge
@@ -65,10 +70,11 @@ EOF
 AuthType=auth/munge
 AuthInfo=socket=$dir/munge/munge.socket
 DbdHost=localhost
+DbdPort=$((port + 2))
 SlurmUser=root
 StorageType=accounting_storage/mysql
 StorageHost=127.0.0.1
-StoragePort=$db_port
+StoragePort=$((port + 3))
 StorageUser=slurm
 StoragePass=slurm
 StorageLoc=slurm_acct_db
@@ -102,7 +108,7 @@ start() {
         mariadb-install-db "${db[@]}" --user=mysql --auth-root-authentication-method=socket \
             >"$dir/log/mariadb-install.log" 2>&1
     fi
-    runuser -u mysql -- mariadbd "${db[@]}" --port="$db_port" --bind-address=127.0.0.1 \
+    runuser -u mysql -- mariadbd "${db[@]}" --port=$((port + 3)) --bind-address=127.0.0.1 \
         --pid-file="$dir/mysql/mariadbd.pid" --log-error="$dir/log/mariadbd.log" \
         </dev/null >/dev/null 2>&1 &
     ln -sf "$dir/mysql/mariadbd.pid" "$(pid_file mariadbd)"

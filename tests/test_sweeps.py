@@ -1,5 +1,6 @@
 """Sweeps: identical results whichever launcher ran them; the regression check of a suite."""
 import os
+import shlex
 import subprocess
 import sys
 
@@ -16,11 +17,16 @@ def bench(cwd, *args, env=None):
                           text=True, timeout=600, env=env)
 
 
-def combined(cwd):
-    (sweep,) = (cwd / "out" / "sweeps").iterdir()
-    df = pd.read_csv(sweep / "results.csv")
+def table(path):
+    """A results.csv without its timings, in a fixed row order."""
+    df = pd.read_csv(path)
     return df.sort_values(["method", "dataset", "trial"]).drop(columns=TIMING).reset_index(
         drop=True)
+
+
+def combined(cwd):
+    (sweep,) = (cwd / "out" / "sweeps").iterdir()
+    return table(sweep / "results.csv")
 
 
 def test_launchers_give_the_same_results(tmp_path):
@@ -91,3 +97,75 @@ def test_suite_passes_its_own_baseline_and_catches_an_injected_regression(tmp_pa
     assert "Regression check: REGRESSED" in r.stdout
     assert "accuracy: weak on approach" in r.stdout
     assert "para on approach" not in r.stdout.split("REGRESSED", 1)[1].split("Accuracy:")[0]
+
+
+SHARDED_SUITE = """
+name: mini
+trials: 3
+blocks:
+  - methods: [weak, para]
+    datasets: [approach, christy]
+shards: 1
+shard: null
+"""
+
+
+def sharded_suite(tmp_path):
+    """The overrides that select a 4-cell suite without a baseline, written under tmp_path."""
+    conf = tmp_path / "conf" / "suite"
+    conf.mkdir(parents=True)
+    (conf / "mini.yaml").write_text(SHARDED_SUITE)
+    return ["suite=mini", f"hydra.searchpath=[file://{tmp_path / 'conf'}]"]
+
+
+@pytest.mark.parametrize("shards, shard, message", [
+    ("2", "range(3)", "suite.shard=2 is not valid; valid: an integer from 0 to 1 (suite.shards=2)"),
+    ("2", "-1", "suite.shard=-1 is not valid; valid: an integer from 0 to 1 (suite.shards=2)"),
+    ("0", "0,1", "suite.shards=0 is not valid; valid: an integer from 1 to 4 (the suite's cells)"),
+])
+def test_a_bad_shard_setting_exits_2_with_one_line_before_any_job(tmp_path, shards, shard,
+                                                                  message):
+    r = bench(tmp_path, "-m", *sharded_suite(tmp_path), f"suite.shards={shards}",
+              f"suite.shard={shard}", "hydra/launcher=joblib")
+    assert r.returncode == 2, r.stderr[-3000:]
+    assert (r.stdout, r.stderr) == ("", f"error: {message}\n")
+    assert not (tmp_path / "out").exists()  # no job ran: not even the sweep folder is there
+
+
+def test_a_shard_out_of_range_in_a_single_run_exits_2(tmp_path):
+    r = bench(tmp_path, *sharded_suite(tmp_path), "suite.shards=2", "suite.shard=2")
+    assert r.returncode == 2
+    assert r.stderr == ("error: suite.shard=2 is not valid; valid: an integer from 0 to 1 "
+                        "(suite.shards=2)\n")
+    assert not list((tmp_path / "out").rglob("results.csv"))
+
+
+def resume_words(stderr):
+    """The resume command that an incomplete sweep printed, as arguments of `python`."""
+    (line,) = [x for x in stderr.splitlines() if x.startswith("resume ")]
+    words = shlex.split(line.split(": ", 1)[1])
+    assert words[:2] == ["python", "-m"], line
+    return words[1:]
+
+
+def test_a_sweep_missing_a_shard_exits_3_and_its_resume_completes_the_table(tmp_path):
+    suite = sharded_suite(tmp_path)
+    r = bench(tmp_path, "-m", *suite, "suite.shards=2", "suite.shard=range(1)")
+    assert r.returncode == 3, r.stderr[-3000:]
+    assert "incomplete: shard 1 of suite.shards=2 did not finish\n" \
+           "  shard 1: weak on christy, para on christy\n" in r.stderr
+    assert "Traceback" not in r.stderr
+    part = combined(tmp_path)  # what finished is combined
+    assert sorted(set(zip(part.method, part.dataset))) == [("para", "approach"),
+                                                           ("weak", "approach")]
+    (sweep,) = (tmp_path / "out" / "sweeps").iterdir()
+    assert (sweep / "report.html").is_file()
+
+    r = subprocess.run([sys.executable, *resume_words(r.stderr)], cwd=tmp_path,
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    (tmp_path / "whole").mkdir()
+    r = bench(tmp_path / "whole", *suite)  # the same suite in one job
+    assert r.returncode == 0, r.stderr[-3000:]
+    (run,) = (tmp_path / "whole" / "out" / "runs").iterdir()
+    pd.testing.assert_frame_equal(combined(tmp_path), table(run / "results.csv"))
