@@ -209,7 +209,8 @@ def dead_jobs(folder: Path, since: float) -> list[tuple[str, str, str]]:
     from submitit.core.utils import DelayedSubmission
 
     submitted = sorted((p for p in folder.glob("*/*_submitted.pkl")
-                        if p.stat().st_mtime >= since), key=lambda p: p.parent.name)
+                        if p.stat().st_mtime >= since),
+                       key=lambda p: [int(n) for n in p.parent.name.split("_")])  # 7_2 < 7_10
     jobs = {p.parent.name: submitit.SlurmJob(folder / p.parent.name, p.parent.name)
             for p in submitted}
     while not all(job.done(force_check=True) for job in jobs.values()):

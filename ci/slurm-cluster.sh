@@ -90,6 +90,7 @@ start() {
         return 1
     fi
     mkdir -p "$dir"/{run,log,state,spool,munge,mysql}
+    chmod a+x "$dir"  # munged and mariadbd run as their own users (mktemp -d makes it 700)
     chown munge:munge "$dir/munge"
     chmod 755 "$dir/munge"  # munged: clients need to reach its socket
     chown mysql:mysql "$dir/mysql"
