@@ -1,7 +1,8 @@
 """What `python -m bench` does with a composed config: one cell, or a suite of cells.
 
 Exit status: 0 on success, 2 on bad input or configuration (one line naming what is
-valid), 1 on an internal failure or a detected regression.
+valid), 1 on an internal failure or a detected regression; a multirun also 3 when it is
+incomplete (bench.callbacks).
 """
 from __future__ import annotations
 
