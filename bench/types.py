@@ -11,18 +11,21 @@ Conventions (used everywhere):
 from __future__ import annotations
 
 import dataclasses
+import logging
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, Literal
 
 import numpy as np
 
-SCHEMA_VERSION = 1
+log = logging.getLogger(__name__)
+
+SCHEMA_VERSION = 2
 
 #: The columns that other tools rely on, in this order (DESIGN.md "Results").
 RESULT_COLUMNS = (
     "method", "dataset", "trial", "seed", "status", "error",
     "shape_rms", "shape_rms_mirror", "mirror_ok", "rot_err_deg",
-    "fit_px", "reproj_px", "iterations", "converged", "seconds", "frames", "points",
+    "fit_px", "reproj_px", "truth_px", "iterations", "converged", "seconds", "frames", "points",
 )
 
 #: Method needs of the camera, weakest first.
@@ -100,11 +103,14 @@ def perspective_projection(points: np.ndarray, R: np.ndarray, t: np.ndarray,
 # --------------------------------------------------------------------------- data
 @dataclass
 class Truth:
-    """Ground truth: world points (N, 3) and, where known, poses R (M, 3, 3), t (M, 3)."""
+    """Ground truth: world points (N, 3) and, where known, poses R (M, 3, 3), t (M, 3);
+    `images` (M, N, 2): the noise-free true images of every point in every frame, seen or
+    not (for `truth_px`), where known."""
 
     points: np.ndarray | None = None
     R: np.ndarray | None = None
     t: np.ndarray | None = None
+    images: np.ndarray | None = None
 
 
 @dataclass
@@ -168,8 +174,36 @@ class Sequence:
                 tr.R = check_array("R", tr.R, (M, 3, 3))
             if tr.t is not None:
                 tr.t = check_array("t", tr.t, (M, 3))
+            if tr.images is not None:
+                tr.images = check_array("tracks_true", tr.images, (M, N, 2))
             if (tr.R is None) != (tr.t is None):
                 raise InputError("R and t: give both camera-from-world poses or neither")
+        if nan.any():
+            self._check_observed(nan[..., 0])
+
+    def _check_observed(self, unseen: np.ndarray) -> None:
+        """Refuse a frame with no observed point (nothing to fit its camera to); drop, with
+        a warning, the tracks never observed (no method can place them, and a points3d list
+        longer than the tracked points is common). unseen: (M, N) mask."""
+        empty = np.flatnonzero(unseen.all(axis=1))
+        if empty.size:
+            raise InputError(f"tracks: frame {int(empty[0])} has no observed point "
+                             f"({empty.size} of {len(unseen)} frames are empty); every frame "
+                             "needs at least one")
+        lost = np.flatnonzero(unseen.all(axis=0))
+        if lost.size == 0:
+            return
+        keep = np.flatnonzero(~unseen.all(axis=0))
+        log.warning("tracks: %d of %d points are never observed (first: point %d); they are "
+                    "dropped and the others keep their order", lost.size, unseen.shape[1],
+                    lost[0])
+        if keep.size < MIN_POINTS:
+            raise InputError(f"tracks: only {keep.size} of {unseen.shape[1]} points are ever "
+                             f"observed; at least {MIN_POINTS} are needed")
+        # subset makes a new Truth: the caller's may belong to other sequences too
+        kept = self.subset(keep)
+        self.tracks, self.truth = kept.tracks, kept.truth
+        self.meta["unobserved_points"] = lost.tolist()
 
     def intrinsics(self) -> np.ndarray | None:
         """Per-frame intrinsics (M, 3, 3), or None when K is unknown."""
@@ -206,7 +240,8 @@ class Sequence:
             tr = self.truth
             truth = Truth(None if tr.points is None else tr.points[p],
                           None if tr.R is None else tr.R[f],
-                          None if tr.t is None else tr.t[f])
+                          None if tr.t is None else tr.t[f],
+                          None if tr.images is None else tr.images[f][:, p])
         return Sequence(name or self.name, self.tracks[f][:, p], K, self.principal_point,
                         truth, dict(self.meta))
 
@@ -284,7 +319,9 @@ class Method:
 def unmet_camera(method: Method, sequence: Sequence) -> str | None:
     """Why the sequence's camera cannot satisfy `method` (a skip reason), or None."""
     if method.camera == "intrinsics" and sequence.K is None:
-        return f"{type(method).__name__} needs camera intrinsics K; the sequence has none"
+        why = sequence.meta.get("why_no_K")  # e.g. the data's K is not a calibration
+        return (f"{type(method).__name__} needs camera intrinsics K; the sequence has none"
+                + (f" ({why})" if why else ""))
     if method.camera == "principal_point" and sequence.principal_points() is None:
         return (f"{type(method).__name__} needs a principal point; the sequence gives neither "
                 "K nor a principal point")

@@ -20,6 +20,7 @@ from reports.plots import base_name, params_frame
 from reports.results import errors
 
 METRIC = "shape_rms_mirror"
+KINDS = ("kanatani2007", "christy1996")  # the paper experiments, as `paper:` of a suite
 
 
 def _cell_stats(rows: pd.DataFrame) -> dict:
@@ -133,17 +134,27 @@ def christy_figure(table: pd.DataFrame, path: Path) -> Path:
 
 
 def write_paper(kind: str, df: pd.DataFrame, folder: Path) -> dict[str, Path]:
-    """Write the tables (.md, .csv) and the figure (.png) of experiment `kind`."""
+    """Write the tables (.md, .csv) and the figure (.png) of experiment `kind`; the real-data
+    suites (hopkins155, recorded: reports.realdata) have a table and no figure."""
+    from reports import realdata
+
     folder = Path(folder)
-    if kind == "kanatani2007":
+    fig = text = None
+    if kind in realdata.TABLES:
+        table = realdata.TABLES[kind](df)
+        text = realdata.markdown(table)
+    elif kind == "kanatani2007":
         table = kanatani_table(df)
         fig = kanatani_figure(df, folder / f"{kind}.png")
     elif kind == "christy1996":
         table = christy_table(df)
         fig = christy_figure(table, folder / f"{kind}.png")
     else:
-        raise ValueError(f"unknown paper experiment {kind!r}; valid: kanatani2007, christy1996")
+        raise ValueError(f"unknown paper experiment {kind!r}; valid: "
+                         f"{', '.join(KINDS + tuple(realdata.TABLES))}")
     md = folder / f"{kind}.md"
-    md.write_text(table.to_markdown(index=False, floatfmt=".4g") + "\n", encoding="utf-8")
+    md.write_text(text or table.to_markdown(index=False, floatfmt=".4g") + "\n",
+                  encoding="utf-8")
     table.to_csv(folder / f"{kind}.csv", index=False)
-    return {"md": md, "csv": folder / f"{kind}.csv", "png": fig}
+    out = {"md": md, "csv": folder / f"{kind}.csv"}
+    return out if fig is None else {**out, "png": fig}

@@ -15,7 +15,10 @@ ml_bound: false     # add ml_ratio: shape_rms over the COLMAP bound on the same 
 timeout: null       # seconds per reconstruct call (null: no limit)
 resume: false       # with the same output folder: compute only what is missing
 progress: true      # progress bar on runs longer than a couple of seconds
-data_root: ${oc.env:BENCH_DATA_ROOT,../shared/data/recorded}
+data_root: ${oc.env:BENCH_DATA_ROOT,null}  # recorded data; null: the per-user cache that
+                    #   `python -m datasets fetch NAME` fills (~/.cache/affine-bench)
+max_file_bytes: null  # a sequence file's arrays may take at most this (e.g. 2G; null: env
+                      #   BENCH_MAX_FILE_BYTES, else 1/6 of the available memory)
 out_root: outputs
 
 hydra:
