@@ -11,8 +11,8 @@ against two references timed in the same run on the same centred measurement mat
 
 Warm (a lower bound): `reconstruct` in this process, the median of --repeats timings after
 a warm-up, each of enough calls to last 20 ms. Cold (what a user gets): through the
-command line, `seconds` as results.csv reports it: at the smallest size the median trial
-of a `python -m bench dataset=approach trials=--cold-trials` run, at the other sizes one
+command line, `seconds` as results.csv reports it: at 11 x 50 the median trial of a
+`python -m bench dataset=approach trials=--cold-trials` run, at the other sizes one
 trial of the scene read from a file (`dataset=file dataset.path=... trials=1`); its
 references are timed just before and after the run.
 
@@ -368,7 +368,7 @@ def markdown(res: Result, sizes, small, large, command: str, cold_trials: int) -
             "its timings followed by one of each reference of the same size, so that the "
             "machine's drift cancels; peak is tracemalloc's peak during one call over W's "
             "bytes (2 M N 8). Cold (what a user gets): `seconds` from results.csv of "
-            f"`python -m bench`, at {small[0]}x{small[1]} the median trial of "
+            "`python -m bench`, at 11x50 the median trial of "
             f"`dataset=approach trials={cold_trials}`, at the other sizes one trial of the "
             "scene read from a file (`dataset=file dataset.path=... trials=1`); its ratios "
             "are to the references timed just before and after that run.", "",
@@ -439,7 +439,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--svd-max", type=int, default=4_000_000,
                     help="most entries of W for the SVD reference")
     ap.add_argument("--cold-trials", type=int, default=200,
-                    help="trials of the command-line run at the smallest size")
+                    help="trials of the command-line run at 11x50")
     ap.add_argument("--no-cold", action="store_true", help="warm figures only")
     ap.add_argument("--main-job", type=int, default=0, metavar="K",
                     help=f"also time `python -m bench {' '.join(MAIN_JOB)}` K times")
@@ -457,10 +457,10 @@ def main(argv: list[str] | None = None) -> int:
     sizes = sorted(args.sizes, key=lambda s: s[0] * s[1])
     args.out.mkdir(parents=True, exist_ok=True)
     res = Result()
-    for i, size in enumerate(sizes):
+    for size in sizes:
+        many = args.cold_trials if size == (11, 50) else 0  # the target's size only
         res.rows += measure_size(size, args.methods, args.repeats, args.svd_max,
-                                 args.colmap_max, rng, args.cold_trials if i == 0 else 0,
-                                 None if args.no_cold else args.out)
+                                 args.colmap_max, rng, many, None if args.no_cold else args.out)
     small = sizes[0] if sizes else None
     large = (1000, 20000) if (1000, 20000) in sizes else None
     if small == (11, 50):
