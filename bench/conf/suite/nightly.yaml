@@ -11,7 +11,8 @@ update_baseline: false
 accuracy_relative: 0.01   # regressed: the paired interval lies above 1% of the baseline mean
 accuracy_floor: 0.0001    # ... plus this (units of the metric)
 speed_threshold: 0.3      # regressed: a method's time ratio grew beyond 1.3x its baseline
-speed_threshold_long: 0.8 # ... 1.8x for methods with trials of milliseconds (time ratio >= 10)
+speed_threshold_long: 0.3 # ... for methods with trials of milliseconds (time ratio >= 10): the
+                          # same 1.3x here (docs/nightly.md); raise it where long trials drift
 history: ${history}       # every nightly is recorded in the history store
 blocks:
   - methods: [orthographic, weak, para, symmetric, affine_iterative]
