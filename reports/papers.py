@@ -143,6 +143,8 @@ def write_paper(kind: str, df: pd.DataFrame, folder: Path) -> dict[str, Path]:
     if kind in realdata.TABLES:
         table = realdata.TABLES[kind](df)
         text = realdata.markdown(table)
+        if kind == "recorded":  # the short form first (the README shows it)
+            text = realdata.markdown(realdata.at_a_glance(table)) + "\n" + text
     elif kind == "kanatani2007":
         table = kanatani_table(df)
         fig = kanatani_figure(df, folder / f"{kind}.png")

@@ -6,7 +6,8 @@
 - `leaderboard`: one row per (dataset, method), COLMAP first as the reference:
   shape_rms_mirror where the dataset has 3-D truth, truth_px where it has image truth,
   fit_px everywhere, the points scored, and the dataset's main score (the first of those
-  three it has) as a multiple of COLMAP's.
+  three it has) as a multiple of COLMAP's; `at_a_glance` shows that main score alone,
+  one row per dataset.
 
 Both are numbers (NaN where a score does not apply or the method skipped; inf for a
 failure); `markdown` prints them with 4 significant digits, '-' for NaN.
@@ -70,6 +71,17 @@ def leaderboard(df: pd.DataFrame) -> pd.DataFrame:
                 ref = value
             row[f"/ {REFERENCE}"] = value / ref if ref is not None and 0 < ref < np.inf else np.nan
             rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def at_a_glance(board: pd.DataFrame) -> pd.DataFrame:
+    """The leaderboard in one row per dataset: its main score (the first of SCORES it has)
+    per method, methods as columns (COLMAP first)."""
+    rows = []
+    for dataset, drows in board.groupby("dataset", sort=False):
+        main = next((s for s in SCORES if drows[s].notna().any()), "fit_px")
+        rows.append({"dataset": dataset, "score": main,
+                     **dict(zip(drows["method"], drows[main]))})
     return pd.DataFrame(rows)
 
 

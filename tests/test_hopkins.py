@@ -16,7 +16,7 @@ from datasets.cmu import CmuHouse
 from datasets.hopkins import Hopkins, category, load_group, sequences
 from methods.para import Para
 from methods.weak import Weak
-from reports.realdata import hopkins_table, leaderboard
+from reports.realdata import at_a_glance, hopkins_table, leaderboard
 
 CONF = Path(__file__).resolve().parents[1] / "bench" / "conf" / "dataset"
 
@@ -155,6 +155,11 @@ def test_leaderboard_puts_colmap_first_and_divides_by_it():
     assert wadham["status"].tolist() == ["partial", "ok"]
     assert np.isnan(cmu["fit_px"].iloc[0]) and cmu["fit_px"].iloc[1] == 0.8
     assert cmu["/ colmap"].isna().all()
+    glance = at_a_glance(t).set_index("dataset")
+    assert glance["score"].tolist() == ["shape_rms_mirror", "truth_px", "fit_px"]
+    assert glance.loc["house", ["colmap", "weak"]].tolist() == [0.01, 0.2]
+    assert glance.loc["wadham", ["colmap", "weak"]].tolist() == [0.5, 3.0]
+    assert np.isnan(glance.loc["cmu", "colmap"]) and glance.loc["cmu", "weak"] == 0.8
 
 
 def test_suites_cover_every_group_and_recorded_sequence():
