@@ -66,6 +66,9 @@ def cli() -> None:
     except (HydraException, OmegaConfBaseException) as exc:
         print(f"error: {_one_line(exc)}", file=sys.stderr)
         sys.exit(2)
+    except BrokenPipeError:  # the reader of stdout went away (`| head`): stop without a traceback
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        sys.exit(1)
     except Exception as exc:
         from bench.callbacks import launch_failure
 

@@ -1,4 +1,5 @@
 """The command line end to end, in a temporary folder (DESIGN.md "Command line")."""
+import os
 import subprocess
 import sys
 
@@ -112,3 +113,20 @@ def test_ml_bound_adds_the_ratio_to_the_bound_on_the_same_trial(tmp_path):
     ratio = df.groupby("method")["ml_ratio"].mean()
     # the bound is the perspective ML estimate: nobody beats it by much on average
     assert 0.95 < ratio["affine_iterative"] < 1.5 and ratio["para"] > 2.5, ratio
+
+
+def test_a_closed_stdout_stops_quietly_with_the_results_kept(tmp_path):
+    """`python -m bench ... | head`: a reader that went away is no traceback, and the
+    results stay."""
+    read_end, write_end = os.pipe()
+    os.close(read_end)  # every write to stdout now fails with EPIPE
+    try:
+        r = subprocess.run([sys.executable, "-m", "bench", "method=weak", "trials=3",
+                            "progress=false", f"out_root={tmp_path / 'out'}"], cwd=tmp_path,
+                           stdout=write_end, stderr=subprocess.PIPE, text=True, timeout=300)
+    finally:
+        os.close(write_end)
+    assert "Traceback" not in r.stderr and "BrokenPipe" not in r.stderr, r.stderr
+    assert r.returncode == 1
+    (run,) = run_dirs(tmp_path)
+    assert len(pd.read_csv(run / "results.csv")) == 3
