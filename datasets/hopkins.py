@@ -26,7 +26,7 @@ import numpy as np
 from bench.types import ConfigError, InputError, Sequence
 from datasets.matfile import load_mat, matrix
 from datasets.pba import image_camera
-from datasets.recorded import Recorded, data_file, data_folder
+from datasets.recorded import Recorded, data_folder, existing_file
 
 FOLDER = "hopkins155"
 _SUB = re.compile(r"_g\d\d$")
@@ -100,7 +100,7 @@ class Hopkins(Recorded):
         if "/" in name or name.startswith(".") or not (path / name).is_dir():
             raise ConfigError(f"dataset hopkins: unknown sequence {name!r}; valid: "
                               f"{', '.join(sequences(self.root))}")
-        file = data_file(self.root, f"{FOLDER}/{name}/{name}_truth.mat", "hopkins")
+        file = existing_file(path / name / f"{name}_truth.mat", "hopkins")
         seq = load_group(file, self.body, self.f, name)
         seq.meta.update(sequence=name, body=int(self.body))
         return seq

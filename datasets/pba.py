@@ -23,7 +23,7 @@ import numpy as np
 from bench.types import ConfigError, InputError, Sequence, Truth
 from datasets.matfile import load_mat, matrix
 from datasets.matrix import matrix_tracks
-from datasets.recorded import Recorded, data_file
+from datasets.recorded import Recorded, existing_file
 from datasets.scenes import intrinsics
 
 
@@ -48,8 +48,10 @@ def image_camera(dataset: str, image_size: Any, f: Any) -> tuple[np.ndarray | No
     return K, K[:2, 2].copy()
 
 
-def load_pba(path: Path, name: str) -> Sequence:
-    """Tracks (F, N, 2) with NaN where W is 0, and the image truth (F, N, 2) from M_true."""
+def load_pba(path: Path, name: str, K: np.ndarray | None = None,
+             principal_point: np.ndarray | None = None) -> Sequence:
+    """Tracks (F, N, 2) with NaN where W is 0, and the image truth (F, N, 2) from M_true;
+    K (3, 3) and principal_point (2,) as given."""
     mat = load_mat(path, ("M", "W", "M_true"))
     W = matrix(path, "W", mat["W"], (None, None))
     shape = W.shape
@@ -65,7 +67,7 @@ def load_pba(path: Path, name: str) -> Sequence:
     truth = matrix(path, "M_true", mat["M_true"], shape)
     tracks = matrix_tracks(np.where(seen, M, np.nan))
     try:
-        return Sequence(name, tracks, truth=Truth(images=matrix_tracks(truth)),
+        return Sequence(name, tracks, K, principal_point, Truth(images=matrix_tracks(truth)),
                         meta={"source": path.parent.name})
     except InputError as exc:
         raise InputError(f"{path}: {exc}") from None
@@ -95,11 +97,7 @@ class PbaScene(Recorded):
 
     def load(self, path: Path) -> Sequence:
         K, pp = image_camera(self.label, self.image_size, self.f)
-        seq = load_pba(data_file(self.root, f"{self.folder}/{self.file}", self.label),
-                       self.label)
-        seq.K, seq.principal_point = K, pp
-        seq.validate()
-        return seq
+        return load_pba(existing_file(path / self.file, self.label), self.label, K, pp)
 
 
 def scene(name: str, root: str, **params) -> PbaScene:

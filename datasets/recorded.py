@@ -51,13 +51,17 @@ def data_folder(root: str | os.PathLike | None, folder: str, dataset: str) -> Pa
     return path
 
 
-def data_file(root: str | os.PathLike | None, path: str, dataset: str) -> Path:
-    """The resolved `<root>/<path>` of one file, or ConfigError as data_folder's."""
-    folder, _, name = str(path).rpartition("/")
-    file = data_folder(root, folder, dataset) / name
+def existing_file(file: Path, dataset: str) -> Path:
+    """`file` (inside a folder found by data_folder), or ConfigError as data_folder's."""
     if not file.is_file():
         raise _not_found(dataset, str(file))
     return file
+
+
+def data_file(root: str | os.PathLike | None, path: str, dataset: str) -> Path:
+    """The resolved `<root>/<path>` of one file, or ConfigError as data_folder's."""
+    folder, _, name = str(path).rpartition("/")
+    return existing_file(data_folder(root, folder, dataset) / name, dataset)
 
 
 def frame_indices(frames: Any, total: int, dataset: str) -> np.ndarray:
@@ -176,7 +180,7 @@ class Dino(Recorded):
             raise InputError(f"{path / self.file}: {exc}") from None
         if self.cameras is None:
             return seq
-        file = data_file(self.root, f"{self.folder}/{self.cameras}", "dino")
+        file = existing_file(path / self.cameras, "dino")
         P = load_mat(file, ("P",))["P"].ravel()
         if len(P) != seq.frames:
             raise InputError(f"{file}: {len(P)} cameras for the {seq.frames} frames of "

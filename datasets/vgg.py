@@ -152,6 +152,7 @@ def load_vgg(folder: str | Path, layout: Layout, name: str) -> Sequence:
                          "of matches (one per point)")
     tracks = np.full((V, N, 2), np.nan)
     cameras = np.empty((V, 3, 4))
+    paths = [folder / layout.cameras.format(v + layout.first) for v in range(V)]
     for v in range(V):
         corners_path = folder / layout.corners.format(v + layout.first)
         corners, _ = read_numbers(corners_path, 2)
@@ -162,8 +163,7 @@ def load_vgg(folder: str | Path, layout: Layout, name: str) -> Sequence:
             raise InputError(f"{matches_path}:{lines[r]}: corner index {index[r, v]} in column "
                              f"{v + 1} is out of range; {corners_path} has {len(corners)} corners")
         tracks[v, seen] = corners[index[seen, v]]
-        cameras[v] = read_camera(folder / layout.cameras.format(v + layout.first))
-    paths = [folder / layout.cameras.format(v + layout.first) for v in range(V)]
+        cameras[v] = read_camera(paths[v])
     K, R, t, points, reflected = metric_cameras(cameras, points, ~np.isnan(tracks[..., 0]),
                                                 paths, folder)
     try:
