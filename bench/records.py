@@ -51,12 +51,14 @@ def package_version() -> str:
         return "unknown"
 
 
-def _git(*args: str) -> subprocess.CompletedProcess | None:
+def git_output(*args: str) -> bytes | None:
+    """What `git ARGS` prints in the harness's source tree, or None when git fails."""
     try:
-        return subprocess.run(["git", *args], cwd=Path(__file__).parent, capture_output=True,
-                              timeout=5)
+        out = subprocess.run(["git", *args], cwd=Path(__file__).parent, capture_output=True,
+                             timeout=5)
     except (OSError, subprocess.SubprocessError):
         return None
+    return out.stdout if out.returncode == 0 else None
 
 
 @functools.cache
@@ -66,14 +68,14 @@ def git_commit() -> str:
     A tree whose code differs from that commit (tracked files of the packages and
     pyproject.toml; untracked files are not seen) gets `+dirty.` and a digest of the
     difference appended: the same edits give the same version, other edits another."""
-    head = _git("rev-parse", "HEAD")
-    if head is None or head.returncode != 0:
+    head = git_output("rev-parse", "HEAD")
+    if head is None:
         return ""
-    commit = head.stdout.decode().strip()
-    diff = _git("diff", "HEAD", "--no-ext-diff", "--binary", "--", ":/bench", ":/methods",
-                ":/datasets", ":/reports", ":/pyproject.toml")
-    if diff is not None and diff.returncode == 0 and diff.stdout:
-        commit += "+dirty." + hashlib.sha256(diff.stdout).hexdigest()[:12]
+    commit = head.decode().strip()
+    diff = git_output("diff", "HEAD", "--no-ext-diff", "--binary", "--", ":/bench",
+                      ":/methods", ":/datasets", ":/reports", ":/pyproject.toml")
+    if diff:
+        commit += "+dirty." + hashlib.sha256(diff).hexdigest()[:12]
     return commit
 
 
@@ -83,7 +85,7 @@ def sequence_digest(sequence) -> str:
     h = hashlib.sha256(str(sequence.name).encode())
     truth = sequence.truth
     for a in (sequence.tracks, sequence.K, sequence.principal_point,
-              *((truth.points, truth.R, truth.t) if truth is not None else ())):
+              *((truth.points, truth.R, truth.t, truth.images) if truth is not None else ())):
         h.update(b"-" if a is None else repr(a.shape).encode() + a.tobytes())
     return h.hexdigest()[:16]
 

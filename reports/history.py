@@ -19,7 +19,6 @@ import logging
 import os
 import platform
 import sqlite3
-import subprocess
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from importlib import metadata
@@ -28,6 +27,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from bench.records import git_output
 from bench.types import InputError
 from reports.regression import (ROUNDING, TIME_RATIO, VERDICT_COLUMNS, Baseline,
                                 anchor, cell_mean, time_ratios, trial_table)
@@ -59,20 +59,11 @@ CREATE TABLE verdicts (run INTEGER NOT NULL REFERENCES runs(id), method TEXT,
 """
 
 
-def _git(*args: str) -> str | None:
-    try:
-        out = subprocess.run(["git", *args], cwd=Path(__file__).parent, capture_output=True,
-                             text=True, timeout=5)
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return out.stdout if out.returncode == 0 else None
-
-
 def provenance(results: pd.DataFrame) -> dict:
     """commit (of the results' rows), dirty (uncommitted changes to tracked files of the
     source tree, None if unknown), versions and machine: what a run is keyed by."""
     commits = sorted(set(results["commit"].dropna().astype(str)) - {""})
-    status = _git("status", "--porcelain", "--untracked-files=no")
+    status = git_output("status", "--porcelain", "--untracked-files=no")
     versions = {"python": platform.python_version()}
     for name in PACKAGES:
         try:
@@ -393,10 +384,12 @@ def history_html(hist: History, baseline: Baseline | None = None,
 
 
 def write_page(store: str | Path, out: str | Path | None = None,
-               baseline: Baseline | None = None) -> Path:
-    """Write the history page of `store` (default: history.html beside it)."""
+               baseline: Baseline | None = None, hist: History | None = None) -> Path:
+    """Write the history page of `store` (default: history.html beside it); `hist`: the
+    store already loaded."""
     out = Path(out) if out is not None else Path(store).with_name(PAGE_FILE)
-    out.write_text(history_html(load(store), baseline), encoding="utf-8")
+    out.write_text(history_html(load(store) if hist is None else hist, baseline),
+                   encoding="utf-8")
     log.info("history page written to %s", out)
     return out
 

@@ -3,14 +3,14 @@ the reports keep rows of one label but different identities apart."""
 from __future__ import annotations
 
 import logging
-import subprocess
 
+import numpy as np
 import pandas as pd
 import pytest
 
 from bench import records
-from bench.records import Record, ResultsFile, differences, identity
-from bench.types import ConfigError
+from bench.records import Record, ResultsFile, differences, identity, sequence_digest
+from bench.types import ConfigError, Sequence, Truth
 from reports.report import combine
 from reports.results import load_results
 from reports.tables import summary_table
@@ -123,7 +123,7 @@ def test_a_combined_sweep_keeps_rows_and_tells_identities_apart(tmp_path):
 
 
 class Git:
-    """Stands in for the git command: `rev-parse HEAD` and `diff HEAD` answers."""
+    """Stands in for records.git_output: what `rev-parse HEAD` and `diff HEAD` print."""
 
     def __init__(self, head: bytes | None, diff: bytes = b""):
         self.head, self.diff = head, diff
@@ -131,14 +131,13 @@ class Git:
     def __call__(self, *args):
         if self.head is None:
             return None  # no git on the machine
-        out = self.head if args[0] == "rev-parse" else self.diff
-        return subprocess.CompletedProcess(args, 0, stdout=out, stderr=b"")
+        return self.head if args[0] == "rev-parse" else self.diff
 
 
 @pytest.mark.parametrize("diff", [b"", b"-a\n+b\n"], ids=["clean", "dirty"])
 def test_the_code_version_sees_a_dirty_tree(monkeypatch, diff):
     def commit(head, changes):
-        monkeypatch.setattr(records, "_git", Git(head, changes))
+        monkeypatch.setattr(records, "git_output", Git(head, changes))
         return records.git_commit.__wrapped__()
 
     sha = "0123456789abcdef0123456789abcdef01234567"
@@ -150,3 +149,16 @@ def test_the_code_version_sees_a_dirty_tree(monkeypatch, diff):
         assert commit(sha.encode(), diff) == version  # the same edits: the same version
         assert commit(sha.encode(), diff + b"+c\n") != version
     assert commit(None, b"") == ""
+
+
+def test_the_data_digest_sees_every_array_of_the_input():
+    rng = np.random.default_rng(0)
+    tracks, points = rng.normal(size=(3, 5, 2)), rng.normal(size=(5, 3))
+    images = tracks + 0.1
+    base = sequence_digest(Sequence("s", tracks, truth=Truth(points, images=images)))
+    assert sequence_digest(Sequence("s", tracks, truth=Truth(points, images=images))) == base
+    moved = images.copy()
+    moved[0, 0, 0] += 1e-9  # only the image truth (tracks_true) differs
+    assert sequence_digest(Sequence("s", tracks, truth=Truth(points, images=moved))) != base
+    assert sequence_digest(Sequence("s", tracks, truth=Truth(points))) != base
+    assert sequence_digest(Sequence("s", tracks + 1e-9, truth=Truth(points, images=images))) != base
