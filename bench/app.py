@@ -109,7 +109,7 @@ def run_single(cfg: DictConfig, out_dir: Path) -> int:
     d = label("dataset", hc.runtime.choices["dataset"], overrides)
     run_cell(cfg, m, d, ResultsFile(out_dir / "results.csv"), out_dir, compose_method)
     # In a sweep the cells only summarize; bench.callbacks builds one report at the end.
-    if HydraConfig.get().mode != RunMode.RUN:
+    if hc.mode != RunMode.RUN:
         write_outputs(out_dir, full=False)
         return 0
     if reportproc.build(out_dir):  # the report process started with the command built it

@@ -145,6 +145,13 @@ def _job_shard(config: DictConfig) -> int | None:
     return suite.get("shard") if suite is not None else None
 
 
+def _shard_marker(config: DictConfig) -> Path | None:
+    """The SHARD_DONE file of a sharded suite's multirun job, else None."""
+    if config.hydra.mode != RunMode.MULTIRUN or _job_shard(config) is None:
+        return None
+    return Path(config.hydra.runtime.output_dir) / SHARD_DONE
+
+
 class CombineReport(Callback):
     """Checks a sharded suite's shards before any job starts; marks each shard job that
     finished; at the end of the multirun, finish_sweep. The exit statuses pass Hydra's
@@ -160,16 +167,15 @@ class CombineReport(Callback):
         _running = (config, time.time())
 
     def on_job_start(self, config: DictConfig, **kwargs: Any) -> None:
-        if config.hydra.mode == RunMode.MULTIRUN and _job_shard(config) is not None:
-            # a resumed sweep: the job's folder may hold the mark of an earlier run
-            (Path(config.hydra.runtime.output_dir) / SHARD_DONE).unlink(missing_ok=True)
+        marker = _shard_marker(config)
+        if marker is not None:  # a resumed sweep: the folder may hold an earlier run's mark
+            marker.unlink(missing_ok=True)
 
     def on_job_end(self, config: DictConfig, job_return: JobReturn, **kwargs: Any) -> None:
-        shard = _job_shard(config)
-        if (config.hydra.mode == RunMode.MULTIRUN and shard is not None
-                and job_return.status == JobStatus.COMPLETED and job_return._return_value == 0):
-            (Path(config.hydra.runtime.output_dir) / SHARD_DONE).write_text(
-                f"{shard} of {config.suite.shards}\n")
+        marker = _shard_marker(config)
+        if (marker is not None and job_return.status == JobStatus.COMPLETED
+                and job_return.return_value == 0):
+            marker.write_text(f"{_job_shard(config)} of {config.suite.shards}\n")
 
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
         global _running

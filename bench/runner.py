@@ -238,7 +238,8 @@ def run_cell(cfg: DictConfig, method_label: str, dataset_label: str, results: Re
         from methods.colmap import Colmap
 
         bound = Colmap(mode="bound")
-    trials = wanted if getattr(dataset, "stochastic", True) else 1
+    stochastic = getattr(dataset, "stochastic", True)
+    trials = wanted if stochastic else 1
     template = dict(method=method_label, dataset=dataset_label, seed=seed,
                     method_params=params_of(cfg.method), dataset_params=params_of(cfg.dataset))
     first = dataset.sequence(trial_rng(seed, 0))  # bad data fails here, before any output
@@ -246,8 +247,7 @@ def run_cell(cfg: DictConfig, method_label: str, dataset_label: str, results: Re
                   "dataset._target_": cfg.dataset.get("_target_"), "missing": cfg.missing,
                   "ml_bound": bool(cfg.ml_bound), "timeout": timeout,
                   # generated data follows from the config; other data is digested
-                  "data": None if getattr(dataset, "stochastic", True)
-                  else sequence_digest(first)}
+                  "data": None if stochastic else sequence_digest(first)}
     template.update(identity(template["method_params"], template["dataset_params"], seed,
                              run_params))
     done = results.done(Record(**template, trial=0), resume=bool(cfg.resume))

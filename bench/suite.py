@@ -61,15 +61,17 @@ def finish_suite(suite: DictConfig, df: pd.DataFrame, out_dir: Path,
         print((out_dir / f"{suite.paper}.md").read_text())
     verdict, label = None, None
     meta = provenance(df)
-    if suite.get("baseline"):
-        path = baseline_path(suite.baseline)
+    path = baseline_path(suite.baseline) if suite.get("baseline") else None
+    base = None
+    if path is not None:
         if suite.get("update_baseline"):
             path.parent.mkdir(parents=True, exist_ok=True)
             regression.write_baseline(df, path, meta)
             print(f"baseline rewritten: {path}")
             label = "new baseline"
         else:
-            verdict = regression.check(df, regression.read_baseline(path), **thresholds(suite))
+            base = regression.read_baseline(path)
+            verdict = regression.check(df, base, **thresholds(suite))
             verdict.write(out_dir)
             print(verdict.markdown())
     store = history or suite.get("history")
@@ -78,9 +80,9 @@ def finish_suite(suite: DictConfig, df: pd.DataFrame, out_dir: Path,
         record_run(store, df, None if verdict is None else verdict.table,
                    suite=str(suite.get("name", "")), folder=str(out_dir), label=label,
                    meta=meta)
-        baseline = suite.get("baseline")
-        page = write_page(store, baseline=regression.read_baseline(baseline_path(baseline))
-                          if baseline and baseline_path(baseline).is_file() else None)
+        if base is None and path is not None and path.is_file():
+            base = regression.read_baseline(path)  # the one just rewritten
+        page = write_page(store, baseline=base)
         print(f"history: {page}")
     link = None if page is None else os.path.relpath(page.resolve(), out_dir.resolve())
     print(f"report: {build(out_dir, history=link)['html']}")

@@ -190,10 +190,11 @@ class Sequence:
             raise InputError(f"tracks: frame {int(empty[0])} has no observed point "
                              f"({empty.size} of {len(unseen)} frames are empty); every frame "
                              "needs at least one")
-        lost = np.flatnonzero(unseen.all(axis=0))
+        never = unseen.all(axis=0)
+        lost = np.flatnonzero(never)
         if lost.size == 0:
             return
-        keep = np.flatnonzero(~unseen.all(axis=0))
+        keep = np.flatnonzero(~never)
         log.warning("tracks: %d of %d points are never observed (first: point %d); they are "
                     "dropped and the others keep their order", lost.size, unseen.shape[1],
                     lost[0])

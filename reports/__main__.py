@@ -128,8 +128,9 @@ def show_history(args: argparse.Namespace) -> int:
         run = history.record_run(args.history, results, verdict, folder=str(where))
         print(f"recorded run {run}")
     baseline = regression.read_baseline(args.baseline) if args.baseline.is_file() else None
-    page = history.write_page(args.history, args.out, baseline)
-    spread = history.speed_spread(history.load(args.history))
+    hist = history.load(args.history)
+    page = history.write_page(args.history, args.out, baseline, hist)
+    spread = history.speed_spread(hist)
     print(markdown_table(spread) if len(spread) else "No checked runs in the store.")
     print(page)
     return 0

@@ -18,8 +18,9 @@ import numpy as np
 import pandas as pd
 
 from datasets.hopkins import CATEGORIES, category
+from reports import stats
 from reports.plots import base_name, params_frame
-from reports.results import SCORED, errors
+from reports.results import SCORED, errors, metric_for
 from reports.tables import number
 
 REFERENCE = "colmap"
@@ -28,8 +29,7 @@ SCORES = ("shape_rms_mirror", "truth_px", "fit_px")
 
 def _median(rows: pd.DataFrame, metric: str) -> float:
     """Median of `metric` over the non-skipped rows (failed = inf), NaN when there are none."""
-    x = errors(rows, metric)
-    return float(np.median(x)) if len(x) else np.nan
+    return stats.quantile(errors(rows, metric), 0.5)
 
 
 def hopkins_table(df: pd.DataFrame) -> pd.DataFrame:
@@ -54,7 +54,7 @@ def leaderboard(df: pd.DataFrame) -> pd.DataFrame:
     for dataset, drows in df.groupby("dataset", sort=False):
         ok = drows[drows["status"].isin(SCORED)]
         present = [s for s in SCORES if ok[s].notna().any()]
-        main = present[0] if present else "fit_px"
+        main = metric_for(drows)
         methods = sorted(dict.fromkeys(drows["method"]),
                          key=lambda m: base_name(m) != REFERENCE)  # stable: COLMAP first
         ref = None

@@ -49,8 +49,6 @@ name: mini
 trials: 25
 baseline: {baseline}
 update_baseline: false
-accuracy_tol: 0.005
-speed_ratio: 3.0
 blocks:
   - methods: [weak, para]
     datasets: [approach]
