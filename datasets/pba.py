@@ -9,7 +9,7 @@ cameras and no 3-D points, so the truth is the images (`truth_px`); `shape_rms` 
 The principal point is not given: it is taken at the image centre (width / 2, height / 2)
 of `image_size`. The focal length is not given either: `f` (px) is an assumed value that
 the methods needing K use (null: only the principal point is known, and those methods
-skip). The sizes and the defaults of `f` are in SCENES and bench/conf/dataset/<name>.yaml;
+skip). The sizes and the defaults of `f` are in bench/conf/dataset/<name>.yaml;
 docs/datasets.md says how they were chosen.
 """
 from __future__ import annotations
@@ -73,17 +73,6 @@ def load_pba(path: Path, name: str, K: np.ndarray | None = None,
         raise InputError(f"{path}: {exc}") from None
 
 
-#: The scenes: name (the config and fetch name): (folder under the root, file, image size
-#: [width, height] px, assumed focal length px; the choices are in docs/datasets.md).
-SCENES = {
-    "wadham": ("vgg-pba/Wadham", "wadham.mat", (1024, 768), 1100.0),        # 5 x 1331
-    "corridor": ("vgg-pba/Corridor", "corridor.mat", (512, 512), 800.0),    # 11 x 737
-    "library": ("vgg-pba/Library", "library.mat", (1024, 768), 1100.0),     # 3 x 667
-    "merton2": ("vgg-pba/Merton_2", "merton_2.mat", (1024, 768), 1100.0),   # 3 x 475
-    "merton3": ("vgg-pba/Merton_3", "merton_3.mat", (1024, 768), 1100.0),   # 3 x 575
-}
-
-
 @dataclass
 class PbaScene(Recorded):
     """One vgg-pba scene: `label` its dataset name (in messages), `folder` under the root,
@@ -98,10 +87,3 @@ class PbaScene(Recorded):
     def load(self, path: Path) -> Sequence:
         K, pp = image_camera(self.label, self.image_size, self.f)
         return load_pba(existing_file(path / self.file, self.label), self.label, K, pp)
-
-
-def scene(name: str, root: str, **params) -> PbaScene:
-    """The scene `name` of SCENES with its default parameters, updated by `params`."""
-    folder, file, size, f = SCENES[name]
-    return PbaScene(**{"root": root, "label": name, "folder": folder, "file": file,
-                       "image_size": size, "f": f, **params})

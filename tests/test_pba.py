@@ -14,12 +14,21 @@ from hydra.utils import instantiate
 from omegaconf import OmegaConf
 
 from bench.types import ConfigError, InputError
-from datasets.pba import SCENES, PbaScene, load_pba, scene
+from datasets.pba import PbaScene, load_pba
 from datasets.projection import project
 from datasets.recorded import House, Merton
 
 REPO = Path(__file__).resolve().parents[1]
 CONF = REPO / "bench" / "conf" / "dataset"
+SCENES = sorted(p.stem for p in CONF.glob("*.yaml")
+                if OmegaConf.load(p).get("_target_") == "datasets.pba.PbaScene")
+
+
+def scene(name: str, root: str, **params) -> PbaScene:
+    """The scene of bench/conf/dataset/<name>.yaml under `root`, its parameters updated."""
+    cfg = OmegaConf.load(CONF / f"{name}.yaml")
+    cfg.root = root
+    return instantiate(OmegaConf.merge(cfg, params), _convert_="all")
 
 
 def pba_house(root):
@@ -78,9 +87,6 @@ def test_yaml_configs_instantiate(data_root, name, shape, f):
     cfg.root = data_root
     seq = instantiate(cfg, _convert_="all").sequence(None)
     assert seq.tracks.shape == shape and seq.K[0, 0] == f
-    folder, file, size, default_f = SCENES[name]  # the yaml and the table agree
-    assert (cfg.folder, cfg.file, list(cfg.image_size), cfg.f) == (folder, file, list(size),
-                                                                 default_f)
 
 
 @pytest.mark.parametrize("kwargs, match", [
@@ -154,7 +160,8 @@ def test_missing_scene_exits_2_naming_the_fetch_command(tmp_path):
 def test_missing_scene_names_its_own_fetch_command(tmp_path, name):
     with pytest.raises(ConfigError, match=f"fetch it with `python -m datasets fetch {name}`"):
         scene(name, str(tmp_path)).sequence(None)
-    folder, file, _, _ = SCENES[name]
+    cfg = OmegaConf.load(CONF / f"{name}.yaml")
+    folder, file = cfg.folder, cfg.file
     (tmp_path / folder).mkdir(parents=True)  # the folder without its file
     with pytest.raises(ConfigError, match=f"{file}; fetch it with .*fetch {name}`"):
         scene(name, str(tmp_path)).sequence(None)
