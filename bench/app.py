@@ -13,7 +13,10 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from hydra import compose
+from hydra._internal.config_loader_impl import ConfigLoaderImpl
+from hydra.core.global_hydra import GlobalHydra
 from hydra.core.hydra_config import HydraConfig
+from hydra.core.override_parser.overrides_parser import OverridesParser
 from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 
@@ -38,6 +41,75 @@ def label(group: str, choice: str, overrides: list[str]) -> str:
 def compose_method(name: str) -> DictConfig:
     """The config of method `name` (for methods that take another method as `init`)."""
     return compose(config_name="config", overrides=[f"method={name}"]).method
+
+
+class CellConfigs:
+    """The config of each cell of a suite: what compose(config_name="config",
+    overrides=base + cell) gives, derived from one compose of the root config and the group
+    configs each loaded once (a compose costs about 0.1-0.3 s, a derived config a few ms).
+
+    A cell's overrides are `method=M`, `dataset=D`, then values (`dataset.frames=null`,
+    `trials=40`); they apply after the command line's (`base`), in order, as compose applies
+    them, with Hydra's own code, so errors read the same. Where the derivation cannot follow
+    compose (a group override besides method and dataset, a group config with a defaults
+    list or a package of its own), that cell is composed.
+    """
+
+    def __init__(self, base: list[str]):
+        self.base = list(base)
+        loader = GlobalHydra.instance().config_loader()
+        # the repository of the config search path, with the command line's hydra.searchpath
+        parsed, self._repo = loader._parse_overrides_and_create_caching_repo("config",
+                                                                             self.base)
+        self._parser = OverridesParser.create()
+        self._parsed = dict(zip(self.base, parsed))
+        self._groups: dict[str, dict | None] = {}
+        self._root = None  # the root config without method and dataset, as a container
+        if not any(self._is_group(o) for o in parsed if not o.is_hydra_override()):
+            root = compose(config_name="config", overrides=[
+                o.input_line for o in parsed if o.is_hydra_override()] + ["~method", "~dataset"])
+            self._root = OmegaConf.to_container(root, resolve=False)
+
+    def _is_group(self, override) -> bool:
+        return override.package is not None or self._repo.group_exists(override.key_or_group)
+
+    def _override(self, text: str):
+        if text not in self._parsed:
+            (self._parsed[text],) = self._parser.parse_overrides([text])
+        return self._parsed[text]
+
+    def _group(self, path: str) -> dict | None:
+        """The group config `path` ('method/para') as a container; None when it is missing
+        or uses what only compose handles (a defaults list, its own package)."""
+        if path not in self._groups:
+            found = self._repo.load_config(path)
+            plain = (found is not None and found.header.get("package") is None
+                     and "defaults" not in found.config)
+            self._groups[path] = (OmegaConf.to_container(found.config, resolve=False)
+                                  if plain else None)
+        return self._groups[path]
+
+    def __call__(self, overrides: list[str]) -> DictConfig:
+        """The config of the cell with `overrides` (method=M, dataset=D, values...)."""
+        choices = [self._override(o) for o in overrides[:2]]
+        own = [self._override(o) for o in overrides[2:]]
+        values = [o for o in map(self._override, self.base) if not o.is_hydra_override()] + own
+        groups = [self._group(f"{o.key_or_group}/{o.value()}") for o in choices]
+        if (self._root is None or [o.key_or_group for o in choices] != ["method", "dataset"]
+                or None in groups or any(o.is_hydra_override() or self._is_group(o)
+                                         for o in own)):
+            return compose(config_name="config", overrides=self.base + overrides)
+        ConfigLoaderImpl.validate_sweep_overrides_legal(values, RunMode.RUN, from_shell=False)
+        cfg = OmegaConf.create({**self._root, "method": groups[0], "dataset": groups[1]})
+        OmegaConf.set_struct(cfg, True)
+        ConfigLoaderImpl._apply_overrides_to_config(values, cfg)
+        return cfg
+
+    def method(self, name: str) -> DictConfig:
+        """The config of method `name` (for methods that take another method as `init`),
+        as compose_method gives it."""
+        found = self._group(f"method/{name}")
+        return compose_method(name) if found is None else OmegaConf.create(found)
 
 
 def suite_cells(suite: DictConfig) -> list[tuple[list[str], int, bool]]:
@@ -137,13 +209,13 @@ def run_suite(cfg: DictConfig, out_dir: Path) -> int:
             and not o.startswith("suite.")]
     shard = suite.get("shard")  # one job of a sharded suite: every shards-th cell
     cells = shard_cells(suite_cells(suite), suite.get("shards", 1), shard)
+    configs = CellConfigs(base)
     for i, (overrides, trials, recorded) in enumerate(cells, 1):
-        cell_cfg = compose(config_name="config", overrides=base + overrides +
-                           [f"trials={trials}"])
         m, d = cell_labels(overrides)
         log.info("[%d/%d] %s on %s", i, len(cells), m, d)
         try:
-            run_cell(cell_cfg, m, d, results, out_dir, compose_method)
+            run_cell(configs(overrides + [f"trials={trials}"]), m, d, results, out_dir,
+                     configs.method)
         except ConfigError as exc:
             if not recorded:
                 raise

@@ -1,10 +1,17 @@
 """Plots of a results table (matplotlib, object interface: no pyplot state, Agg output).
 
 - the error distribution per method, one figure per dataset (box plot of the finite
-  errors with the trials as points; failures counted in the method's label);
+  errors with the trials as points; failures counted in the method's label); a table of
+  more than MAX_DISTRIBUTIONS datasets gets one figure per dataset config instead, its
+  datasets pooled (Hopkins 155's 420 sequence bodies: one figure, not 420);
 - the error against every swept parameter, i.e. a key of the method_params or
-  dataset_params JSON whose value differs between rows: mean and bootstrap 95%
-  interval per value, one line per method / dataset combination.
+  dataset_params JSON whose value differs between rows of the same method and dataset
+  config (`-m dataset.noise=0.5,1,2`; not `frames` differing between two generators):
+  mean and bootstrap 95% interval per value, one line per method / dataset combination,
+  at most MAX_SERIES lines (a plot of more is left out: the summary has every number).
+
+Each figure is laid out by fixed margins rather than a layout engine, which would draw it
+twice, and written as a PNG with light compression: a figure costs about 0.1 s.
 """
 from __future__ import annotations
 
@@ -26,6 +33,14 @@ log = logging.getLogger(__name__)
 PARAM_KINDS = ("method", "dataset")
 #: A ratio max / min beyond which an axis of positive values is drawn logarithmic.
 LOG_RATIO = 20.0
+#: More datasets than this: one distribution figure per dataset config (datasets pooled).
+MAX_DISTRIBUTIONS = 30
+#: A sweep plot of more lines than this is not drawn.
+MAX_SERIES = 12
+DPI = 100
+#: PNG options: zlib level 1 writes these flat-coloured plots 3-4 times faster than the
+#: default 6, for files about a third larger.
+PNG = {"compress_level": 1}
 
 
 class Plot(NamedTuple):
@@ -67,27 +82,44 @@ def varying(params: pd.DataFrame) -> list[str]:
             if len({json.dumps(v) for v in params[c] if v is not None}) > 1]
 
 
-def swept_parameters(df: pd.DataFrame) -> list[str]:
-    """Varying parameters with numeric values (the x axis of a sweep plot)."""
-    params = params_frame(df)
-    return [c for c in varying(params)
-            if all(_numeric(v) for v in params[c] if v is not None)]
+def swept_parameters(df: pd.DataFrame, params: pd.DataFrame | None = None) -> list[str]:
+    """Numeric parameters whose value differs between rows of the same method and dataset
+    config (the x axis of a sweep plot). `params`: params_frame(df), if already made."""
+    params = params_frame(df) if params is None else params
+    configs = df["method"].map(base_name) + "\0" + df["dataset"].map(base_name)
+    out = []
+    for c in params:
+        values = [(k, json.dumps(v)) for k, v in zip(configs, params[c]) if v is not None]
+        seen: dict[str, str] = {}
+        if (all(_numeric(v) for v in params[c] if v is not None)
+                and any(seen.setdefault(k, v) != v for k, v in values)):
+            out.append(c)
+    return out
 
 
 def _series_labels(df: pd.DataFrame, params: pd.DataFrame, param: str) -> pd.Series:
     """'method / dataset' with the other varying parameters in brackets."""
     others = [c for c in varying(params) if c != param]
-
-    def label(i) -> str:
+    columns = {c: params[c].tolist() for c in others}
+    names = {kind: [base_name(v) for v in df[kind]] for kind in PARAM_KINDS}
+    labels = []
+    for i in range(len(df)):
         parts = []
         for kind in PARAM_KINDS:
-            keys = [f"{c.split('.', 1)[1]}={params.at[i, c]}" for c in others
-                    if c.startswith(kind + ".") and params.at[i, c] is not None]
-            name = base_name(df.at[i, kind])
+            keys = [f"{c.split('.', 1)[1]}={columns[c][i]}" for c in others
+                    if c.startswith(kind + ".") and columns[c][i] is not None]
+            name = names[kind][i]
             parts.append(f"{name}[{','.join(keys)}]" if keys else name)
-        return " / ".join(parts)
+        labels.append(" / ".join(parts))
+    return pd.Series(labels, index=df.index)
 
-    return pd.Series([label(i) for i in df.index], index=df.index)
+
+def _margins(fig: Figure, left: float = 0.75, right: float = 0.2, top: float = 0.35,
+             bottom: float = 0.55) -> None:
+    """Fixed margins in inches (a layout engine would draw the figure twice)."""
+    width, height = fig.get_size_inches()
+    fig.subplots_adjust(left=left / width, right=1 - right / width, top=1 - top / height,
+                        bottom=bottom / height)
 
 
 def _log_scale(values: np.ndarray) -> bool:
@@ -97,11 +129,10 @@ def _log_scale(values: np.ndarray) -> bool:
 
 def distribution_plot(rows: pd.DataFrame, metric: str, title: str, path: Path) -> Path:
     """Box and strip plot of `metric` per method for one dataset's rows; writes `path`."""
-    fig = Figure(figsize=(max(5.0, 1.1 * rows["method"].nunique() + 1.5), 3.6),
-                 layout="constrained")
+    fig = Figure(figsize=(max(5.0, 1.1 * rows["method"].nunique() + 1.5), 3.6))
     ax = fig.subplots()
     jitter = np.random.default_rng(0)  # fixed, so that a rebuilt plot is identical
-    labels, everything = [], []
+    labels, everything, at = [], [], []
     for i, (method, cell) in enumerate(rows.groupby("method", sort=False)):
         x = errors(cell, metric)
         finite = x[np.isfinite(x)]
@@ -109,30 +140,44 @@ def distribution_plot(rows: pd.DataFrame, metric: str, title: str, path: Path) -
         labels.append(method + (f"\n{failed} failed" if failed else ""))
         everything.append(finite)
         if finite.size:
-            ax.boxplot([finite], positions=[i], widths=0.5, showfliers=False)
-            ax.plot(i + jitter.uniform(-0.15, 0.15, finite.size), finite, ".",
-                    color="tab:blue", alpha=0.5, markersize=4)
-    ax.set_xticks(range(len(labels)), labels, rotation=30 if len(labels) > 4 else 0)
+            at.append(i)
+    if at:  # one box plot and one strip of points for all methods: each call costs
+        ax.boxplot([everything[i] for i in at], positions=at, widths=0.5, showfliers=False)
+        ax.plot(np.concatenate([i + jitter.uniform(-0.15, 0.15, everything[i].size)
+                                for i in at]),
+                np.concatenate([everything[i] for i in at]), ".", color="tab:blue",
+                alpha=0.5, markersize=4)
+    rotate = len(labels) > 4
+    ax.set_xticks(range(len(labels)), labels, rotation=30 if rotate else 0)
     ax.set_ylabel(metric)
     ax.set_title(title, fontsize=10)
     if everything and _log_scale(np.concatenate(everything)):
         ax.set_yscale("log")
     ax.grid(axis="y", alpha=0.3)
-    fig.savefig(path, dpi=100)
+    longest = max((len(label.split("\n")[0]) for label in labels), default=0)
+    _margins(fig, left=0.95, bottom=(0.15 + 0.04 * longest if rotate else 0.45)
+             + (0.18 if any("\n" in label for label in labels) else 0.0))
+    fig.savefig(path, dpi=DPI, pil_kwargs=PNG)
     return path
 
 
-def sweep_plot(df: pd.DataFrame, param: str, path: Path) -> Path | None:
+def sweep_plot(df: pd.DataFrame, param: str, path: Path,
+               params: pd.DataFrame | None = None) -> Path | None:
     """Mean `metric` with bootstrap 95% interval against parameter `param`
     ('dataset.noise', 'method.f', ...); a mean that is inf (failures) is drawn as an x
     on the top edge, an interval reaching inf as a bar up to the edge. None (and no
-    file) when no trial has a score."""
-    params = params_frame(df)
+    file) when no trial has a score or there would be more than MAX_SERIES lines.
+    `params`: params_frame(df), if already made."""
+    params = params_frame(df) if params is None else params
     have = params[param].notna()
     rows, params = df[have], params[have]
     metric = metric_for(rows)
     x = params[param].astype(np.float64)
     series = _series_labels(rows, params, param)
+    if series.nunique() > MAX_SERIES:
+        log.info("no plot against %s: %d lines (at most %d)", param, series.nunique(),
+                 MAX_SERIES)
+        return None
     points = []
     for label in series.unique():
         for value in np.sort(x[series == label].unique()):
@@ -148,7 +193,7 @@ def sweep_plot(df: pd.DataFrame, param: str, path: Path) -> Path | None:
     top = (finite.max() * 1.5 if log_y else finite.max() * 1.1) if finite.size else 1.0
 
     rows_of_legend = -(-table["series"].nunique() // 2)
-    fig = Figure(figsize=(6.4, 4.0 + 0.2 * rows_of_legend), layout="constrained")
+    fig = Figure(figsize=(6.4, 4.0 + 0.2 * rows_of_legend))
     ax = fig.subplots()
     for label, s in table.groupby("series", sort=False):
         ok = np.isfinite(s["mean"])
@@ -171,8 +216,9 @@ def sweep_plot(df: pd.DataFrame, param: str, path: Path) -> Path | None:
     ax.set_title(f"{metric} against {param} (x on the top edge: failures, mean inf)",
                  fontsize=9)
     ax.grid(alpha=0.3)
-    fig.legend(loc="outside lower center", ncols=2, fontsize=7)  # below: many series fit
-    fig.savefig(path, dpi=100)
+    fig.legend(loc="lower center", ncols=2, fontsize=7)  # below: many series fit
+    _margins(fig, left=0.95, bottom=0.6 + 0.15 * rows_of_legend)
+    fig.savefig(path, dpi=DPI, pil_kwargs=PNG)
     return path
 
 
@@ -187,13 +233,23 @@ def write_plots(df: pd.DataFrame, folder: str | Path) -> list[Plot]:
     folder.mkdir(parents=True, exist_ok=True)
     plots = []
     scored = df[df["status"] != "skipped"]
-    for dataset, rows in scored.groupby("dataset", sort=False):
+    groups = list(scored.groupby("dataset", sort=False))
+    if len(groups) > MAX_DISTRIBUTIONS:  # pooled: one figure per dataset config
+        first = {}
+        for dataset, _ in groups:
+            first.setdefault(base_name(dataset), dataset)
+        groups = [(first[name], rows) for name, rows in
+                  scored.groupby(scored["dataset"].map(base_name), sort=False)]
+    for dataset, rows in groups:
         metric = metric_for(rows)
-        title = f"{dataset}: {metric} per method"
-        path = distribution_plot(rows, metric, title, folder / f"dist-{slug(dataset)}.png")
+        pooled = rows["dataset"].nunique()
+        name = base_name(dataset) if pooled > 1 else dataset
+        title = f"{name}{f' ({pooled} datasets pooled)' if pooled > 1 else ''}: {metric} per method"
+        path = distribution_plot(rows, metric, title, folder / f"dist-{slug(name)}.png")
         plots.append(Plot(title, path, dataset))
-    for param in swept_parameters(scored):
-        path = sweep_plot(scored, param, folder / f"sweep-{slug(param)}.png")
+    params = params_frame(scored)
+    for param in swept_parameters(scored, params):
+        path = sweep_plot(scored, param, folder / f"sweep-{slug(param)}.png", params)
         if path is not None:
             plots.append(Plot(f"error against {param}", path))
     log.debug("%d plots written to %s", len(plots), folder)
