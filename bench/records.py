@@ -204,6 +204,37 @@ class ResultsFile:
 
     def __init__(self, path: Path):
         self.path = Path(path)
+        self._read = 0  # bytes of the file read into _cells
+        self._cells: dict[tuple[str, str], list[dict]] = {}
+
+    def _rows_of(self, method: str, dataset: str) -> list[dict]:
+        """The rows of one cell, reading only what the file gained since the last call (a
+        suite asks once per cell: reading it all each time grows with the square of its
+        rows). A trailing partial line (a run killed inside a write) is cut off first."""
+        size = self.path.stat().st_size if self.path.exists() else 0
+        if size < self._read:  # the file was replaced: read it again
+            self._read, self._cells = 0, {}
+        if size > self._read:
+            with open(self.path, "rb") as fh:
+                fh.seek(self._read)
+                data = fh.read()
+            end = data.rfind(b"\n") + 1
+            if end < len(data):
+                with open(self.path, "r+b") as fh:
+                    fh.truncate(self._read + end)
+            rows = csv.reader(io.StringIO(data[:end].decode()))
+            if self._read == 0:
+                header = next(rows, None)
+                if header is not None and tuple(header) != COLUMNS:
+                    raise ConfigError(f"{self.path}: its columns are not those of results "
+                                      f"schema {SCHEMA_VERSION}, so this run cannot add to it; "
+                                      f"{FRESH}")
+            for values in rows:
+                if values:
+                    row = dict(zip(COLUMNS, values))
+                    self._cells.setdefault((row["method"], row["dataset"]), []).append(row)
+            self._read += end
+        return self._cells.get((method, dataset), [])
 
     def done(self, like: Record, resume: bool = True) -> set[int]:
         """The trials of like's cell (method, dataset) already written with like's identity
@@ -212,23 +243,9 @@ class ResultsFile:
         Raises ConfigError, naming what differs, when the cell has rows of another identity:
         they are not this run's, and counting them would pass them off as its result; and,
         with resume=False, when the cell has rows at all (a second run appended to them
-        would count its trials twice). A trailing partial line (a run killed inside a
-        write) is cut off first."""
-        if not self.path.exists():
-            return set()
-        data = self.path.read_bytes()
-        end = data.rfind(b"\n") + 1
-        if end < len(data):
-            with open(self.path, "r+b") as fh:
-                fh.truncate(end)
-        rows = csv.DictReader(io.StringIO(data[:end].decode()))
-        if rows.fieldnames and tuple(rows.fieldnames) != COLUMNS:
-            raise ConfigError(f"{self.path}: its columns are not those of results schema "
-                              f"{SCHEMA_VERSION}, so this run cannot add to it; {FRESH}")
+        would count its trials twice)."""
         want, trials = like.row(), set()
-        for r in rows:
-            if r["method"] != like.method or r["dataset"] != like.dataset:
-                continue
+        for r in self._rows_of(like.method, like.dataset):
             if not resume:
                 raise ConfigError(f"{self.path}: already holds rows of {like.method} on "
                                   f"{like.dataset}; add resume=true to continue that run (the "

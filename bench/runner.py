@@ -80,18 +80,24 @@ def _reference() -> None:
     (u[:, :3] * s[:3]) @ vt[:3]
 
 
-def reference_seconds(seconds: float = 0.0, cap: float = 0.02) -> float:
+#: The reference after a trial lasts this share of the trial's time (at least two calls).
+REF_SHARE = 0.2
+
+
+def reference_seconds(seconds: float = 0.0, share: float = REF_SHARE) -> float:
     """Seconds per call of a fixed small factorization (_reference, about 0.1 ms), timed
-    over a block of calls lasting about `seconds` (at least two calls, at most about `cap`
-    s): the yardstick that turns a method's time into a ratio that does not depend on the
-    machine. Timed right after each trial and about as long, so that both lose the same
-    share of time to the other processes of a loaded machine."""
+    over a block of calls lasting `share` of a trial of `seconds` (at least two calls): the
+    yardstick that turns a method's time into a ratio that does not depend on the machine.
+    Timed right after each trial, in proportion to it, so that both lose the same share of
+    time to the other processes of a loaded machine, a trial of 0.5 s as much as one of
+    1 ms, for a bounded share of the methods' time."""
     calls, t0 = 0, time.perf_counter()
+    least = share * seconds
     while True:
         _reference()
         calls += 1
         elapsed = time.perf_counter() - t0
-        if calls >= 2 and elapsed >= min(seconds, cap):
+        if calls >= 2 and elapsed >= least:
             return elapsed / calls
 
 
