@@ -209,13 +209,13 @@ def run_suite(cfg: DictConfig, out_dir: Path) -> int:
             and not o.startswith("suite.")]
     shard = suite.get("shard")  # one job of a sharded suite: every shards-th cell
     cells = shard_cells(suite_cells(suite), suite.get("shards", 1), shard)
-    configs = CellConfigs(base)
+    configs, built = CellConfigs(base), {}
     for i, (overrides, trials, recorded) in enumerate(cells, 1):
         m, d = cell_labels(overrides)
         log.info("[%d/%d] %s on %s", i, len(cells), m, d)
         try:
             run_cell(configs(overrides + [f"trials={trials}"]), m, d, results, out_dir,
-                     configs.method)
+                     configs.method, built)
         except ConfigError as exc:
             if not recorded:
                 raise

@@ -18,8 +18,14 @@ references are timed just before and after the run.
 
 Peak memory is tracemalloc's peak during one more warm call, as a multiple of W's bytes
 (2 M N 8). At the smallest size it also measures the runner's own per-trial overhead:
-bench.runner.run_trial minus the method's `seconds`, and dataset.sequence. --main-job K
-times the wall of `python -m bench method=symmetric dataset=approach` K times. Writes
+bench.runner.run_trial minus the method's `seconds`, and dataset.sequence; and the
+harness's own cost per cell of a suite (deriving the cell's config, building the method
+and dataset, its identity and resume check, the progress bar, the sync), as the wall of a
+one-trial cell minus one trial. --main-job K times the wall of `python -m bench
+method=symmetric dataset=approach` K times, each run followed by one of a process that only
+imports hydra, numpy, pandas and matplotlib.pyplot (the floor of any such command).
+--suite NAME runs `python -m bench suite=NAME` and gives its wall against the sum of its
+methods' own `seconds` (results.csv), and the time of building its report again. Writes
 perf.md (tables, machine, library versions) and perf.png (log-log warm time vs M x N) to
 --out. With --check the exit status is 1 when a performance target is missed:
 
@@ -28,7 +34,11 @@ perf.md (tables, machine, library versions) and perf.png (log-log warm time vs M
 - affine_iterative within (iterations + 1) x 10 passes at 1000 x 20000 (warm);
 - those four within 10 SVDs at 11 x 50, warm and cold (the median trial);
 - the runner's overhead per trial below the method's own time at 11 x 50;
-- the main job within 1.2 s of wall time (median of --main-job runs).
+- the harness's own cost per cell of a suite at most 10 ms;
+- the main job within 1.1 times the wall of the import-only process (medians of
+  --main-job interleaved runs);
+- a suite's wall within 1.5 times its methods' own seconds, and its report built within 5 s
+  (at 58 cells; --suite).
 """
 from __future__ import annotations
 
@@ -71,7 +81,12 @@ METHODS = ("orthographic", "weak", "para", "symmetric", "affine_iterative", "col
 ITERATIVE = {"affine_iterative", "colmap"}
 PLAIN = ("orthographic", "weak", "para", "symmetric")
 MAIN_JOB = ("method=symmetric", "dataset=approach")
-MAIN_JOB_LIMIT = 1.2  # seconds of wall time
+MAIN_JOB_RATIO = 1.1  # of the wall of a process that only imports what it needs
+IMPORTS = "import hydra, numpy, pandas, matplotlib.pyplot"
+CELL_LIMIT = 0.010  # seconds of the harness's own per cell of a suite
+SUITE_RATIO = 1.5  # a suite's wall over its methods' own seconds
+REPORT_LIMIT = 5.0  # seconds to build a suite's report (of up to REPORT_CELLS cells)
+REPORT_CELLS = 58
 CONF = Path(__file__).parent / "conf" / "method"
 
 
@@ -160,6 +175,9 @@ class Result:
     rows: list[Row] = field(default_factory=list)
     overhead: dict = field(default_factory=dict)
     main_job: list[float] = field(default_factory=list)  # wall seconds per run
+    imports: list[float] = field(default_factory=list)  # the import-only run after each
+    cell: dict = field(default_factory=dict)  # the harness's own seconds per suite cell
+    suites: list[dict] = field(default_factory=list)  # suite_run of each --suite
 
     def get(self, size, name) -> Row | None:
         return next((r for r in self.rows if r.size == size and r.name == name), None)
@@ -220,16 +238,92 @@ def cold_seconds(name: str, size, data: Path | None, trials: int, refs: dict,
     return seconds, ratio
 
 
-def main_job(runs: int, folder: Path) -> list[float]:
+def wall(command: list[str]) -> float:
+    """Wall seconds of a child process running `command` (which must succeed)."""
+    t0 = time.perf_counter()
+    subprocess.run(command, check=True, capture_output=True)
+    return time.perf_counter() - t0
+
+
+def main_job(runs: int, folder: Path) -> tuple[list[float], list[float]]:
     """Wall seconds of each of `runs` runs of `python -m bench method=symmetric
-    dataset=approach` (the default config's trials; outputs into a temporary folder)."""
-    walls = []
+    dataset=approach` (the default config's trials; outputs into a temporary folder), and
+    of the process that only imports IMPORTS run right after each (interleaved: the
+    machine's drift hits both alike)."""
+    walls, imports = [], []
     with tempfile.TemporaryDirectory(dir=folder) as tmp:
         for i in range(runs):
             t0 = time.perf_counter()
             run_bench(list(MAIN_JOB), Path(tmp) / str(i))
             walls.append(time.perf_counter() - t0)
-    return walls
+            imports.append(wall([sys.executable, "-c", IMPORTS]))
+    return walls, imports
+
+
+def cell_overhead(repeats: int, folder: Path, trials: int = 5) -> dict:
+    """The harness's own seconds per cell of a suite, in this process: the wall of a
+    one-trial cell (its config derived by bench.app.CellConfigs, then bench.runner.run_cell:
+    building the method and dataset, the identity, the resume check, the progress bar, the
+    sync) minus one trial, where a trial is the wall of a `trials`-trial cell less that of a
+    one-trial cell over trials - 1; `orthographic` on `approach` (11 x 50), each cell with
+    its own noise level, so that, as in a grid of datasets, each builds its dataset (the
+    method is built once, as a suite does). Medians of `repeats` pairs, in wall seconds and
+    in this process's CPU seconds (which a loaded machine's other processes do not
+    stretch)."""
+    from hydra import initialize_config_module
+
+    import bench.__main__  # noqa: F401 - the run_name resolver of the config
+    from bench.app import CellConfigs
+    from bench.runner import run_cell
+
+    def cell(n: int, i: int) -> tuple[float, float]:
+        t0, c0 = time.perf_counter(), time.process_time()
+        cfg = configs(["method=orthographic", "dataset=approach", f"trials={n}",
+                       f"dataset.noise={1 + (n * repeats + i) / 1000}", "progress=false"])
+        run_cell(cfg, "orthographic", "approach", ResultsFile(folder / f"cell-{n}-{i}.csv"),
+                 folder, configs.method, built)
+        return time.perf_counter() - t0, time.process_time() - c0
+
+    with initialize_config_module("bench.conf", version_base="1.3"):
+        configs, built = CellConfigs([]), {}
+        cell(1, -1)  # the first cell imports the method and dataset modules
+        one, many = [], []
+        for i in range(repeats):
+            one.append(cell(1, i))
+            many.append(cell(trials, i))
+    for path in folder.glob("cell-*.csv"):
+        path.unlink()
+    out = {}
+    for k, what in enumerate(("", "cpu ")):
+        a = statistics.median(t[k] for t in one)
+        trial = max(statistics.median(t[k] for t in many) - a, 0.0) / (trials - 1)
+        out.update({f"{what}cell": a - trial, f"{what}trial": trial,
+                    f"{what}one-trial cell": a})
+    return out
+
+
+def suite_run(name: str, folder: Path) -> dict:
+    """`python -m bench suite=NAME` into `folder`: its wall, cells, the sum of its methods'
+    `seconds`, its exit status, and the seconds of building its report again in this
+    process (reports.report.build: tables, plots, report.html)."""
+    from reports.report import build as build_report
+    from reports.results import load_results
+
+    run = folder / f"suite-{name}"
+    t0 = time.perf_counter()
+    r = subprocess.run([sys.executable, "-m", "bench", f"suite={name}", "progress=false",
+                        f"hydra.run.dir={run}"], capture_output=True, text=True)
+    seconds = time.perf_counter() - t0
+    if r.returncode not in (0, 1):  # 1: a regression, still a timed run
+        lines = r.stderr.strip().splitlines() or [f"exit status {r.returncode}"]
+        raise RuntimeError(f"suite={name}: {lines[-1]}")
+    df = load_results(run / "results.csv")
+    t0 = time.perf_counter()
+    build_report(run)
+    report = time.perf_counter() - t0
+    return {"suite": name, "wall": seconds, "methods": float(df["seconds"].sum()),
+            "cells": int(df.groupby(["method", "dataset"]).ngroups), "trials": len(df),
+            "status": r.returncode, "report": report}
 
 
 def measure_size(size, names, repeats, svd_max, colmap_max, rng, cold_trials=0,
@@ -336,9 +430,18 @@ def targets(res: Result, small, large) -> list[tuple[str, float, float, bool]]:
             if name in res.overhead and row.seconds > 0:
                 add(f"runner overhead / {name} time {at}", res.overhead[name] / row.seconds,
                     1.0)
+    if res.cell:
+        add("harness seconds per suite cell", res.cell["cell"], CELL_LIMIT)
+        add("harness CPU seconds per suite cell", res.cell["cpu cell"], CELL_LIMIT)
     if res.main_job:
-        add(f"main job wall seconds (median of {len(res.main_job)})",
-            statistics.median(res.main_job), MAIN_JOB_LIMIT)
+        add(f"main job wall / import-only wall (medians of {len(res.main_job)})",
+            statistics.median(res.main_job) / statistics.median(res.imports), MAIN_JOB_RATIO)
+    for run in res.suites:
+        add(f"suite={run['suite']} wall / its methods' seconds", run["wall"] / run["methods"],
+            SUITE_RATIO)
+        if run["cells"] <= REPORT_CELLS:
+            add(f"suite={run['suite']} report seconds ({run['cells']} cells)", run["report"],
+                REPORT_LIMIT)
     return out
 
 
@@ -387,11 +490,23 @@ def markdown(res: Result, sizes, small, large, command: str, cold_trials: int) -
         lines += ["", f"Runner overhead per trial at {small[0]}x{small[1]} (seconds; a method's "
                   "total is dataset.sequence + run_trial - seconds + append): " +
                   ", ".join(f"{k} {v:.3g}" for k, v in res.overhead.items())]
+    if res.cell:
+        lines += ["", "Harness per suite cell (seconds; orthographic on approach, medians): " +
+                  ", ".join(f"{k} {v:.3g}" for k, v in res.cell.items())]
     if res.main_job:
         lines += ["", f"Main job `python -m bench {' '.join(MAIN_JOB)}` (20 trials, the "
                   "summary tables, plots and report.html): wall seconds of "
                   f"{len(res.main_job)} runs, median {statistics.median(res.main_job):.3g}: " +
-                  ", ".join(f"{v:.3g}" for v in res.main_job)]
+                  ", ".join(f"{v:.3g}" for v in res.main_job),
+                  "", f"Each followed by `python -c \"{IMPORTS}\"`: median "
+                  f"{statistics.median(res.imports):.3g}: " +
+                  ", ".join(f"{v:.3g}" for v in res.imports)]
+    if res.suites:
+        lines += ["", "| suite | cells | trials | wall s | methods' seconds | wall / methods | "
+                  "report s | exit |", "|---|---|---|---|---|---|---|---|"]
+        lines += [f"| {r['suite']} | {r['cells']} | {r['trials']} | {r['wall']:.3g} | "
+                  f"{r['methods']:.3g} | {r['wall'] / r['methods']:.3g} | {r['report']:.3g} | "
+                  f"{r['status']} |" for r in res.suites]
     found = targets(res, small, large)
     if found:
         lines += ["", "| target | measured | limit | met |", "|---|---|---|---|"]
@@ -443,6 +558,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-cold", action="store_true", help="warm figures only")
     ap.add_argument("--main-job", type=int, default=0, metavar="K",
                     help=f"also time `python -m bench {' '.join(MAIN_JOB)}` K times")
+    ap.add_argument("--suite", type=lambda t: t.split(","), default=[], metavar="NAMES",
+                    help="also run `python -m bench suite=NAME` for each (comma-separated)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, default=Path("perf"))
     ap.add_argument("--check", action="store_true", help="exit 1 when a target is missed")
@@ -465,8 +582,10 @@ def main(argv: list[str] | None = None) -> int:
     large = (1000, 20000) if (1000, 20000) in sizes else None
     if small == (11, 50):
         res.overhead = runner_overhead(args.methods, args.repeats, rng, args.out)
+        res.cell = cell_overhead(args.repeats, args.out)
     if args.main_job:
-        res.main_job = main_job(args.main_job, args.out)
+        res.main_job, res.imports = main_job(args.main_job, args.out)
+    res.suites = [suite_run(name, args.out) for name in args.suite]
     command = "python -m bench.perf " + " ".join(argv if argv is not None else sys.argv[1:])
     (args.out / "perf.md").write_text(markdown(res, sizes, small, large, command,
                                                args.cold_trials))

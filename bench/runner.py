@@ -7,6 +7,7 @@ gives `skipped` records with the reason.
 """
 from __future__ import annotations
 
+import json
 import logging
 import math
 import time
@@ -50,6 +51,23 @@ def build(node: DictConfig, what: str):
         raise ConfigError(f"{what} ({target}): {detail}") from None
 
 
+def build_once(node: DictConfig, what: str, built: dict | None):
+    """build(node, what), or the object built before from an equal config when `built` (a
+    suite's cache: instantiate costs milliseconds a call) holds it. A method or dataset
+    object serves every trial of a cell already, each trial alone (trial_rng); on an error
+    nothing is kept, and build raises it."""
+    if built is None:
+        return build(node, what)
+    try:
+        key = (what.split()[0], json.dumps(OmegaConf.to_container(node, resolve=True),
+                                           sort_keys=True, default=str))
+    except Exception:  # noqa: BLE001 - e.g. a `???` left unset: build says what
+        return build(node, what)
+    if key not in built:
+        built[key] = build(node, what)
+    return built[key]
+
+
 def whole_number(cfg: DictConfig, key: str, minimum: int) -> int:
     """cfg[key] as an int >= minimum, or ConfigError naming the key."""
     value = cfg.get(key)
@@ -81,24 +99,35 @@ def _reference() -> None:
 
 
 #: The reference after a trial lasts this share of the trial's time (at least two calls).
-REF_SHARE = 0.2
+REF_SHARE = 0.1
 
 
-def reference_seconds(seconds: float = 0.0, share: float = REF_SHARE) -> float:
-    """Seconds per call of a fixed small factorization (_reference, about 0.1 ms), timed
-    over a block of calls lasting `share` of a trial of `seconds` (at least two calls): the
-    yardstick that turns a method's time into a ratio that does not depend on the machine.
-    Timed right after each trial, in proportion to it, so that both lose the same share of
-    time to the other processes of a loaded machine, a trial of 0.5 s as much as one of
-    1 ms, for a bounded share of the methods' time."""
-    calls, t0 = 0, time.perf_counter()
+def reference_seconds(seconds: float, cpu: float | None = None,
+                      share: float = REF_SHARE) -> float:
+    """Seconds of one call of a fixed small factorization (_reference, about 0.1 ms) under
+    the load that a trial of `seconds` (wall) and `cpu` (this process's CPU seconds) met:
+    the yardstick that turns a method's time into a ratio that does not depend on the
+    machine. Timed right after the trial over a block of calls lasting `share` of it (at
+    least two calls).
+
+    A trial that got less than a whole core (cpu < seconds: the machine's other processes
+    took the rest) is matched by the reference's CPU seconds per call stretched by the
+    trial's own wall / cpu, so the ratio seconds / ref_seconds is the trial's CPU over the
+    reference's: the load cancels exactly, however it varied during a long trial. Without
+    a CPU time (a trial in a child process, with a time limit) or for a trial that used more
+    than one core, the reference's wall seconds per call, timed in the same way."""
+    calls, t0, c0 = 0, time.perf_counter(), time.process_time()
     least = share * seconds
     while True:
         _reference()
         calls += 1
         elapsed = time.perf_counter() - t0
         if calls >= 2 and elapsed >= least:
-            return elapsed / calls
+            break
+    ref_cpu = (time.process_time() - c0) / calls
+    if cpu is None or not 0 < cpu <= seconds or ref_cpu <= 0:
+        return elapsed / calls
+    return ref_cpu * seconds / cpu
 
 
 @dataclass
@@ -140,9 +169,10 @@ def finite_or_none(v):
 
 
 def run_trial(method: Method, sequence: Sequence, rec_template: dict, missing: str,
-              bound: Method | None = None,
-              timeout: float | None = None) -> tuple[Record, Reconstruction | None]:
-    """Run and score one trial; every failure becomes a failed record.
+              bound: Method | None = None, timeout: float | None = None,
+              reference: bool = False) -> tuple[Record, Reconstruction | None]:
+    """Run and score one trial; every failure becomes a failed record. With `reference`,
+    ref_seconds is timed right after reconstruct returns (reference_seconds).
 
     With a timeout, reconstruct runs in a child process that is killed at the limit."""
     record = Record(**rec_template, frames=sequence.frames, points_total=sequence.points)
@@ -157,7 +187,11 @@ def run_trial(method: Method, sequence: Sequence, rec_template: dict, missing: s
     record.completion_px = prep.completion_px
     result = None
     try:
+        cpu0 = time.process_time()
         result, record.seconds = guard.call(method.reconstruct, prep.given, timeout=timeout)
+        if reference and record.seconds:  # under the same load, before anything else
+            cpu = time.process_time() - cpu0 if timeout is None else None
+            record.ref_seconds = reference_seconds(record.seconds, cpu)
         if not isinstance(result, Reconstruction):
             raise InputError(f"reconstruct returned {type(result).__name__}, "
                              "expected a Reconstruction")
@@ -225,8 +259,9 @@ def resolve_init(method: Method, compose_method) -> Method:
 
 
 def run_cell(cfg: DictConfig, method_label: str, dataset_label: str, results: ResultsFile,
-             out_dir: Path, compose_method) -> list[Record]:
-    """All trials of one cell, appended to `results` as they finish.
+             out_dir: Path, compose_method, built: dict | None = None) -> list[Record]:
+    """All trials of one cell, appended to `results` as they finish; `built`: the objects of
+    the suite's earlier cells (build_once).
 
     Raises HarnessError (exit status 2) when the method or dataset cannot be built or the
     first sequence is invalid: nothing is written then."""
@@ -234,8 +269,9 @@ def run_cell(cfg: DictConfig, method_label: str, dataset_label: str, results: Re
         raise ConfigError(f"missing={cfg.missing!r}; valid: {', '.join(MISSING_CHOICES)}")
     wanted, seed = whole_number(cfg, "trials", 1), whole_number(cfg, "seed", 0)
     timeout = guard.check_timeout(cfg.timeout)
-    dataset = build(cfg.dataset, f"dataset {dataset_label!r}")
-    method = resolve_init(build(cfg.method, f"method {method_label!r}"), compose_method)
+    dataset = build_once(cfg.dataset, f"dataset {dataset_label!r}", built)
+    method = resolve_init(build_once(cfg.method, f"method {method_label!r}", built),
+                          compose_method)
     if not isinstance(method, Method):
         raise ConfigError(f"method {method_label!r}: {type(method).__name__} is not a "
                           "bench.types.Method")
@@ -269,9 +305,7 @@ def run_cell(cfg: DictConfig, method_label: str, dataset_label: str, results: Re
                                     error=one_line(exc)), None
         else:
             record, result = run_trial(method, seq, dict(template, trial=k), cfg.missing,
-                                       bound, timeout)
-            if record.seconds:  # the reference right after the trial, under the same load
-                record.ref_seconds = reference_seconds(record.seconds)
+                                       bound, timeout, reference=True)
             if cfg.save and result is not None:
                 folder = out_dir / "reconstructions"
                 folder.mkdir(exist_ok=True)
