@@ -58,6 +58,21 @@ def whole_number(cfg: DictConfig, key: str, minimum: int) -> int:
     return value
 
 
+def trial_subset(cfg: DictConfig, trials: int) -> list[int]:
+    """The cell's trials to run: all of range(trials), or cfg.only_trials (a list of trial
+    indices in that range, e.g. the trials a bisection reruns), or ConfigError."""
+    only = cfg.get("only_trials")
+    if only is None:
+        return list(range(trials))
+    only = OmegaConf.to_container(only) if OmegaConf.is_config(only) else only
+    if (not isinstance(only, list) or not only
+            or not all(isinstance(k, int) and not isinstance(k, bool) and 0 <= k < trials
+                       for k in only)):
+        raise ConfigError(f"only_trials={only!r}; give a non-empty list of trial indices "
+                          f"from 0 to {trials - 1}, e.g. only_trials=[0,{trials - 1}]")
+    return sorted(set(only))
+
+
 def params_of(node: DictConfig) -> dict:
     return {k: v for k, v in OmegaConf.to_container(node, resolve=True).items()
             if k != "_target_"}
@@ -240,6 +255,7 @@ def run_cell(cfg: DictConfig, method_label: str, dataset_label: str, results: Re
         bound = Colmap(mode="bound")
     stochastic = getattr(dataset, "stochastic", True)
     trials = wanted if stochastic else 1
+    subset = trial_subset(cfg, trials)
     template = dict(method=method_label, dataset=dataset_label, seed=seed,
                     method_params=params_of(cfg.method), dataset_params=params_of(cfg.dataset))
     first = dataset.sequence(trial_rng(seed, 0))  # bad data fails here, before any output
@@ -251,7 +267,7 @@ def run_cell(cfg: DictConfig, method_label: str, dataset_label: str, results: Re
     template.update(identity(template["method_params"], template["dataset_params"], seed,
                              run_params))
     done = results.done(Record(**template, trial=0), resume=bool(cfg.resume))
-    todo = [k for k in range(trials) if k not in done]
+    todo = [k for k in subset if k not in done]
     records = []
     bar = tqdm(total=len(todo), desc=f"{method_label} on {dataset_label}", unit="trial",
                delay=2.0, disable=not cfg.progress, leave=False)

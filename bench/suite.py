@@ -7,7 +7,8 @@ name under reports/baselines/: compare with it, write regression.csv and regress
 exit 1 on a regression), `update_baseline` (write the baseline from this run instead),
 `accuracy_relative`, `accuracy_floor`, `speed_threshold`, `speed_threshold_long`
 (reports.regression), `history`
-(a history store to record every run of the suite in, e.g. `${history}`);
+(a history store to record every run of the suite in, e.g. `${history}`), `bisect` (true:
+on a regression, find the commit that caused it, reports.bisect);
 and `shards` / `shard` to split the cells over the jobs of a multirun
 (`-m suite=nightly suite.shards=4 suite.shard=0,1,2,3`): job i runs every 4th cell from
 cell i, and the multirun's end (bench.callbacks) finishes the suite on the combined table,
@@ -21,6 +22,8 @@ from pathlib import Path
 
 import pandas as pd
 from omegaconf import DictConfig
+
+from bench.types import InputError
 
 log = logging.getLogger(__name__)
 
@@ -86,4 +89,11 @@ def finish_suite(suite: DictConfig, df: pd.DataFrame, out_dir: Path,
         print(f"history: {page}")
     link = None if page is None else os.path.relpath(page.resolve(), out_dir.resolve())
     print(f"report: {build(out_dir, history=link)['html']}")
+    if suite.get("bisect") and store and verdict is not None and verdict.regressed:
+        from reports.bisect import bisect_folder
+
+        try:  # the culprit, into the report; the nightly's verdict stands either way
+            bisect_folder(out_dir, store)
+        except InputError as exc:
+            print(f"bisect: error: {exc}")
     return 1 if verdict is not None and verdict.regressed else 0

@@ -8,6 +8,7 @@
     python -m reports history [--history FILE] [--out FILE] [--baseline FILE]
         [--add RESULTS ...]
     python -m reports docs RUN_FOLDER [--page docs/papers.md]
+    python -m reports bisect RUN_FOLDER [--history FILE] [--repo DIR]
 
 RESULTS is a results.csv, a run folder or a sweep folder. Exit status 0 on success,
 2 on bad input (one-line message), 1 on an internal error or a detected regression.
@@ -78,6 +79,12 @@ def _parser() -> argparse.ArgumentParser:
     p = sub.add_parser("docs", help="put a paper suite's tables into a docs page")
     p.add_argument("folder", type=Path, help="the run folder of python -m bench suite=KIND")
     p.add_argument("--page", type=Path, default=Path("docs/papers.md"))
+
+    p = sub.add_parser("bisect", help="find the commit that moved a nightly's cells")
+    p.add_argument("folder", type=Path, help="the run folder of a checked nightly")
+    p.add_argument("--history", type=Path, help="the history store (default: the run's)")
+    p.add_argument("--repo", type=Path, help="the harness's git checkout (default: the one "
+                   "python -m reports runs from)")
     return parser
 
 
@@ -106,6 +113,11 @@ def run(args: argparse.Namespace) -> int:
         return 0
     if args.command == "history":
         return show_history(args)
+    if args.command == "bisect":
+        from reports.bisect import bisect_folder
+
+        bisect_folder(args.folder, args.history, args.repo)
+        return 0
     results = load_results(args.results)
     if args.write_baseline:
         print(regression.write_baseline(results, args.baseline, history.provenance(results)))

@@ -19,7 +19,7 @@ import logging
 import os
 import platform
 import sqlite3
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from importlib import metadata
 from pathlib import Path
@@ -171,6 +171,9 @@ class History:
     cells: pd.DataFrame
     trials: pd.DataFrame
     verdicts: pd.DataFrame
+    #: The first bad commit per cell of a run, when bisected (reports.bisect).
+    culprits: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(
+        columns=["run", "method", "dataset", "metric", "commit_id", "subject"]))
 
 
 def load(path: str | Path) -> History:
@@ -181,6 +184,8 @@ def load(path: str | Path) -> History:
                   for name, order in (("runs", "id"), ("cells", "run"),
                                       ("trials", "run, method, dataset, trial"),
                                       ("verdicts", "run"))}
+        if conn.execute("SELECT 1 FROM sqlite_master WHERE name = 'culprits'").fetchone():
+            tables["culprits"] = pd.read_sql_query("SELECT * FROM culprits ORDER BY run", conn)
     finally:
         conn.close()
     return History(**tables)
@@ -206,19 +211,31 @@ def change_points(hist: History) -> pd.DataFrame:
                                        "changed", "difference", "relative", "note"])
 
 
+def movement(a: pd.DataFrame, b: pd.DataFrame) -> np.ndarray:
+    """How far each trial of one cell moved from run a to run b (rows of the same trials
+    and seeds, in the same order; columns status, value): inf for a change of status or of
+    having a value, |b - a| where both are scored and differ beyond rounding, else 0."""
+    status_a, status_b = a["status"].to_numpy(), b["status"].to_numpy()
+    va, vb = a["value"].to_numpy(np.float64), b["value"].to_numpy(np.float64)
+    scored = np.isin(status_a, SCORED) & np.isin(status_b, SCORED) & ~np.isnan(va + vb)
+    step = np.abs(vb - va)
+    out = np.where(scored & (step > ROUNDING * np.maximum(np.abs(va), np.abs(vb))), step, 0.0)
+    out[(status_a != status_b) | (np.isnan(va) != np.isnan(vb))] = np.inf
+    return out
+
+
 def _change(a: pd.DataFrame, b: pd.DataFrame) -> dict | None:
     """How the trials of one cell moved from run a to run b; None if not at all."""
     keys = ["trial", "seed"]
     if not np.array_equal(a[keys].to_numpy(), b[keys].to_numpy()):
         return dict(changed=max(len(a), len(b)), difference=np.nan, relative=np.nan,
                     note="trials or seeds differ")
+    changed = movement(a, b) > 0
+    if not changed.any():
+        return None
     status_a, status_b = a["status"].to_numpy(), b["status"].to_numpy()
     va, vb = a["value"].to_numpy(np.float64), b["value"].to_numpy(np.float64)
     scored = np.isin(status_a, SCORED) & np.isin(status_b, SCORED) & ~np.isnan(va + vb)
-    moved = np.abs(vb - va) > ROUNDING * np.maximum(np.abs(va), np.abs(vb))
-    changed = (status_a != status_b) | (scored & moved) | (np.isnan(va) != np.isnan(vb))
-    if not changed.any():
-        return None
     d = (vb - va)[scored]
     diff = float(d.mean()) if len(d) else np.nan
     base = float(va[scored].mean()) if len(d) else np.nan
@@ -310,6 +327,10 @@ td:first-child, th:first-child {{ text-align: left; }}
 (a status, or a value by more than a relative {rounding:g}); difference: mean paired change
 of the error over the trials scored in both runs; relative: to the run before's mean.</p>
 {changes}
+<h2 id="culprits">Culprits</h2>
+<p class="note">Per bisected run and cell, the first commit that moved its numbers
+(python -m reports bisect RUN_FOLDER).</p>
+{culprits}
 <h2 id="speed">Speed against the baseline</h2>
 <p class="note">Per method over the checked runs: the smallest and largest growth of its
 time ratio against the baseline, and the runs that judged it regressed.</p>
@@ -378,6 +399,7 @@ def history_html(hist: History, baseline: Baseline | None = None,
         versions=compact(runs["versions"]), machine=compact(runs["machine"]))
     return PAGE.format(title=html.escape(title), about=html.escape(about),
                        rounding=ROUNDING, changes=changes_html,
+                       culprits=_table(hist.culprits),
                        speed=_table(speed_spread(hist)),
                        runs=_table(shown_runs).replace("<table", '<table class="runs"', 1),
                        cells="\n".join(sections))

@@ -31,7 +31,7 @@ img { max-width: 100%; }
 <ul>{% for item in verdict.rows %}<li class="{{ item.css }}"><a href="#{{ item.anchor }}">{{ item.text }}</a></li>
 {% else %}<li>every cell unchanged, no method slower</li>{% endfor %}</ul>
 <p>{{ verdict.counts }}; details in regression.md and regression.csv{% if history %}; <a href="{{ history }}">history of the runs</a>{% endif %}</p></section>
-{% endif %}<p class="note">{{ about }}</p>
+{% endif %}{{ forensics|safe }}<p class="note">{{ about }}</p>
 <p class="note">{{ note }}</p>
 {% for section in sections %}
 <h2 id="{{ section.anchor }}">{{ section.dataset }}</h2>
@@ -76,6 +76,8 @@ def _verdict(table: pd.DataFrame) -> dict:
             f": {r.difference:+.3g}")
         if r.new_failures > 0 or r.fixed_failures > 0:
             numbers += f", {r.new_failures:g} new / {r.fixed_failures:g} fixed failures"
+        if isinstance(getattr(r, "culprit", None), str) and r.culprit:  # reports.bisect
+            numbers += f"; culprit {r.culprit[:10]}{r.culprit[40:]}"
         where = "speed" if r.metric == TIME_RATIO else f"on {r.dataset}"
         items.append({"css": r.verdict.replace(" ", "-"), "text":
                       f"{r.verdict}: {r.method} {where} ({r.metric}{numbers})",
@@ -89,11 +91,11 @@ def _verdict(table: pd.DataFrame) -> dict:
 
 def report_html(df: pd.DataFrame, summary: pd.DataFrame, plots: list[Plot],
                 title: str, verdict: pd.DataFrame | None = None,
-                history: str | None = None) -> str:
+                history: str | None = None, forensics: str = "") -> str:
     """The page for results `df`, its summary table (tables.summary_table) and the plots
     of plots.write_plots (distribution plots with their dataset, the others under
     "Swept parameters"); first the regression verdict (a regression.csv table) and the
-    link to the history page, when given."""
+    link to the history page, when given, then `forensics` (HTML, reports.forensics)."""
     sections = []
     for dataset, rows in summary.groupby("dataset", sort=False):
         images = [_image(p) for p in plots if p.dataset == dataset]
@@ -106,14 +108,15 @@ def report_html(df: pd.DataFrame, summary: pd.DataFrame, plots: list[Plot],
     return PAGE.render(
         title=title, about=_about(df), note=NOTE, sections=sections, sweeps=sweeps,
         failures=failures.to_html(index=False, border=0) if len(failures) else "",
-        verdict=None if verdict is None else _verdict(verdict), history=history)
+        verdict=None if verdict is None else _verdict(verdict), history=history,
+        forensics=forensics)
 
 
 def write_html(df: pd.DataFrame, summary: pd.DataFrame, plots: list[Plot],
                path: str | Path, title: str, verdict: pd.DataFrame | None = None,
-               history: str | None = None) -> Path:
+               history: str | None = None, forensics: str = "") -> Path:
     """Write report_html(...) to `path`."""
     path = Path(path)
-    path.write_text(report_html(df, summary, plots, title, verdict, history),
+    path.write_text(report_html(df, summary, plots, title, verdict, history, forensics),
                     encoding="utf-8")
     return path

@@ -8,6 +8,7 @@ defaults:
 
 trials: 20          # seeded trials per cell (a dataset that is not stochastic runs once)
 seed: 0             # trial k draws from numpy SeedSequence([seed, k])
+only_trials: null   # a list of trial indices, e.g. [3,17]: run only those of the trials
 save: false         # also write reconstructions/<dataset>-<method>-<trial>.npz
 missing: block      # incomplete tracks for methods that need complete ones:
                     #   block (the complete sub-block), complete (affine completion), skip

@@ -14,6 +14,7 @@ speed_threshold: 0.3      # regressed: a method's time ratio grew beyond 1.3x it
 speed_threshold_long: 0.3 # ... for methods with trials of milliseconds (time ratio >= 10): the
                           # same 1.3x here (docs/nightly.md); raise it where long trials drift
 history: ${history}       # every nightly is recorded in the history store
+bisect: false             # true: on a regression, bisect the commits since the last good run
 blocks:
   - methods: [orthographic, weak, para, symmetric, affine_iterative]
     datasets: [approach, lateral, orbit, axial, deep, christy]
