@@ -87,7 +87,7 @@ def figure(folder: Path, entry: dict, out: Path) -> Path | None:
     shapes = {side: aligned(truth, data[side]["rec_points3d"]) for side in SIDES}
     errors = {side: np.linalg.norm(e - g, axis=1) for side, (g, e) in shapes.items()}
     top = max(float(v.max()) for v in errors.values()) or 1.0
-    fig = plt.figure(figsize=(13, 4.6))
+    fig = plt.figure(figsize=(14, 4.8))
     panels = [(ref_label, shapes["good"][0], None)] + [
         (f"{'before' if side == 'good' else 'after'}: {entry[side]['commit'][:7]}, "
          f"RMS {np.sqrt((errors[side] ** 2).mean()):.4g}", shapes[side][1], errors[side])
@@ -95,10 +95,10 @@ def figure(folder: Path, entry: dict, out: Path) -> Path | None:
     for i, (title, pts, err) in enumerate(panels, 1):
         ax = fig.add_subplot(1, 3, i, projection="3d")
         if err is None:
-            ax.scatter(*pts.T, s=8, color="0.4")
+            ax.scatter(*pts.T, s=12, color="0.4")
         else:
-            ax.scatter(*shapes["good"][0].T, s=4, color="0.8")
-            sc = ax.scatter(*pts.T, s=10, c=err, cmap="viridis", vmin=0, vmax=top)
+            ax.scatter(*shapes["good"][0].T, s=5, color="0.75")
+            sc = ax.scatter(*pts.T, s=16, c=err, cmap="viridis", vmin=0, vmax=top)
         ax.set_title(title, fontsize=10)
         ax.set_xlabel("x")
         ax.set_ylabel("y")
@@ -107,7 +107,7 @@ def figure(folder: Path, entry: dict, out: Path) -> Path | None:
                  f"{ref_label}, RMS radii)")
     fig.suptitle(f"{entry['method']} on {entry['dataset']}, trial {entry['trial']}: aligned "
                  f"to the {ref_label} (grey: the {ref_label})", fontsize=11)
-    fig.savefig(out, dpi=80)
+    fig.savefig(out, dpi=90, bbox_inches="tight")
     plt.close(fig)
     return out
 
