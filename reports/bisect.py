@@ -158,7 +158,10 @@ def plan(folder: Path, store: Path | None = None, repo: Path | None = None) -> P
                          "to bisect (speed is not bisected: timings do not repeat exactly)")
     config = run_config(folder)
     suite = config["suite"]
-    store = Path(store or config.get("history") or "")
+    store = store or config.get("history")
+    if not store:
+        raise InputError(f"{folder}: its run recorded no history store; give --history FILE")
+    store = Path(store)
     if not store.is_file():
         raise InputError(f"{store}: no history store there; the nightly records its runs in "
                          "it (give --history FILE)")
@@ -246,15 +249,19 @@ def rerun(repo: Path, commit: str, cells: list[Cell], trials: dict, config: dict
                   for c in cells]
         suite = tree / "bench" / "conf" / "suite" / f"{RERUN_SUITE}.yaml"
         suite.write_text(yaml.safe_dump({"name": RERUN_SUITE, "trials": 1, "blocks": blocks}))
-        args = [f"++{k}={_value(config[k])}" for k in RUN_KEYS if k in config]
+        run = dict(config)
+        if run.get("data_root"):  # the reruns start in the worktree
+            run["data_root"] = str(Path(run["data_root"]).resolve())
+        args = [f"++{k}={_value(run[k])}" for k in RUN_KEYS if k in run]
         env = dict(os.environ, PYTHONPATH=os.pathsep.join(
             [str(tree), *filter(None, [os.environ.get("PYTHONPATH")])]))
         done = subprocess.run([sys.executable, "-m", "bench", f"suite={RERUN_SUITE}", *args,
                                "save=true", "progress=false", "record=false",
                                f"out_root={scratch}", f"hydra.run.dir={out}"],
                               cwd=tree, env=env, capture_output=True, text=True)
-    finally:
-        git(repo, "worktree", "remove", "--force", str(tree))
+    finally:  # never raises: an error or Ctrl-C on its way out stays the one reported
+        subprocess.run(["git", "-C", str(repo), "worktree", "remove", "--force", str(tree)],
+                       capture_output=True)
     lines = done.stderr.strip().splitlines()
     results = out / "results.csv"
     return (load_results(results) if results.is_file() else None), out, \

@@ -215,6 +215,7 @@ CASES = {
     "config-unknown-method-key": config("method=weak", "method.nope=1", where=("nope",)),
     "config-trials-text": config("trials=abc", where=("trials",)),
     "config-trials-zero": config("trials=0", where=("trials",)),
+    "config-only-trials-beyond": config("only_trials=[0,2]", where=("only_trials", "0 to 1")),
     "config-seed-text": config("seed=abc", where=("seed",)),
     "config-frames-negative": config("dataset.frames=-3", where=("frames",)),
     "config-missing-choice": config("missing=sometimes", where=("missing", "block")),
