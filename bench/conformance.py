@@ -322,10 +322,22 @@ def _skipping(check: Check) -> Check:
     return Check(check.name, run)
 
 
+def from_overrides(overrides: list[str]) -> Method:
+    """The method that `python -m bench OVERRIDES` runs, e.g. method=command
+    'method.command="./prog {input} {output}"' method.exact_model=orthographic."""
+    from hydra import compose, initialize_config_module
+    from hydra.utils import instantiate
+
+    with initialize_config_module("bench.conf", version_base="1.3"):
+        return instantiate(compose("config", overrides=overrides).method, _convert_="all")
+
+
 def main(argv: list[str] | None = None) -> int:
-    """python -m bench.conformance CONFIG.yaml|package.module.Class ...: run the kit on each
-    method (a method YAML with `_target_`, or a class built with its defaults) and print one
-    line per check. Exit 0 when nothing failed, 1 when a check failed, 2 on bad arguments."""
+    """python -m bench.conformance CONFIG.yaml|package.module.Class|OVERRIDE ...: run the
+    kit on each method (a method YAML with `_target_`, or a class built with its defaults;
+    the arguments holding `=` are together one method, as `python -m bench` composes it)
+    and print one line per check. Exit 0 when nothing failed, 1 when a check failed, 2 on
+    bad arguments."""
     import importlib
     import sys
     from pathlib import Path
@@ -335,13 +347,17 @@ def main(argv: list[str] | None = None) -> int:
 
     args = sys.argv[1:] if argv is None else argv
     if not args:
-        print("usage: python -m bench.conformance CONFIG.yaml|package.module.Class ...",
+        print("usage: python -m bench.conformance CONFIG.yaml|package.module.Class|OVERRIDE ...",
               file=sys.stderr)
         return 2
+    overrides = [a for a in args if "=" in a]
+    args = [a for a in args if "=" not in a] + ([" ".join(overrides)] if overrides else [])
     failed = False
     for arg in args:
         try:
-            if arg.endswith((".yaml", ".yml")):
+            if "=" in arg:
+                method = from_overrides(overrides)
+            elif arg.endswith((".yaml", ".yml")):
                 method = instantiate(OmegaConf.load(Path(arg)), _convert_="all")
             else:
                 module, _, name = arg.rpartition(".")

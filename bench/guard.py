@@ -128,15 +128,27 @@ def _child(send, parent: int, fn, args) -> None:
         send.close()
 
 
+def _prctl():
+    """libc's prctl (Linux), looked up here and not in a forked child (which must not load
+    libraries: another thread may hold the loader's lock), or None."""
+    if not sys.platform.startswith("linux"):
+        return None
+    try:
+        return ctypes.CDLL(None, use_errno=True).prctl
+    except (OSError, AttributeError):
+        return None
+
+
+_PRCTL = _prctl()
+
+
 def die_with(parent: int) -> None:
     """Linux: have the kernel kill this child when the harness dies, even by SIGKILL (when
-    no `finally` runs). Elsewhere such an orphan ends only when its call returns."""
-    if not sys.platform.startswith("linux"):
+    no `finally` runs). Elsewhere such an orphan ends only when its call returns. Safe
+    between fork and exec (a subprocess's preexec_fn)."""
+    if _PRCTL is None:
         return
-    try:
-        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # 1: PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        return
+    _PRCTL(1, signal.SIGKILL)  # 1: PR_SET_PDEATHSIG
     if os.getppid() != parent:  # the parent died before the request took effect
         os._exit(1)
 

@@ -11,6 +11,7 @@ import logging
 import math
 import time
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -138,7 +139,8 @@ def run_trial(method: Method, sequence: Sequence, rec_template: dict, missing: s
               timeout: float | None = None) -> tuple[Record, Reconstruction | None]:
     """Run and score one trial; every failure becomes a failed record.
 
-    With a timeout, reconstruct runs in a child process that is killed at the limit."""
+    With a timeout, reconstruct runs in a child process that is killed at the limit, unless
+    the method runs an outside program and keeps the limit itself (`runs_program`)."""
     record = Record(**rec_template, frames=sequence.frames, points_total=sequence.points)
     try:
         prep = prepare(sequence, method, missing)
@@ -151,10 +153,16 @@ def run_trial(method: Method, sequence: Sequence, rec_template: dict, missing: s
     record.completion_px = prep.completion_px
     result = None
     try:
-        result, record.seconds = guard.call(method.reconstruct, prep.given, timeout=timeout)
+        if method.runs_program:
+            result, record.seconds = guard.call(partial(method.reconstruct, timeout=timeout),
+                                                prep.given)
+        else:
+            result, record.seconds = guard.call(method.reconstruct, prep.given,
+                                                timeout=timeout)
         if not isinstance(result, Reconstruction):
             raise InputError(f"reconstruct returned {type(result).__name__}, "
                              "expected a Reconstruction")
+        record.seconds = result.info.get("seconds", record.seconds)
         scores = scoring.score(prep.scored, result)
         for k, v in scores.items():
             setattr(record, k, finite_or_none(v) if k != "mirror_ok" else v)

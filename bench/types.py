@@ -259,7 +259,9 @@ class Reconstruction:
         model being the perspective camera of `reproj_px` (then fit_px = reproj_px);
     perspective: True when (R, t) with the sequence's K form a full perspective camera
         (then `reproj_px` is defined);
-    info: diagnostics (iterations, converged, zeta, beta, eps, branch, ...).
+    info: diagnostics (iterations, converged, zeta, beta, eps, branch, ...); `seconds`,
+        when given, is the record's time instead of the call's (an outside program's own
+        wall time, without the harness writing its input and reading its output).
     """
 
     points: np.ndarray
@@ -299,10 +301,15 @@ class Method:
     - `expected_failures`: {check name: reason} for kit checks the method cannot pass;
     - `exact_params`: constructor parameters the kit's exactness check uses (e.g. a
       tighter iteration tolerance).
+
+    `runs_program`: reconstruct runs an outside program and keeps the run's time limit
+    itself (bench/command.py): the runner calls it as reconstruct(sequence, timeout=S) in
+    its own process, not in a child process that it kills at the limit.
     """
 
     camera: ClassVar[CameraNeed] = "none"
     accepts_missing: ClassVar[bool] = False
+    runs_program: ClassVar[bool] = False
     exact_model: ClassVar[str] = "perspective"
     expected_failures: ClassVar[dict] = {}
     exact_params: ClassVar[dict] = {}

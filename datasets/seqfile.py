@@ -160,7 +160,7 @@ def load_sequence(path: str | os.PathLike, max_bytes=None) -> Sequence:
 
 
 def _load_npz(path: str, limit: Budget) -> Sequence:
-    arrays = _read_npz(path, limit)
+    arrays = read_npz(path, limit)
     if "tracks" not in arrays:
         raise _fail(path, f"no `tracks` array (found keys: {', '.join(arrays) or 'none'})")
     name = os.path.splitext(os.path.basename(path))[0]
@@ -174,9 +174,11 @@ def _load_npz(path: str, limit: Budget) -> Sequence:
                      arrays.get("principal_point"), truth, "npz")
 
 
-def _read_npz(path: str, limit: Budget) -> dict[str, np.ndarray]:
-    """The arrays of an .npz archive, each checked before it is read: numeric (or, for
-    `name`, a 0-d string), no objects, all of them within `limit`, not truncated."""
+def read_npz(path: str, limit: Budget, keys: tuple[str, ...] = NPZ_KEYS,
+             ignored: tuple[str, ...] = IGNORED_KEYS) -> dict[str, np.ndarray]:
+    """The arrays of an .npz archive (float64, or for `name` a 0-d string), each checked
+    before it is read: a known key (`keys`, or `ignored` ones, read but left out), numeric,
+    no objects, all of them within `limit`, not truncated."""
     if not zipfile.is_zipfile(path):
         raise _fail(path, "not a readable .npz archive (a zip of .npy arrays): damaged, "
                           "truncated or another format")
@@ -184,20 +186,20 @@ def _read_npz(path: str, limit: Budget) -> dict[str, np.ndarray]:
     try:
         with zipfile.ZipFile(path) as zf:
             infos = zf.infolist()
-            keys = []
+            found = []
             for info in infos:
                 key = info.filename[:-4] if info.filename.endswith(".npy") else info.filename
-                if key not in NPZ_KEYS + IGNORED_KEYS:
+                if key not in keys + ignored:
                     raise _fail(path, f"unknown key {_short(key)}; valid keys: "
-                                      f"{', '.join(NPZ_KEYS + IGNORED_KEYS)}")
-                if key in keys:
+                                      f"{', '.join(keys + ignored)}")
+                if key in found:
                     raise _fail(path, f"key {key!r} appears twice")
-                keys.append(key)
+                found.append(key)
             left = limit.bytes
-            for key, info in zip(keys, infos):
+            for key, info in zip(found, infos):
                 arr = _read_member(zf, info, path, key, Budget(left, limit.why))
                 left -= arr.nbytes
-                if key not in IGNORED_KEYS:
+                if key not in ignored:
                     arrays[key] = arr
     except InputError:
         raise

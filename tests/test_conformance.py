@@ -21,9 +21,11 @@ METHOD_DIR = Path(bench.__file__).parent / "conf" / "method"
 
 
 def configured_methods() -> dict:
-    """{config name: method instance} for every YAML in bench/conf/method/."""
-    return {p.stem: hydra.utils.instantiate(OmegaConf.load(p))
-            for p in sorted(METHOD_DIR.glob("*.yaml"))}
+    """{config name: method instance} for every YAML in bench/conf/method/ that runs as it
+    is (command.yaml needs a program: tests/test_command_method.py checks it with one)."""
+    configs = {p.stem: OmegaConf.load(p) for p in sorted(METHOD_DIR.glob("*.yaml"))}
+    return {name: hydra.utils.instantiate(cfg) for name, cfg in configs.items()
+            if not OmegaConf.missing_keys(cfg)}
 
 
 def test_every_method_config_is_found():
