@@ -16,10 +16,10 @@ import pandas as pd
 import pytest
 
 from bench.command import Command
-from bench.conformance import check_method, model_sequence
+from bench.conformance import check_method, main as conformance_main, model_sequence
 from bench.runner import run_trial
 from bench.scoring import align_rms
-from bench.types import InputError
+from bench.types import ConfigError, InputError
 from datasets.seqfile import load_sequence
 from methods.orthographic import Orthographic
 from procs import is_running
@@ -85,6 +85,15 @@ def test_c_program_passes_the_conformance_kit(tk):
     assert [s for _, s, _ in results] == ["passed"] * 7, results
 
 
+def test_the_conformance_command_takes_a_command_method_as_overrides(tk, capsys):
+    code = conformance_main(["method=command", f'method.command="{tk} {{input}} {{output}}"',
+                             "method.exact_model=orthographic"])
+    lines = capsys.readouterr().out.splitlines()
+    assert code == 0 and len(lines) == 7
+    assert all(ln.startswith("method=command method.command=") and ln.endswith(": passed")
+               for ln in lines), lines
+
+
 def test_c_program_refuses_missing_tracks_as_bad_input(tk):
     seq = exact()
     seq.tracks[2, 5] = np.nan
@@ -127,12 +136,25 @@ def test_a_bad_command_line_is_a_failed_row_naming_it(command, words):
         and words in record.error, record.error
 
 
+def test_a_bad_declaration_is_refused():
+    with pytest.raises(ConfigError, match="`camera` must be one of none, principal_point, "
+                                          "intrinsics, got 'K'"):
+        Command("true {input} {output}", camera="K").reconstruct(exact())
+    with pytest.raises(ConfigError, match="`accepts_missing` must be true or false"):
+        Command("true {input} {output}", accepts_missing="no").reconstruct(exact())
+
+
 # --------------------------------------------------------------------------- failures
 def test_a_failing_program_is_a_failed_row_with_its_last_stderr_line():
     script = "echo reading >&2; echo 'cannot factorize: no motion' >&2; echo; exit 3"
     record = trial(f'sh -c "{script}" {{input}} {{output}}')
     assert record.status == "failed"
     assert record.error == "ProgramError: exit status 3: cannot factorize: no motion"
+
+
+def test_a_long_stderr_line_is_shortened():
+    record = trial("sh -c \"printf '%0400d' 0 >&2; exit 1\" {input} {output}")
+    assert record.error == "ProgramError: exit status 1: " + "0" * 300 + "..."
 
 
 def test_a_program_killed_by_a_signal_is_a_failed_row():

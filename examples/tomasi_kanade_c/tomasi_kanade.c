@@ -187,9 +187,9 @@ int main(int argc, char **argv) {
 
     /* 1. the rank-3 column space U of W */
     const int kmin = R2 < N ? R2 : N;
-    double *Wc = alloc((size_t)R2 * N, sizeof(double)), *s = alloc(kmin, sizeof(double));  /* dgesvd destroys its input */
+    double *Wc = alloc((size_t)R2 * N, sizeof(double)), *s = alloc(kmin, sizeof(double));
     double *U = alloc((size_t)R2 * kmin, sizeof(double)), *superb = alloc(kmin, sizeof(double));
-    memcpy(Wc, W, (size_t)R2 * N * sizeof(double));
+    memcpy(Wc, W, (size_t)R2 * N * sizeof(double)); /* dgesvd destroys its input */
     if (LAPACKE_dgesvd(LAPACK_ROW_MAJOR, 'S', 'N', R2, N, Wc, N, s, U, kmin, NULL, 1, superb))
         fail(1, "the SVD of W did not converge");
     if (!(s[2] > RANK_TOL * s[0]))
@@ -234,6 +234,9 @@ int main(int argc, char **argv) {
     if (positive < 2)
         fail(2, "the metric matrix has fewer than two positive eigenvalues: the shape is "
                 "degenerate (collinear)");
+    double A3[9];
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++) A3[i * 3 + j] = T[i * 3 + j] * sqrt(w[j]);
 
     /* 4. rotations: rows m1, m2 of M = U A and m1 x m2, made orthogonal (and proper) by SVD */
     double *R = alloc((size_t)F * 9, sizeof(double)), *M = alloc((size_t)R2 * 3, sizeof(double));
@@ -241,9 +244,8 @@ int main(int argc, char **argv) {
         double raw3[9], u[9], vt[9], s3[3], sup[2];
         for (int r = 0; r < 2; r++)
             for (int j = 0; j < 3; j++) {
-                double v = 0.0;
-                for (int i = 0; i < 3; i++) v += U[(size_t)(2 * k + r) * kmin + i] * T[i * 3 + j] * sqrt(w[j]);
-                raw3[r * 3 + j] = v;
+                const double *ur = U + (size_t)(2 * k + r) * kmin;
+                raw3[r * 3 + j] = ur[0] * A3[j] + ur[1] * A3[3 + j] + ur[2] * A3[6 + j];
             }
         raw3[6] = raw3[1] * raw3[5] - raw3[2] * raw3[4];
         raw3[7] = raw3[2] * raw3[3] - raw3[0] * raw3[5];
@@ -254,8 +256,10 @@ int main(int argc, char **argv) {
         for (int pass = 0; pass < 2; pass++) {
             for (int i = 0; i < 3; i++)
                 for (int j = 0; j < 3; j++)
-                    Rk[i * 3 + j] = u[i * 3] * vt[j] + u[i * 3 + 1] * vt[3 + j] + u[i * 3 + 2] * vt[6 + j];
-            det = Rk[0] * (Rk[4] * Rk[8] - Rk[5] * Rk[7]) - Rk[1] * (Rk[3] * Rk[8] - Rk[5] * Rk[6]) +
+                    Rk[i * 3 + j] =
+                        u[i * 3] * vt[j] + u[i * 3 + 1] * vt[3 + j] + u[i * 3 + 2] * vt[6 + j];
+            det = Rk[0] * (Rk[4] * Rk[8] - Rk[5] * Rk[7]) -
+                  Rk[1] * (Rk[3] * Rk[8] - Rk[5] * Rk[6]) +
                   Rk[2] * (Rk[3] * Rk[7] - Rk[4] * Rk[6]);
             if (det > 0) break;
             for (int i = 0; i < 3; i++) u[i * 3 + 2] = -u[i * 3 + 2];
@@ -275,9 +279,9 @@ int main(int argc, char **argv) {
     for (int k = 0; k < F; k++)
         for (int n = 0; n < N; n++)
             for (int c = 0; c < 2; c++) {
-                const double *m = M + (size_t)(2 * k + c) * 3;
+                const double *m = M + (size_t)(2 * k + c) * 3, *p = points + (size_t)n * 3;
                 images[((size_t)k * N + n) * 2 + c] =
-                    cen[2 * k + c] + m[0] * points[n * 3] + m[1] * points[n * 3 + 1] + m[2] * points[n * 3 + 2];
+                    cen[2 * k + c] + m[0] * p[0] + m[1] * p[1] + m[2] * p[2];
             }
 
     const size_t pshape[2] = {(size_t)N, 3}, rshape[3] = {(size_t)F, 3, 3},
