@@ -5,9 +5,9 @@ harness writes the sequence a method is given as a sequence file (NPZ: `tracks`,
 or `principal_point` when known, and `name`; the truth stays in the harness) to {input}
 in a temporary folder, runs the program from the current folder in a session and process
 group of its own (stdin and stdout closed to it, stderr kept), and reads {output} (a path
-in the same temporary folder): an NPZ with `points3d`
-(N, 3) and optionally `R` (M, 3, 3), `t` (M, 3) and `images` (M, N, 2, its model's
-images), NaN where not reconstructed.
+in the same temporary folder): an NPZ with `points3d` (N, 3) and optionally `R`
+(M, 3, 3), `t` (M, 3) and `images` (M, N, 2, its model's images), NaN where not
+reconstructed.
 
 Exit status 0 with a valid output is a result; 2 is the program refusing the input
 (InputError, as the harness's own exit status 2); anything else, a missing or malformed
