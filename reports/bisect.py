@@ -40,7 +40,8 @@ from reports.results import load_results
 
 #: The verdicts of the accuracy rows that are bisected.
 MOVED = ("regressed", "improved", "changed")
-#: Top-level keys of the run's config that change numbers, passed on to every rerun.
+#: Top-level keys of the run's config that change numbers, passed on to every rerun (as
+#: `++key=value`, like every key set, so that a commit that predates a key still runs).
 RUN_KEYS = ("seed", "missing", "ml_bound", "timeout", "data_root", "max_file_bytes")
 CULPRITS = ("CREATE TABLE IF NOT EXISTS culprits (run INTEGER, method TEXT, dataset TEXT, "
             "metric TEXT, commit_id TEXT, subject TEXT)")
@@ -256,8 +257,8 @@ def rerun(repo: Path, commit: str, cells: list[Cell], trials: dict, config: dict
         env = dict(os.environ, PYTHONPATH=os.pathsep.join(
             [str(tree), *filter(None, [os.environ.get("PYTHONPATH")])]))
         done = subprocess.run([sys.executable, "-m", "bench", f"suite={RERUN_SUITE}", *args,
-                               "save=true", "progress=false", "record=false",
-                               f"out_root={scratch}", f"hydra.run.dir={out}"],
+                               "++save=true", "++progress=false", f"++out_root={scratch}",
+                               f"hydra.run.dir={out}"],
                               cwd=tree, env=env, capture_output=True, text=True)
     finally:  # never raises: an error or Ctrl-C on its way out stays the one reported
         subprocess.run(["git", "-C", str(repo), "worktree", "remove", "--force", str(tree)],
