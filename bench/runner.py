@@ -12,6 +12,7 @@ import logging
 import math
 import time
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -74,6 +75,21 @@ def whole_number(cfg: DictConfig, key: str, minimum: int) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
         raise ConfigError(f"{key}={value!r}; it must be an integer >= {minimum}")
     return value
+
+
+def trial_subset(cfg: DictConfig, trials: int) -> list[int]:
+    """The cell's trials to run: all of range(trials), or cfg.only_trials (a list of trial
+    indices in that range, e.g. the trials a bisection reruns), or ConfigError."""
+    only = cfg.get("only_trials")
+    if only is None:
+        return list(range(trials))
+    only = OmegaConf.to_container(only) if OmegaConf.is_config(only) else only
+    if (not isinstance(only, list) or not only
+            or not all(isinstance(k, int) and not isinstance(k, bool) and 0 <= k < trials
+                       for k in only)):
+        raise ConfigError(f"only_trials={only!r}; give a non-empty list of trial indices "
+                          f"from 0 to {trials - 1}, e.g. only_trials=[0,{trials - 1}]")
+    return sorted(set(only))
 
 
 def params_of(node: DictConfig) -> dict:
@@ -174,7 +190,8 @@ def run_trial(method: Method, sequence: Sequence, rec_template: dict, missing: s
     """Run and score one trial; every failure becomes a failed record. With `reference`,
     ref_seconds is timed right after reconstruct returns (reference_seconds).
 
-    With a timeout, reconstruct runs in a child process that is killed at the limit."""
+    With a timeout, reconstruct runs in a child process that is killed at the limit, unless
+    the method runs an outside program and keeps the limit itself (`runs_program`)."""
     record = Record(**rec_template, frames=sequence.frames, points_total=sequence.points)
     try:
         prep = prepare(sequence, method, missing)
@@ -188,13 +205,21 @@ def run_trial(method: Method, sequence: Sequence, rec_template: dict, missing: s
     result = None
     try:
         cpu0 = time.process_time()
-        result, record.seconds = guard.call(method.reconstruct, prep.given, timeout=timeout)
+        if method.runs_program:
+            result, record.seconds = guard.call(partial(method.reconstruct, timeout=timeout),
+                                                prep.given)
+        else:
+            result, record.seconds = guard.call(method.reconstruct, prep.given,
+                                                timeout=timeout)
         if reference and record.seconds:  # under the same load, before anything else
-            cpu = time.process_time() - cpu0 if timeout is None else None
+            # this process's CPU time is the trial's only when it ran here alone
+            inside = timeout is None and not method.runs_program
+            cpu = time.process_time() - cpu0 if inside else None
             record.ref_seconds = reference_seconds(record.seconds, cpu)
         if not isinstance(result, Reconstruction):
             raise InputError(f"reconstruct returned {type(result).__name__}, "
                              "expected a Reconstruction")
+        record.seconds = result.info.get("seconds", record.seconds)
         scores = scoring.score(prep.scored, result)
         for k, v in scores.items():
             setattr(record, k, finite_or_none(v) if k != "mirror_ok" else v)
@@ -282,6 +307,7 @@ def run_cell(cfg: DictConfig, method_label: str, dataset_label: str, results: Re
         bound = Colmap(mode="bound")
     stochastic = getattr(dataset, "stochastic", True)
     trials = wanted if stochastic else 1
+    subset = trial_subset(cfg, trials)
     template = dict(method=method_label, dataset=dataset_label, seed=seed,
                     method_params=params_of(cfg.method), dataset_params=params_of(cfg.dataset))
     first = dataset.sequence(trial_rng(seed, 0))  # bad data fails here, before any output
@@ -293,7 +319,7 @@ def run_cell(cfg: DictConfig, method_label: str, dataset_label: str, results: Re
     template.update(identity(template["method_params"], template["dataset_params"], seed,
                              run_params))
     done = results.done(Record(**template, trial=0), resume=bool(cfg.resume))
-    todo = [k for k in range(trials) if k not in done]
+    todo = [k for k in subset if k not in done]
     records = []
     bar = tqdm(total=len(todo), desc=f"{method_label} on {dataset_label}", unit="trial",
                delay=2.0, disable=not cfg.progress, leave=False)
