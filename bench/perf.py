@@ -269,8 +269,9 @@ def cell_overhead(repeats: int, folder: Path, trials: int = 5) -> dict:
     its own noise level, so that, as in a grid of datasets, each builds its dataset (the
     method is built once, as a suite does). Medians of `repeats` pairs, in wall seconds and
     in this process's CPU seconds (which a loaded machine's other processes do not
-    stretch)."""
-    from hydra import initialize_config_module
+    stretch); and, for comparison, the CPU seconds of one Hydra compose of such a cell's
+    config (what a suite paid per cell before it derived them)."""
+    from hydra import compose, initialize_config_module
 
     import bench.__main__  # noqa: F401 - the run_name resolver of the config
     from bench.app import CellConfigs
@@ -287,10 +288,14 @@ def cell_overhead(repeats: int, folder: Path, trials: int = 5) -> dict:
     with initialize_config_module("bench.conf", version_base="1.3"):
         configs, built = CellConfigs([]), {}
         cell(1, -1)  # the first cell imports the method and dataset modules
-        one, many = [], []
+        one, many, composed = [], [], []
         for i in range(repeats):
             one.append(cell(1, i))
             many.append(cell(trials, i))
+            c0 = time.process_time()
+            compose(config_name="config", overrides=["method=orthographic", "dataset=approach",
+                                                     "trials=1", "dataset.noise=0.5"])
+            composed.append(time.process_time() - c0)
     for path in folder.glob("cell-*.csv"):
         path.unlink()
     out = {}
@@ -299,6 +304,7 @@ def cell_overhead(repeats: int, folder: Path, trials: int = 5) -> dict:
         trial = max(statistics.median(t[k] for t in many) - a, 0.0) / (trials - 1)
         out.update({f"{what}cell": a - trial, f"{what}trial": trial,
                     f"{what}one-trial cell": a})
+    out["cpu compose"] = statistics.median(composed)
     return out
 
 

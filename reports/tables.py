@@ -19,6 +19,8 @@ SUMMARY_COLUMNS = ("dataset", "method", "metric", "trials", "ok", "failed", "ski
                    "mean", "median", "p90", "ci95_low", "ci95_high", "mirror_ok",
                    "iterations", "seconds")
 COUNTS = ("trials", "ok", "failed", "skipped")
+#: The error metrics a summary may use (results.metric_for).
+METRICS = ("shape_rms_mirror", "truth_px", "fit_px")
 NOTE = ("ok: scored trials (partial ones included); failed trials count as infinite error "
         "(inf); skipped trials are counted but not in the statistics; ci95: bootstrap 95% "
         "interval of the mean")
@@ -34,6 +36,9 @@ def summary_table(df: pd.DataFrame, resamples: int = stats.RESAMPLES,
     median.
     """
     rows = []
+    # only the columns read below: each cell's selections then copy a few, not all ~30
+    df = df[["dataset", "method", "status", "mirror_ok", "iterations", "seconds",
+             *(c for c in METRICS if c in df.columns)]]
     for dataset, drows in df.groupby("dataset", sort=False):
         metric = metric_for(drows)
         for method, cell in drows.groupby("method", sort=False):

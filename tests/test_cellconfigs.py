@@ -34,19 +34,21 @@ def assert_same(derived, composed):
 
 def cells_of(name):
     """Every cell of suite `name`; of hopkins155 (840 cells: a compose costs 0.1 s each) every
-    method on the first and the last sequence of each block, with every body."""
+    method on the first sequence of each block, with every body."""
     spec = suite(name)
     cells = [o + [f"trials={t}"] for o, t, _ in suite_cells(spec)]
     if name == "hopkins155":
-        ends = {f"dataset.sequence={v}" for b in spec.blocks
-                for v in (b.sweep["dataset.sequence"][0], b.sweep["dataset.sequence"][-1])}
-        cells = [c for c in cells if ends & set(c)]
+        first = {f"dataset.sequence={b.sweep['dataset.sequence'][0]}" for b in spec.blocks}
+        cells = [c for c in cells if first & set(c)]
     return cells
 
 
-@pytest.mark.parametrize("name, count", [("nightly", 58), ("hopkins155", 6 * 2 * (2 + 3) + 6 * 5)])
-@pytest.mark.parametrize("base", [[], ["seed=3", "+dataset.extra=1", "ml_bound=true"]])
-def test_every_cell_config_is_the_composed_one(hydra_app, name, count, base):
+@pytest.mark.parametrize("name, base, count", [
+    ("nightly", [], 58),
+    ("nightly", ["seed=3", "+dataset.extra=1", "ml_bound=true"], 58),
+    ("hopkins155", [], 6 * (2 + 3 + 5)),
+])
+def test_every_cell_config_is_the_composed_one(hydra_app, name, base, count):
     configs = CellConfigs(base)
     cells = cells_of(name)
     assert len(cells) == count

@@ -27,7 +27,8 @@ def test_perf_command_writes_table_and_plot(tmp_path):
     assert r.returncode == 0, r.stderr[-2000:]
     table = (tmp_path / "perf.md").read_text()
     for name in ("orthographic", "weak", "para", "symmetric", "affine_iterative", "colmap",
-                 "pass", "svd", "numpy", "Runner overhead", "cold / pass", "Main job"):
+                 "pass", "svd", "numpy", "Runner overhead", "cold / pass", "Main job",
+                 "Harness per suite cell", "harness CPU seconds per suite cell"):
         assert name in table, name
     rows = table_rows(table)
     # the cold figures come from the command line: a number for every method but colmap
@@ -47,5 +48,6 @@ def test_perf_main_job_alone(tmp_path):
     assert r.returncode == 0, r.stderr[-2000:]
     table = (tmp_path / "perf.md").read_text()
     assert "wall seconds of 2 runs" in table
-    assert "main job wall seconds (median of 2)" in table
+    assert "main job wall / import-only wall (medians of 2)" in table
+    assert 'Each followed by `python -c "import hydra, numpy, pandas, matplotlib.pyplot"`' in table
     assert not (tmp_path / "perf.png").exists()

@@ -1,0 +1,113 @@
+"""What keeps a suite's own cost small: the reference timing's arithmetic (on fake clocks),
+objects built once per config, results.csv read incrementally, the report's plots."""
+import json
+
+import numpy as np
+import pytest
+from omegaconf import OmegaConf
+
+from bench import runner
+from bench.records import Record, ResultsFile
+from bench.types import ConfigError
+from reports.plots import swept_parameters, write_plots
+from reports.testing import Cell, synthetic_results
+
+
+class Clocks:
+    """perf_counter and process_time that advance only when _reference runs: each call
+    takes `wall` seconds of wall time and `cpu` of CPU."""
+
+    def __init__(self, monkeypatch, wall: float, cpu: float):
+        self.t = self.c = 0.0
+        self.calls = 0
+        monkeypatch.setattr(runner.time, "perf_counter", lambda: self.t)
+        monkeypatch.setattr(runner.time, "process_time", lambda: self.c)
+        monkeypatch.setattr(runner, "_reference", self.reference)
+        self.wall, self.cpu = wall, cpu
+
+    def reference(self):
+        self.t += self.wall
+        self.c += self.cpu
+        self.calls += 1
+
+
+def test_the_reference_lasts_a_share_of_the_trial_and_takes_its_load(monkeypatch):
+    clocks = Clocks(monkeypatch, wall=0.001, cpu=0.0005)  # the reference got half a core
+    # a trial of 0.1 s that got a quarter of a core: the reference's 0.5 ms of CPU a call
+    # would have taken 4 times that at the trial's share
+    assert runner.reference_seconds(0.1, cpu=0.025) == pytest.approx(0.002)
+    assert clocks.calls == 10  # REF_SHARE 0.1 of 0.1 s at 1 ms a call
+    clocks.calls = 0
+    # no CPU time (a child process), or more CPU than wall (threads): the wall per call
+    assert runner.reference_seconds(0.1) == pytest.approx(0.001)
+    assert runner.reference_seconds(0.1, cpu=0.3) == pytest.approx(0.001)
+    # a trial shorter than two calls still gets two
+    clocks.calls = 0
+    assert runner.reference_seconds(1e-5, cpu=1e-5) == pytest.approx(0.0005)
+    assert clocks.calls == 2
+
+
+def test_a_suite_builds_each_config_once(tmp_path):
+    built = {}
+    a = OmegaConf.create({"_target_": "datasets.synthetic.Approach", "noise": 1.0})
+    b = OmegaConf.create({"_target_": "datasets.synthetic.Approach", "noise": 2.0})
+    first = runner.build_once(a, "dataset 'x'", built)
+    assert runner.build_once(OmegaConf.create(OmegaConf.to_container(a)), "dataset 'y'",
+                             built) is first
+    assert runner.build_once(b, "dataset 'x'", built) is not first
+    assert runner.build_once(a, "dataset 'x'", None) is not first  # no cache: a new one
+    bad = OmegaConf.create({"_target_": "datasets.synthetic.Approach", "nosuch": 1.0})
+    for _ in range(2):  # a failure is raised each time, never kept
+        with pytest.raises(ConfigError):
+            runner.build_once(bad, "dataset 'x'", built)
+    assert len(built) == 2
+
+
+def record(method, trial, **kw):
+    return Record(method=method, dataset="d", trial=trial, seed=0, **kw)
+
+
+def test_done_reads_what_was_appended_since_and_cuts_a_partial_line(tmp_path):
+    results = ResultsFile(tmp_path / "results.csv")
+    assert results.done(record("a", 0)) == set()
+    results.append(record("a", 0))
+    results.append(record("b", 0))
+    assert results.done(record("a", 0)) == {0}
+    results.append(record("a", 1))
+    other = ResultsFile(results.path)  # a second reader of the same file sees the same
+    with open(results.path, "ab") as fh:
+        fh.write(b"a,d,2,0,ok")  # a row killed inside its write
+    assert results.done(record("a", 0)) == {0, 1} == other.done(record("a", 0))
+    assert results.path.read_bytes().endswith(b"\n")
+    with pytest.raises(ConfigError, match="already holds rows of b on d"):
+        results.done(record("b", 0), resume=False)
+    with pytest.raises(ConfigError, match=r"seed 0 \(this run: 3\)"):
+        results.done(Record(method="a", dataset="d", trial=0, seed=3, config_digest="x"))
+    results.path.write_text("")  # replaced by an empty file: read again from the start
+    assert results.done(record("a", 0)) == set()
+    results.path.write_text("method,dataset\n")
+    with pytest.raises(ConfigError, match="its columns are not those of results schema"):
+        ResultsFile(results.path).done(record("a", 0))
+
+
+def test_sweep_plots_are_for_parameters_swept_within_a_config(tmp_path):
+    cells = [Cell("para", f"christy[noise={s}]", dataset_params={"noise": s, "frames": 9})
+             for s in (0.5, 1.0)]
+    cells += [Cell("para", "approach", dataset_params={"noise": 1.0, "frames": 11})]
+    df = synthetic_results(cells, 4, np.random.default_rng(0))
+    # frames differs only between two datasets; noise within christy
+    assert swept_parameters(df) == ["dataset.noise"]
+    titles = [p.title for p in write_plots(df, tmp_path)]
+    assert titles[-1] == "error against dataset.noise" and len(titles) == 4
+
+
+def test_many_datasets_are_pooled_per_config(tmp_path):
+    cells = [Cell(m, f"hopkins[sequence=s{i}]", dataset_params={"sequence": f"s{i}"})
+             for i in range(40) for m in ("weak", "symmetric")]
+    cells += [Cell("weak", "approach")]
+    df = synthetic_results(cells, 1, np.random.default_rng(0))
+    plots = write_plots(df, tmp_path)
+    assert [(p.title, p.dataset) for p in plots] == [
+        ("hopkins (40 datasets pooled): shape_rms_mirror per method", "hopkins[sequence=s0]"),
+        ("approach: shape_rms_mirror per method", "approach")]
+    assert all(json.loads(v) for v in df["dataset_params"][:-1])
