@@ -115,35 +115,24 @@ def _reference() -> None:
 
 
 #: The reference after a trial lasts this share of the trial's time (at least two calls).
-REF_SHARE = 0.1
+REF_SHARE = 0.2
 
 
-def reference_seconds(seconds: float, cpu: float | None = None,
-                      share: float = REF_SHARE) -> float:
-    """Seconds of one call of a fixed small factorization (_reference, about 0.1 ms) under
-    the load that a trial of `seconds` (wall) and `cpu` (this process's CPU seconds) met:
-    the yardstick that turns a method's time into a ratio that does not depend on the
-    machine. Timed right after the trial over a block of calls lasting `share` of it (at
-    least two calls).
-
-    A trial that got less than a whole core (cpu < seconds: the machine's other processes
-    took the rest) is matched by the reference's CPU seconds per call stretched by the
-    trial's own wall / cpu, so the ratio seconds / ref_seconds is the trial's CPU over the
-    reference's: the load cancels exactly, however it varied during a long trial. Without
-    a CPU time (a trial in a child process, with a time limit) or for a trial that used more
-    than one core, the reference's wall seconds per call, timed in the same way."""
-    calls, t0, c0 = 0, time.perf_counter(), time.process_time()
+def reference_seconds(seconds: float, share: float = REF_SHARE) -> float:
+    """Seconds per call of a fixed small factorization (_reference, about 0.1 ms), timed
+    over a block of calls lasting `share` of a trial of `seconds` (at least two calls): the
+    yardstick that turns a method's time into a ratio that does not depend on the machine.
+    Timed right after each trial and in proportion to it, so that it samples the load that
+    a long trial met over a long enough stretch (a trial of 0.5 s gets 0.1 s), at a bounded
+    share of the methods' time."""
+    calls, t0 = 0, time.perf_counter()
     least = share * seconds
     while True:
         _reference()
         calls += 1
         elapsed = time.perf_counter() - t0
         if calls >= 2 and elapsed >= least:
-            break
-    ref_cpu = (time.process_time() - c0) / calls
-    if cpu is None or not 0 < cpu <= seconds or ref_cpu <= 0:
-        return elapsed / calls
-    return ref_cpu * seconds / cpu
+            return elapsed / calls
 
 
 @dataclass
@@ -204,7 +193,6 @@ def run_trial(method: Method, sequence: Sequence, rec_template: dict, missing: s
     record.completion_px = prep.completion_px
     result = None
     try:
-        cpu0 = time.process_time()
         if method.runs_program:
             result, record.seconds = guard.call(partial(method.reconstruct, timeout=timeout),
                                                 prep.given)
@@ -212,10 +200,7 @@ def run_trial(method: Method, sequence: Sequence, rec_template: dict, missing: s
             result, record.seconds = guard.call(method.reconstruct, prep.given,
                                                 timeout=timeout)
         if reference and record.seconds:  # under the same load, before anything else
-            # this process's CPU time is the trial's only when it ran here alone
-            inside = timeout is None and not method.runs_program
-            cpu = time.process_time() - cpu0 if inside else None
-            record.ref_seconds = reference_seconds(record.seconds, cpu)
+            record.ref_seconds = reference_seconds(record.seconds)
         if not isinstance(result, Reconstruction):
             raise InputError(f"reconstruct returned {type(result).__name__}, "
                              "expected a Reconstruction")

@@ -1,4 +1,4 @@
-"""What keeps a suite's own cost small: the reference timing's arithmetic (on fake clocks),
+"""What keeps a suite's own cost small: the reference timing's length (on a fake clock),
 objects built once per config, results.csv read incrementally, the report's plots."""
 import json
 
@@ -13,38 +13,20 @@ from reports.plots import swept_parameters, write_plots
 from reports.testing import Cell, synthetic_results
 
 
-class Clocks:
-    """perf_counter and process_time that advance only when _reference runs: each call
-    takes `wall` seconds of wall time and `cpu` of CPU."""
+def test_the_reference_lasts_a_share_of_the_trial(monkeypatch):
+    clock = {"t": 0.0, "calls": 0}
 
-    def __init__(self, monkeypatch, wall: float, cpu: float):
-        self.t = self.c = 0.0
-        self.calls = 0
-        monkeypatch.setattr(runner.time, "perf_counter", lambda: self.t)
-        monkeypatch.setattr(runner.time, "process_time", lambda: self.c)
-        monkeypatch.setattr(runner, "_reference", self.reference)
-        self.wall, self.cpu = wall, cpu
+    def reference():  # each call takes 1 ms of the fake clock
+        clock["t"] += 0.001
+        clock["calls"] += 1
 
-    def reference(self):
-        self.t += self.wall
-        self.c += self.cpu
-        self.calls += 1
-
-
-def test_the_reference_lasts_a_share_of_the_trial_and_takes_its_load(monkeypatch):
-    clocks = Clocks(monkeypatch, wall=0.001, cpu=0.0005)  # the reference got half a core
-    # a trial of 0.1 s that got a quarter of a core: the reference's 0.5 ms of CPU a call
-    # would have taken 4 times that at the trial's share
-    assert runner.reference_seconds(0.1, cpu=0.025) == pytest.approx(0.002)
-    assert clocks.calls == 10  # REF_SHARE 0.1 of 0.1 s at 1 ms a call
-    clocks.calls = 0
-    # no CPU time (a child process), or more CPU than wall (threads): the wall per call
-    assert runner.reference_seconds(0.1) == pytest.approx(0.001)
-    assert runner.reference_seconds(0.1, cpu=0.3) == pytest.approx(0.001)
-    # a trial shorter than two calls still gets two
-    clocks.calls = 0
-    assert runner.reference_seconds(1e-5, cpu=1e-5) == pytest.approx(0.0005)
-    assert clocks.calls == 2
+    monkeypatch.setattr(runner.time, "perf_counter", lambda: clock["t"])
+    monkeypatch.setattr(runner, "_reference", reference)
+    assert runner.reference_seconds(0.5) == pytest.approx(0.001)
+    assert clock["calls"] == 100  # REF_SHARE 0.2 of a 0.5 s trial, not a 20 ms cap
+    clock["calls"] = 0
+    assert runner.reference_seconds(1e-5) == pytest.approx(0.001)
+    assert clock["calls"] == 2  # a trial shorter than two calls still gets two
 
 
 def test_a_suite_builds_each_config_once(tmp_path):
