@@ -7,6 +7,7 @@ gives `skipped` records with the reason.
 """
 from __future__ import annotations
 
+import copy
 import json
 import logging
 import math
@@ -67,6 +68,28 @@ def build_once(node: DictConfig, what: str, built: dict | None):
     if key not in built:
         built[key] = build(node, what)
     return built[key]
+
+
+#: A suite keeps the sequences of datasets that are not stochastic up to this many bytes of
+#: tracks in all (Hopkins 155: 420 small sequences, each read by six cells).
+KEPT_BYTES = 64 << 20
+
+
+def first_sequence(dataset, seed: int, built: dict | None) -> Sequence:
+    """Trial 0's sequence of `dataset`. One that is not stochastic gives the same sequence to
+    every cell of a suite that uses it: with `built` (build_once's cache, which keeps the
+    dataset object) it is read once, kept while the kept tracks stay within KEPT_BYTES, and
+    each cell gets its own copy (a method may write into what it is given)."""
+    if built is None or getattr(dataset, "stochastic", True):
+        return dataset.sequence(trial_rng(seed, 0))
+    key = ("sequence", id(dataset), seed)
+    if key not in built:
+        sequence = dataset.sequence(trial_rng(seed, 0))
+        kept = built.get("kept bytes", 0) + sequence.tracks.nbytes
+        if kept > KEPT_BYTES:
+            return sequence
+        built[key], built["kept bytes"] = sequence, kept
+    return copy.deepcopy(built[key])
 
 
 def whole_number(cfg: DictConfig, key: str, minimum: int) -> int:
@@ -295,7 +318,7 @@ def run_cell(cfg: DictConfig, method_label: str, dataset_label: str, results: Re
     subset = trial_subset(cfg, trials)
     template = dict(method=method_label, dataset=dataset_label, seed=seed,
                     method_params=params_of(cfg.method), dataset_params=params_of(cfg.dataset))
-    first = dataset.sequence(trial_rng(seed, 0))  # bad data fails here, before any output
+    first = first_sequence(dataset, seed, built)  # bad data fails here, before any output
     run_params = {"method._target_": cfg.method.get("_target_"),
                   "dataset._target_": cfg.dataset.get("_target_"), "missing": cfg.missing,
                   "ml_bound": bool(cfg.ml_bound), "timeout": timeout,

@@ -8,10 +8,11 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 from reports import stats
-from reports.results import SCORED, errors, metric_for
+from reports.results import SCORED, metric_for
 
 log = logging.getLogger(__name__)
 
@@ -35,25 +36,47 @@ def summary_table(df: pd.DataFrame, resamples: int = stats.RESAMPLES,
     mirror_ok is the share of them with mirror_ok, iterations their mean, seconds their
     median.
     """
+    # plain arrays and row numbers per cell: a pandas selection per cell costs a
+    # millisecond, which a suite of a thousand cells pays many times over
+    status = df["status"].to_numpy()
+    scored, failed = np.isin(status, SCORED), status == "failed"
+    skipped = status == "skipped"
+    column = {c: df[c].to_numpy(dtype=np.float64, na_value=np.nan)
+              for c in ("mirror_ok", "iterations", "seconds", *METRICS) if c in df.columns}
+    cells: dict = {}
+    for i, (dataset, method) in enumerate(zip(df["dataset"], df["method"])):
+        cells.setdefault(dataset, {}).setdefault(method, []).append(i)
     rows = []
-    # only the columns read below: each cell's selections then copy a few, not all ~30
-    df = df[["dataset", "method", "status", "mirror_ok", "iterations", "seconds",
-             *(c for c in METRICS if c in df.columns)]]
-    for dataset, drows in df.groupby("dataset", sort=False):
-        metric = metric_for(drows)
-        for method, cell in drows.groupby("method", sort=False):
-            status = cell["status"]
-            ok = cell[status.isin(SCORED)]
+    for dataset, methods in cells.items():
+        metric = metric_for(df.iloc[[i for at in methods.values() for i in at]])
+        for method, at in methods.items():
+            at = np.asarray(at)
+            ok = at[scored[at]]
+            values = column[metric][ok]
+            errors = np.concatenate([values[~np.isnan(values)],
+                                     np.full(int(failed[at].sum()), np.inf)])
             rows.append({
                 "dataset": dataset, "method": method, "metric": metric,
-                "trials": len(cell), "ok": len(ok), "failed": int((status == "failed").sum()),
-                "skipped": int((status == "skipped").sum()),
-                **stats.describe(errors(cell, metric), resamples, seed),
-                "mirror_ok": ok["mirror_ok"].mean(),
-                "iterations": ok["iterations"].mean(),
-                "seconds": ok["seconds"].median(),
+                "trials": len(at), "ok": len(ok), "failed": int(failed[at].sum()),
+                "skipped": int(skipped[at].sum()),
+                **stats.describe(errors, resamples, seed),
+                "mirror_ok": _mean(column["mirror_ok"][ok]),
+                "iterations": _mean(column["iterations"][ok]),
+                "seconds": _median(column["seconds"][ok]),
             })
     return pd.DataFrame(rows, columns=list(SUMMARY_COLUMNS))
+
+
+def _mean(x: np.ndarray) -> float:
+    """pandas' Series.mean: NaN left out (summed as 0, as pandas does), NaN when none left."""
+    count = int((~np.isnan(x)).sum())
+    return float(np.where(np.isnan(x), 0.0, x).sum() / count) if count else np.nan
+
+
+def _median(x: np.ndarray) -> float:
+    """pandas' Series.median: NaN left out, NaN when none left."""
+    x = x[~np.isnan(x)]
+    return float(np.median(x)) if x.size else np.nan
 
 
 def number(value: float) -> str:

@@ -68,25 +68,17 @@ def test_overrides_apply_in_order_and_groups_fall_back_to_compose(hydra_app):
         configs(["method=weak", "dataset=approach", "hydra/launcher=nosuch"])
 
 
-@pytest.mark.parametrize("cell", [
-    ["method=weak", "dataset=approach", "dataset.nosuch=1"],
-    ["method=weak", "dataset=approach", "dataset.noise=1,2"],
-    ["method=weak", "dataset=approach", "+dataset.noise=3"],
-    ["method=weak", "dataset=approach", "~dataset.nosuch"],
+@pytest.mark.parametrize("cell, error", [
+    (["method=weak", "dataset=approach", "dataset.nosuch=1"], ConfigCompositionException),
+    (["method=weak", "dataset=approach", "dataset.noise=1,2"], ConfigCompositionException),
+    (["method=weak", "dataset=approach", "+dataset.noise=3"], ConfigCompositionException),
+    (["method=weak", "dataset=approach", "~dataset.nosuch"], ConfigCompositionException),
+    (["method=nosuch", "dataset=approach"], MissingConfigException),
 ])
-def test_bad_overrides_fail_as_compose_fails(hydra_app, cell):
-    with pytest.raises(ConfigCompositionException) as composed:
+def test_bad_overrides_fail_as_compose_fails(hydra_app, cell, error):
+    with pytest.raises(error) as composed:
         compose(config_name="config", overrides=cell)
-    with pytest.raises(ConfigCompositionException) as derived:
-        CellConfigs([])(cell)
-    assert str(derived.value) == str(composed.value)
-
-
-def test_an_unknown_method_fails_as_compose_fails(hydra_app):
-    cell = ["method=nosuch", "dataset=approach"]
-    with pytest.raises(MissingConfigException) as composed:
-        compose(config_name="config", overrides=cell)
-    with pytest.raises(MissingConfigException) as derived:
+    with pytest.raises(error) as derived:
         CellConfigs([])(cell)
     assert str(derived.value) == str(composed.value)
 

@@ -8,7 +8,7 @@ from omegaconf import OmegaConf
 
 from bench import runner
 from bench.records import Record, ResultsFile
-from bench.types import ConfigError
+from bench.types import ConfigError, Sequence
 from reports.plots import swept_parameters, write_plots
 from reports.testing import Cell, synthetic_results
 
@@ -93,3 +93,38 @@ def test_many_datasets_are_pooled_per_config(tmp_path):
         ("hopkins (40 datasets pooled): shape_rms_mirror per method", "hopkins[sequence=s0]"),
         ("approach: shape_rms_mirror per method", "approach")]
     assert all(json.loads(v) for v in df["dataset_params"][:-1])
+
+
+class Recorded:
+    """A dataset that is not stochastic and counts its reads."""
+
+    stochastic = False
+
+    def __init__(self, points=50):
+        self.reads, self.points = 0, points
+
+    def sequence(self, rng):
+        self.reads += 1
+        return Sequence("r", np.zeros((4, self.points, 2)))
+
+
+def test_a_suite_reads_a_recorded_sequence_once_and_hands_out_copies(monkeypatch):
+    built, data = {}, Recorded()
+    a, b = (runner.first_sequence(data, 0, built) for _ in range(2))
+    assert data.reads == 1 and a is not b and a.tracks is not b.tracks
+    a.tracks[0, 0, 0] = 7.0  # a method writing into its input does not reach the next cell
+    assert runner.first_sequence(data, 0, built).tracks[0, 0, 0] == 0.0
+    runner.first_sequence(data, 1, built)  # another seed: read again
+    assert data.reads == 2
+    runner.first_sequence(data, 0, None)  # no suite cache: read
+    assert data.reads == 3
+    monkeypatch.setattr(runner, "KEPT_BYTES", 2 * 4 * 50 * 2 * 8)  # room for two
+    big = Recorded()
+    for _ in range(2):
+        runner.first_sequence(big, 0, built)
+    assert big.reads == 2  # a third would not fit: read each time
+    generated = Recorded()
+    generated.stochastic = True
+    for _ in range(2):
+        runner.first_sequence(generated, 0, built)
+    assert generated.reads == 2
