@@ -138,7 +138,7 @@ def _reference() -> None:
 
 
 #: The reference after a trial lasts this share of the trial's time (at least two calls).
-REF_SHARE = 0.2
+REF_SHARE = 0.1
 
 
 def reference_seconds(seconds: float, share: float = REF_SHARE) -> float:

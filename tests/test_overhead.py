@@ -23,7 +23,7 @@ def test_the_reference_lasts_a_share_of_the_trial(monkeypatch):
     monkeypatch.setattr(runner.time, "perf_counter", lambda: clock["t"])
     monkeypatch.setattr(runner, "_reference", reference)
     assert runner.reference_seconds(0.5) == pytest.approx(0.001)
-    assert clock["calls"] == 100  # REF_SHARE 0.2 of a 0.5 s trial, not a 20 ms cap
+    assert clock["calls"] == 50  # REF_SHARE 0.1 of a 0.5 s trial, not a 20 ms cap
     clock["calls"] = 0
     assert runner.reference_seconds(1e-5) == pytest.approx(0.001)
     assert clock["calls"] == 2  # a trial shorter than two calls still gets two
