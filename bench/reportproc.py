@@ -1,14 +1,12 @@
 """The report of a single run, built by a second process started with the command.
 
-Importing what the report needs (pandas, matplotlib, jinja2) takes about 0.7 s, and a
-process's first figure and templates about 0.5 s more: longer than composing the config and
-running a cell's trials. `python -m bench` therefore starts this module as a process first
-thing (`start`); on the other core, while the run goes on, it imports those libraries and
-builds a small report to pay the first calls (reports.report.warm_up), then waits for the
-run folder on its stdin and builds the report there (reports.report.build: the summary
-tables, plots and report.html). `build` hands it the folder and says whether it succeeded;
-on failure, or when no process was started, the caller builds the report itself (and meets
-any error in its usual form).
+Importing what the report needs (pandas, matplotlib, jinja2) takes about 0.7 s, longer
+than composing the config and running a cell's trials. `python -m bench` therefore starts
+this module as a process first thing (`start`); it imports those libraries on the other
+core while the run goes on, then waits for the run folder on its stdin and builds the
+report there (reports.report.build: the summary tables, plots and report.html). `build`
+hands it the folder and says whether it succeeded; on failure, or when no process was
+started, the caller builds the report itself (and meets any error in its usual form).
 
 The process exits when its stdin closes without a folder (the run ended early) and dies
 with the harness (Linux: the parent-death signal, as for bench.guard's children).
@@ -91,10 +89,10 @@ def main(parent: int) -> int:
     from bench.guard import die_with
 
     die_with(parent)
-    # the slow imports and first calls, while the parent runs the trials
-    from reports.report import build as build_report, warm_up
-
-    warm_up()
+    # the slow imports, while the parent runs the trials
+    from reports.report import build as build_report
+    import reports.html  # noqa: F401 - imported inside build_report
+    import reports.plots  # noqa: F401
 
     folder = sys.stdin.readline().strip()
     if not folder:  # the run ended without results

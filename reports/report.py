@@ -43,24 +43,6 @@ def build(path: str | Path, out: str | Path | None = None,
     return paths
 
 
-def warm_up() -> None:
-    """Build a small report in a temporary folder: the first figure, LaTeX table and page of
-    a process pay matplotlib's font and mathtext set-up and the templates' compilation
-    (about half a second). The report process does this while the run's trials go on."""
-    import tempfile
-
-    import numpy as np
-
-    from reports.testing import Cell, synthetic_results
-
-    table = synthetic_results([Cell("a", "b", failed=1), Cell("c", "b")], 4,
-                              np.random.default_rng(0))
-    table.loc[table.index[-1], "shape_rms_mirror"] = 10.0  # a log axis, as errors often get
-    with tempfile.TemporaryDirectory() as folder:
-        table.to_csv(Path(folder) / RESULTS_FILE, index=False)
-        build(folder)
-
-
 def combine(sweep_dir: str | Path) -> Path:
     """Combine the cells' results.csv below `sweep_dir` into `sweep_dir`/results.csv
     (rows copied as text, cells in natural order) and build its report there.
