@@ -47,13 +47,17 @@ if int(pycolmap.__version__.split(".")[0]) != 4:  # pragma: no cover
                       "pip install 'pycolmap>=4,<5'")
 
 from bench.types import (ConfigError, DegenerateError, InputError, Method, Reconstruction,
-                         Sequence, check_array, unmet_needs)
-from methods.colmap_ba import bundle_adjust
-from methods.colmap_db import run_mapper
+                         Sequence, check_array, unmet_camera, unmet_needs)
+from methods import colmap_db
+from methods.colmap_ba import (build_reconstruction, bundle_adjust, read_reconstruction,
+                               undetermined)
+from methods.completion import complete
 
 log = logging.getLogger(__name__)
 
-MODES = ("mapper", "refine", "bound")
+MODES = ("mapper", "global", "refine", "bound")
+COVERS = ("triangulate", "joint")
+INIT_MISSING = (None, "block", "complete", "skip")
 MIRROR = np.diag([-1.0, -1.0, 1.0])
 
 
@@ -134,15 +138,41 @@ def pinhole_view(sequence: Sequence) -> Sequence:
     return Sequence(sequence.name, tracks, K, None, sequence.truth, dict(sequence.meta))
 
 
+def init_input(init: Method, sequence: Sequence, missing: str | None
+               ) -> tuple[Sequence, np.ndarray | None]:
+    """What refine's init reconstructs, and the indices of its points in `sequence` (None:
+    all of them): the sequence itself, or, when the init needs complete tracks and the
+    sequence has missing entries, as a cell with that `missing` gives them: the affine
+    completion of the tracks ("complete", methods.completion) or the complete tracks alone
+    ("block"). Raises InputError when the init cannot run on it."""
+    needs_complete = not init.accepts_missing and not sequence.complete()
+    if needs_complete and unmet_camera(init, sequence) is None:
+        if missing == "complete":
+            filled = complete(sequence.tracks).tracks
+            return Sequence(sequence.name, filled, sequence.K, sequence.principal_point,
+                            sequence.truth, dict(sequence.meta)), None
+        if missing == "block":
+            keep = np.flatnonzero(sequence.observed().all(axis=0))
+            return sequence.subset(keep), keep
+    why = unmet_needs(init, sequence)
+    if why is not None:
+        hint = "; missing=complete or missing=block adapts the tracks" if needs_complete else ""
+        raise InputError(f"colmap mode=refine: its init cannot run: {why}{hint}")
+    return sequence, None
+
+
 @dataclass
 class Colmap(Method):
-    """COLMAP reference (modes mapper / refine / bound, see the module docstring).
+    """COLMAP reference (modes mapper / global / refine / bound, see the module docstring).
 
-    mode: "mapper", "refine" or "bound"; pairs: "all" or a window w (frames a < b matched
-    when b - a <= w); verify: COLMAP's RANSAC verification of the matches, or write them
-    as two-view inliers directly (see methods.colmap_db); init: the seed method instance
-    for refine; seed: COLMAP's random seed; min_inliers: the mapper's inlier minima;
-    max_iterations, tolerance: Ceres's iteration limit and function / gradient /
+    mode: "mapper", "global", "refine" or "bound"; pairs: "all" or a window w (frames
+    a < b matched when b - a <= w); verify: COLMAP's RANSAC verification of the matches, or
+    write them as two-view inliers directly (see methods.colmap_db); init: the seed method
+    instance for refine; init_missing: how that init gets incomplete tracks when it needs
+    complete ones ("complete" or "block", as the cell's `missing`); seed: COLMAP's random
+    seed; starts: mapper runs, from seeds seed, seed + 1, ...; min_angle: the least
+    triangulation angle (degrees) of the coverage step; min_inliers: the mapper's inlier
+    minima; max_iterations, tolerance: Ceres's iteration limit and function / gradient /
     parameter tolerances.
     """
 
@@ -154,7 +184,11 @@ class Colmap(Method):
     pairs: Any = "all"
     verify: bool = True
     init: Any = None
+    init_missing: Any = None
     seed: int = 0
+    starts: int = 4
+    min_angle: float = 0.1
+    cover: str = "triangulate"
     min_inliers: int = 15
     max_iterations: int = 200
     tolerance: float = 1e-12
@@ -166,11 +200,8 @@ class Colmap(Method):
         given, sequence = sequence, pinhole_view(sequence)
         quiet()
         pycolmap.set_random_seed(self.seed)
-        if self.mode == "mapper":
-            R, t, X, info = run_mapper(sequence, pairs=self.pairs, verify=self.verify,
-                                       min_inliers=self.min_inliers, seed=self.seed)
-            R, t, X, ba_info = self._adjust(sequence, reversals(R, t, X))
-            info.update(ba_info)
+        if self.mode in ("mapper", "global"):
+            R, t, X, info = self._map(sequence)
         elif self.mode == "bound":
             truth = sequence.truth
             if truth is None or truth.points is None or truth.R is None:
@@ -181,17 +212,81 @@ class Colmap(Method):
             R, t, X, info = self._refine(sequence)
         return self._result(given, R, t, X, info)
 
+    def _map(self, sequence: Sequence) -> tuple:
+        """Every start on one database; the one covering the most frames, then the most
+        points, then with the lowest final cost wins. The points whose depth it leaves
+        undetermined are then taken out (with `cover` joint, the rest adjusted again)."""
+        hint = "" if self.pairs == "all" else "; try pairs=all"
+        seeds = list(range(self.seed, self.seed + self.starts))
+        runs, errors = {}, {}
+        with colmap_db.database(sequence, pairs=self.pairs, verify=self.verify,
+                                min_inliers=self.min_inliers, seed=self.seed) as folder:
+            for seed in seeds:
+                try:
+                    runs[seed] = self._start(sequence, folder, seed, hint)
+                except DegenerateError as exc:
+                    errors[seed] = str(exc)
+        if not runs:
+            raise DegenerateError(errors[seeds[0]])
+
+        def rank(seed: int) -> tuple:  # costs equal to 1e-9 px: the first start
+            R, _, X, info = runs[seed]
+            return (-np.isfinite(R).all(axis=(1, 2)).sum(), -np.isfinite(X).all(axis=1).sum(),
+                    round(info["cost_after"], 9), seed)
+
+        won = min(runs, key=rank)
+        R, t, X, info = runs[won]
+        bad = undetermined(sequence, R, t, X, self.min_angle)
+        if bad.any():
+            X = np.where(bad[:, None], np.nan, X)
+            if self.cover == "joint":
+                R, t, X, again = self._bundle(sequence, R, t, X)
+                info.update(again)
+        # Seen in two registered frames, yet no point: left out by the triangulator (under
+        # min_angle, or over its 4 px) or taken out above.
+        seen = (sequence.observed() & np.isfinite(R).all(axis=(1, 2))[:, None]).sum(axis=0)
+        left = np.flatnonzero((seen >= 2) & ~np.isfinite(X).all(axis=1)).tolist()
+        info.update(start=won - self.seed, start_seeds=seeds, start_errors=errors,
+                    start_costs=[runs[s][3]["cost_after"] if s in runs else None for s in seeds],
+                    undetermined_points=left, undetermined=len(left))
+        return R, t, X, info
+
+    def _start(self, sequence: Sequence, folder, seed: int, hint: str) -> tuple:
+        """One start: the mapper from `seed` and the bundle adjustment of its result (from
+        both mirror branches), then the coverage step: COLMAP's triangulator adds the tracks
+        the mapper left out with those poses held, and every point is adjusted with the
+        poses held (`cover` triangulate) or jointly with them (`cover` joint)."""
+        pycolmap.set_random_seed(seed)
+        options = dict(min_inliers=self.min_inliers, seed=seed)
+        rec, models = colmap_db.run_mapper(folder, mode=self.mode, hint=hint, **options)
+        R, t, X, info = self._adjust(sequence, reversals(*read_reconstruction(
+            rec, sequence.observed())))
+        mapped = np.isfinite(X).all(axis=1)
+        rec = colmap_db.triangulate_rest(folder, build_reconstruction(sequence, R, t, X),
+                                         min_angle=self.min_angle, **options)
+        added = read_reconstruction(rec, sequence.observed())[2]
+        X = np.where(mapped[:, None], X, added)
+        R, t, X, final = self._bundle(sequence, R, t, X, poses=self.cover == "joint")
+        info.update(final, models=models, mapped_points=int(mapped.sum()),
+                    mapped_cost=info["cost_after"])
+        return R, t, X, info
+
+    def _bundle(self, sequence: Sequence, R, t, X, poses: bool = True) -> tuple:
+        return bundle_adjust(sequence, R, t, X, max_iterations=self.max_iterations,
+                             tolerance=self.tolerance, poses=poses)
+
     def _refine(self, sequence: Sequence) -> tuple:
-        why = unmet_needs(self.init, sequence)
-        if why is not None:
-            raise InputError(f"colmap mode=refine: its init cannot run: {why}")
+        given, keep = init_input(self.init, sequence, self.init_missing)
         start = time.perf_counter()
-        seed = self.init.reconstruct(sequence)
+        seed = self.init.reconstruct(given)
         init_seconds = time.perf_counter() - start
         if seed.R is None or seed.t is None:
             raise InputError(f"colmap mode=refine: init {type(self.init).__name__} gives no "
                              "camera poses to start from")
         R, X = np.asarray(seed.R, float), np.asarray(seed.points, float)
+        if keep is not None:  # the block's points; the other tracks stay untriangulated
+            X = np.full((sequence.points, 3), np.nan)
+            X[keep] = seed.points
         if seed.perspective and np.isfinite(seed.t).all():
             starts = {"given": (R, np.asarray(seed.t, float), X)}
         else:
@@ -202,8 +297,7 @@ class Colmap(Method):
 
     def _adjust(self, sequence: Sequence, starts: dict) -> tuple:
         """Bundle adjustment from every start {branch: (R, t, points)}; the lowest cost wins."""
-        results = {name: bundle_adjust(sequence, *s, max_iterations=self.max_iterations,
-                                       tolerance=self.tolerance) for name, s in starts.items()}
+        results = {name: self._bundle(sequence, *s) for name, s in starts.items()}
         branch = min(results, key=lambda k: results[k][3]["cost_after"])
         R, t, X, info = results[branch]
         info.update(branch=branch, branch_costs={k: r[3]["cost_after"] for k, r in results.items()})
@@ -233,12 +327,20 @@ class Colmap(Method):
             raise ConfigError(f"colmap: pairs must be 'all' or a window >= 1; got {self.pairs!r}")
         if not isinstance(self.verify, (bool, np.bool_)):
             raise ConfigError(f"colmap: verify must be true or false; got {self.verify!r}")
-        for name, low in (("seed", 0), ("min_inliers", 8), ("max_iterations", 1)):
+        for name, low in (("seed", 0), ("starts", 1), ("min_inliers", 8), ("max_iterations", 1)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
                 raise ConfigError(f"colmap: {name} must be an integer >= {low}; got {value!r}")
         if not (isinstance(self.tolerance, (int, float)) and 0 < self.tolerance < 1):
             raise ConfigError(f"colmap: tolerance must be in (0, 1); got {self.tolerance!r}")
+        if isinstance(self.min_angle, bool) or not (isinstance(self.min_angle, (int, float))
+                                                     and 0 <= self.min_angle < 90):
+            raise ConfigError(f"colmap: min_angle must be in [0, 90) degrees; got {self.min_angle!r}")
+        if self.cover not in COVERS:
+            raise ConfigError(f"colmap: unknown cover {self.cover!r}; valid: {', '.join(COVERS)}")
+        if self.init_missing not in INIT_MISSING:
+            raise ConfigError(f"colmap: init_missing must be null or one of block, complete, "
+                              f"skip; got {self.init_missing!r}")
         if self.mode == "refine":
             if isinstance(self.init, str):
                 raise ConfigError(f"colmap: init is the name {self.init!r}; the runner must "

@@ -128,11 +128,12 @@ def check_determined(sequence: Sequence, R: np.ndarray, t: np.ndarray,
 
 
 def bundle_adjust(sequence: Sequence, R: np.ndarray, t: np.ndarray, points: np.ndarray, *,
-                  max_iterations: int, tolerance: float
+                  max_iterations: int, tolerance: float, poses: bool = True
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
     """Bundle adjustment of poses R (M,3,3), t (M,3) and points (N,3) with the intrinsics
     held fixed, the gauge fixed by COLMAP's TWO_CAMS_FROM_WORLD (first pose and the scale
-    of the second), Ceres single-threaded. NaN frames and points stay out and stay NaN.
+    of the second), Ceres single-threaded; with `poses` false the poses are held too (each
+    point is then triangulated on its own). NaN frames and points stay out and stay NaN.
 
     Returns R, t, points and info: cost_before, cost_after (RMS px), iterations, converged.
     """
@@ -144,6 +145,7 @@ def bundle_adjust(sequence: Sequence, R: np.ndarray, t: np.ndarray, points: np.n
     options = pycolmap.BundleAdjustmentOptions(
         refine_focal_length=False, refine_principal_point=False, refine_extra_params=False)
     options.print_summary = False
+    options.refine_rig_from_world = poses
     solver = options.ceres.solver_options
     solver.num_threads = 1
     solver.max_num_iterations = max_iterations
@@ -153,7 +155,8 @@ def bundle_adjust(sequence: Sequence, R: np.ndarray, t: np.ndarray, points: np.n
         config.add_image(image_id)
     for camera_id in rec.cameras:
         config.set_constant_cam_intrinsics(camera_id)
-    config.fix_gauge(pycolmap.BundleAdjustmentGauge.TWO_CAMS_FROM_WORLD)
+    if poses:
+        config.fix_gauge(pycolmap.BundleAdjustmentGauge.TWO_CAMS_FROM_WORLD)
     summary = pycolmap.create_default_bundle_adjuster(options, config, rec).solve()
     ceres = summary.ceres_summary
     R1, t1, X1 = read_reconstruction(rec, sequence.observed())
@@ -164,3 +167,24 @@ def bundle_adjust(sequence: Sequence, R: np.ndarray, t: np.ndarray, points: np.n
         converged=summary.termination_type == pycolmap.BundleAdjustmentTerminationType.CONVERGENCE,
     )
     return R1, t1, X1, info
+
+
+def undetermined(sequence: Sequence, R: np.ndarray, t: np.ndarray, points: np.ndarray,
+                 min_angle: float) -> np.ndarray:
+    """(N,) bool: the finite points whose depth the posed frames that see them do not
+    determine: behind one of those frames (a non-positive depth), or seen under a largest
+    triangulation angle (between the rays from two camera centres) under `min_angle` degrees."""
+    posed = np.isfinite(R).all(axis=(1, 2)) & np.isfinite(t).all(axis=1)
+    seen = sequence.observed() & posed[:, None] & np.isfinite(points).all(axis=1)
+    R, t = R[posed], t[posed]
+    seen = seen[posed]
+    X = np.nan_to_num(points)
+    depth = np.einsum("mj,nj->mn", R[:, 2], X) + t[:, None, 2]
+    behind = (seen & (depth <= 0)).any(axis=0)
+    centres = -np.einsum("mji,mj->mi", R, t)
+    rays = X[None] - centres[:, None]  # (M, N, 3)
+    rays /= np.linalg.norm(rays, axis=2, keepdims=True)
+    cos = np.einsum("anj,bnj->nab", rays, rays)  # (N, M, M)
+    pair = seen.T[:, :, None] & seen.T[:, None, :]
+    largest = np.degrees(np.arccos(np.clip(np.where(pair, cos, 1.0), -1, 1))).max(axis=(1, 2))
+    return seen.any(axis=0) & (behind | (largest < min_angle))

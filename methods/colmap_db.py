@@ -23,13 +23,15 @@ matching all pairs (the default) lets it start from distant frames.
 from __future__ import annotations
 
 import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
 import pycolmap
 
 from bench.types import DegenerateError, Sequence
-from methods.colmap_ba import keypoint_index, keypoint_tracks, make_cameras, read_reconstruction
+from methods.colmap_ba import keypoint_index, keypoint_tracks, make_cameras
 
 
 def frame_pairs(frames: int, pairs: str | int) -> list[tuple[int, int]]:
@@ -88,37 +90,86 @@ def mapper_options(seed: int, min_inliers: int) -> pycolmap.IncrementalPipelineO
     return o
 
 
-def run_mapper(sequence: Sequence, *, pairs: str | int, verify: bool, min_inliers: int,
-               seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
-    """COLMAP's incremental mapper on the sequence's tracks.
+def global_options(seed: int, min_inliers: int) -> pycolmap.GlobalPipelineOptions:
+    """COLMAP's global mapper (GLOMAP) with the intrinsics fixed, one thread, on the CPU,
+    fixed seeds; `min_inliers` as for the incremental mapper."""
+    o = pycolmap.GlobalPipelineOptions()
+    o.num_threads = o.mapper.num_threads = 1
+    o.random_seed = o.mapper.random_seed = seed
+    o.min_num_matches = min_inliers
+    o.min_model_size = 3
+    o.mapper.rotation_averaging.random_seed = seed
+    o.mapper.global_positioning.random_seed = seed
+    o.mapper.global_positioning.use_gpu = False
+    o.mapper.retriangulation.random_seed = seed
+    ba = o.mapper.bundle_adjustment
+    ba.refine_focal_length = ba.refine_principal_point = ba.refine_extra_params = False
+    ba.ceres.use_gpu = False
+    return o
 
-    Returns R (M,3,3), t (M,3), points (N,3) of the largest reconstruction (NaN for frames
-    not registered and tracks not triangulated) and info (models: how many COLMAP made).
-    """
+
+def relaxed_options(seed: int, min_inliers: int, min_angle: float
+                    ) -> pycolmap.IncrementalPipelineOptions:
+    """The mapper's options with the triangulator relaxed for the coverage step: two-view
+    tracks kept (COLMAP ignores them by default) and `min_angle` degrees, instead of 1.5,
+    as the least triangulation angle at creation and in the filters. The reprojection
+    thresholds stay COLMAP's (4 px)."""
+    o = mapper_options(seed, min_inliers)
+    o.triangulation.ignore_two_view_tracks = False
+    o.triangulation.min_angle = min_angle
+    o.mapper.filter_min_tri_angle = min_angle
+    return o
+
+
+@contextmanager
+def database(sequence: Sequence, *, pairs: str | int, verify: bool, min_inliers: int,
+             seed: int) -> Iterator[Path]:
+    """A temporary folder (removed even when a run fails) with the sequence's database,
+    verified by COLMAP's RANSAC when `verify` (seeded by `seed`), and an empty images/."""
     with tempfile.TemporaryDirectory(prefix="colmap-") as tmp:
-        tmp = Path(tmp)
-        db_path, images, out = tmp / "database.db", tmp / "images", tmp / "sparse"
-        images.mkdir()
-        out.mkdir()
-        write_database(db_path, sequence, pairs, verify)
+        folder = Path(tmp)
+        (folder / "images").mkdir()
+        write_database(folder / "database.db", sequence, pairs, verify)
         if verify:
             geometry = pycolmap.TwoViewGeometryOptions()
             geometry.min_num_inliers = min_inliers
             geometry.ransac.random_seed = seed
             geometry.ransac.num_threads = 1
             pycolmap.geometric_verification(
-                db_path, pycolmap.GeometricVerifierOptions(num_threads=1),
+                folder / "database.db", pycolmap.GeometricVerifierOptions(num_threads=1),
                 pycolmap.ExistingMatchedPairingOptions(), geometry)
-        models = pycolmap.incremental_mapping(db_path, images, out,
-                                              mapper_options(seed, min_inliers))
+        yield folder
+
+
+def run_mapper(folder: Path, *, mode: str, min_inliers: int, seed: int, hint: str = ""
+               ) -> tuple[pycolmap.Reconstruction, int]:
+    """COLMAP's incremental (mode "mapper") or global (mode "global") mapper on the
+    database in `folder`: the largest of its reconstructions and how many it made."""
+    out = Path(tempfile.mkdtemp(prefix=f"{mode}-{seed}-", dir=folder))
+    args = (folder / "database.db", folder / "images", out)
+    if mode == "global":
+        models = pycolmap.global_mapping(*args, global_options(seed, min_inliers))
+    else:
+        models = pycolmap.incremental_mapping(*args, mapper_options(seed, min_inliers))
     # With narrow baselines the mapper may register frames but filter every point out.
     usable = [r for r in models.values() if r.num_reg_images() >= 2 and r.num_points3D() >= 3]
     if not usable:
-        hint = "" if pairs == "all" else "; try pairs=all"
-        raise DegenerateError(f"COLMAP's mapper made {len(models)} reconstructions, none with "
+        raise DegenerateError(f"COLMAP's {mode} made {len(models)} reconstructions, none with "
                               "2 frames and 3 points (baselines too narrow: points under 1.5 "
                               f"degrees of triangulation angle are dropped, or too few shared "
                               f"tracks{hint})")
-    best = max(usable, key=lambda r: (r.num_reg_images(), r.num_points3D()))
-    R, t, points = read_reconstruction(best, sequence.observed())
-    return R, t, points, dict(models=len(models))
+    return max(usable, key=lambda r: (r.num_reg_images(), r.num_points3D())), len(models)
+
+
+def triangulate_rest(folder: Path, rec: pycolmap.Reconstruction, *, min_inliers: int,
+                     seed: int, min_angle: float) -> pycolmap.Reconstruction:
+    """The coverage step: COLMAP's own triangulator (relaxed_options) adds, with the poses
+    of `rec` fixed, the database's tracks that `rec` left out; its points are kept."""
+    out = Path(tempfile.mkdtemp(prefix=f"triangulated-{seed}-", dir=folder))
+    level, pycolmap.logging.minloglevel = pycolmap.logging.minloglevel, 2
+    try:  # it warns once per frame that the (absent) image file cannot be read
+        return pycolmap.triangulate_points(rec, folder / "database.db", folder / "images", out,
+                                           clear_points=False,
+                                           options=relaxed_options(seed, min_inliers, min_angle))
+    finally:
+        pycolmap.logging.minloglevel = level
