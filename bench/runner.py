@@ -210,11 +210,14 @@ def save_reconstruction(path: Path, sequence: Sequence, result: Reconstruction) 
     tmp.replace(path)
 
 
-def resolve_init(method: Method, compose_method) -> Method:
-    """A method whose `init` names another method (e.g. colmap refine) gets an instance."""
+def resolve_init(method: Method, compose_method, missing: str) -> Method:
+    """A method whose `init` names another method (e.g. colmap refine) gets an instance,
+    and, unless its `init_missing` is set, the cell's `missing` for that init's tracks."""
     init = getattr(method, "init", None)
     if isinstance(init, str):
         method.init = build(compose_method(init), f"method {init!r} (init)")
+    if hasattr(method, "init_missing") and method.init_missing is None:
+        method.init_missing = missing
     return method
 
 
@@ -229,7 +232,8 @@ def run_cell(cfg: DictConfig, method_label: str, dataset_label: str, results: Re
     wanted, seed = whole_number(cfg, "trials", 1), whole_number(cfg, "seed", 0)
     timeout = guard.check_timeout(cfg.timeout)
     dataset = build(cfg.dataset, f"dataset {dataset_label!r}")
-    method = resolve_init(build(cfg.method, f"method {method_label!r}"), compose_method)
+    method = resolve_init(build(cfg.method, f"method {method_label!r}"), compose_method,
+                          cfg.missing)
     if not isinstance(method, Method):
         raise ConfigError(f"method {method_label!r}: {type(method).__name__} is not a "
                           "bench.types.Method")

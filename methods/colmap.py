@@ -313,7 +313,9 @@ class Colmap(Method):
         if info["partial"]:
             info["partial_reason"] = (
                 f"colmap {self.mode}: {len(unregistered)} of {sequence.frames} frames not "
-                f"registered, {len(untriangulated)} of {sequence.points} tracks not triangulated")
+                f"registered, {len(untriangulated)} of {sequence.points} tracks not triangulated"
+                + (f" ({info['undetermined']} of them seen twice, depth undetermined)"
+                   if info.get("undetermined") else ""))
             log.warning("%s (sequence %s)", info["partial_reason"], sequence.name)
         # No `fitted`: the model's own images are the reprojection the scoring makes.
         return Reconstruction(points=X, R=R, t=t, perspective=True, info=info)

@@ -16,7 +16,9 @@ from datasets.synthetic import Approach, Orbit
 
 pycolmap = pytest.importorskip("pycolmap")
 from methods import colmap_db  # noqa: E402
+from methods.affine_iterative import AffineIterative  # noqa: E402
 from methods.colmap import MIRROR, Colmap, pinhole_view  # noqa: E402
+from methods.colmap_ba import undetermined  # noqa: E402
 
 K = np.array([[600.0, 0, 300], [0, 600, 300], [0, 0, 1]])
 
@@ -70,6 +72,7 @@ def noisy():
 METHODS = {
     "mapper": Colmap(),
     "mapper_unverified": Colmap(verify=False),
+    "global": Colmap(mode="global"),
     "bound": Colmap(mode="bound"),
     "refine": Colmap(mode="refine", init=AffineSeed(perturb=0.05)),
     "refine_mirrored": Colmap(mode="refine", init=AffineSeed(mirrored=True, perturb=0.05)),
@@ -103,7 +106,7 @@ def test_noisy_modes_agree_with_the_bound(noisy):
     # sigma * sqrt(1 - parameters / residuals): 8 x 40 x 2 residuals, 40 x 3 + 8 x 6 - 7 dof
     assert 0.8 < s_bound["reproj_px"] < 0.95
     assert bound.info["cost_after"] == pytest.approx(s_bound["reproj_px"], rel=1e-9)
-    for name in ("mapper", "mapper_unverified", "refine"):
+    for name in ("mapper", "mapper_unverified", "global", "refine"):
         s = score(noisy, METHODS[name].reconstruct(noisy))
         assert s["shape_rms"] == pytest.approx(s_bound["shape_rms"], rel=0.03)
         assert s["reproj_px"] == pytest.approx(s_bound["reproj_px"], rel=1e-6)
@@ -145,11 +148,19 @@ def test_mapper_escapes_the_reversed_minimum():
     assert score(seq, rec)["shape_rms"] == pytest.approx(bound["shape_rms"], rel=1e-4)
 
 
-def test_narrow_baselines_need_distant_pairs():
-    # 0.3 degrees per frame: adjacent pairs alone give no usable initial pair.
+def test_narrow_baselines_need_distant_pairs_or_more_starts():
+    # 0.3 degrees per frame: adjacent pairs alone give seed 0 no usable initial pair.
     seq = scene(np.random.default_rng(0), frames=11, points=50, step=0.3, sigma=1.0)
     with pytest.raises(DegenerateError, match="baselines too narrow"):
-        Colmap(pairs=1).reconstruct(seq)
+        Colmap(pairs=1, starts=1).reconstruct(seq)
+    rec = Colmap(pairs=1).reconstruct(seq)  # starts 0 and 1 fail, 2 and 3 reach the bound
+    info = rec.info
+    assert sorted(info["start_errors"]) == [0, 1]
+    assert "baselines too narrow" in info["start_errors"][0]
+    costs = [c for c in info["start_costs"] if c is not None]
+    assert len(costs) == 2 and info["start_costs"][info["start"]] == min(costs)
+    bound = score(seq, Colmap(mode="bound").reconstruct(seq))
+    assert score(seq, rec)["reproj_px"] == pytest.approx(bound["reproj_px"], rel=1e-9)
     assert not Colmap(pairs="all").reconstruct(seq).info["partial"]
 
 
@@ -186,6 +197,10 @@ def test_no_log_files(clean, tmp_path, monkeypatch):
     (dict(pairs=0), ConfigError, "pairs"),
     (dict(pairs="some"), ConfigError, "pairs"),
     (dict(min_inliers=3), ConfigError, "min_inliers"),
+    (dict(starts=0), ConfigError, "starts"),
+    (dict(min_angle=-1.0), ConfigError, "min_angle"),
+    (dict(cover="all"), ConfigError, "unknown cover"),
+    (dict(mode="refine", init=AffineSeed(), init_missing="fill"), ConfigError, "init_missing"),
     (dict(mode="refine"), ConfigError, "needs init"),
     (dict(mode="refine", init="affine_iterative"), ConfigError, "runner must resolve"),
 ])
@@ -269,15 +284,124 @@ def test_dino_with_its_cameras(data_root):
 
     seq = Dino(data_root).sequence(None)  # principal point (290, -1071): outside the images
     template = dict(method="colmap", dataset="dino", trial=0, seed=0)
-    record, _ = run_trial(Colmap(), seq, template, "block")
+    record, rec = run_trial(Colmap(), seq, template, "block")
     assert record.status == "ok", record.error
     assert record.points == 314
-    assert 0 < record.shape_rms_mirror < 0.1 and 0 < record.rot_err_deg < 180
-    assert 0.3 < record.reproj_px < 1.0
     # The mapper's seed decides the basin: seed 0 ends in a local minimum at 0.90 px (shape
-    # error 0.068 with the mirror), seed 1 in the truth's, at the bound's 0.344 px.
-    best = score(seq, Colmap(seed=1).reconstruct(seq))
+    # error 0.068 with the mirror), seeds 1 to 3 in the truth's, at the bound's 0.344 px;
+    # the default four starts keep the lowest cost.
+    costs = rec.info["start_costs"]
+    assert rec.info["start"] == 1 and costs[1] == min(costs)
+    assert costs[0] > 2 * costs[1]
     bound = score(seq, Colmap(mode="bound").reconstruct(seq))
+    best = score(seq, rec)
     assert best["shape_rms"] == pytest.approx(bound["shape_rms"], rel=1e-4)
     assert best["shape_rms"] < 0.006 and best["rot_err_deg"] < 1.1 and best["mirror_ok"]
     assert best["reproj_px"] == pytest.approx(bound["reproj_px"], rel=1e-6)
+
+
+def two_view(clean: Sequence) -> Sequence:
+    """`clean` with tracks 30-39 seen in two frames only, four frames (20 degrees) apart:
+    COLMAP's mapper ignores two-view tracks, the coverage step adds them."""
+    tracks = clean.tracks.copy()
+    for j, n in enumerate(range(30, 40)):
+        keep = [j % 4, j % 4 + 4]
+        tracks[np.setdiff1d(np.arange(clean.frames), keep), n] = np.nan
+    return Sequence("two-view", tracks, K, truth=clean.truth)
+
+
+@pytest.mark.parametrize("cover", ["triangulate", "joint"])
+def test_coverage_step_adds_the_tracks_the_mapper_left_out(clean, cover):
+    seq = two_view(clean)
+    rec = Colmap(cover=cover).reconstruct(seq)
+    assert rec.info["mapped_points"] == 30  # the mapper's own result
+    s = score(seq, rec)
+    assert s["points"] == 40 and not rec.info["partial"] and rec.info["undetermined"] == 0
+    assert s["reproj_px"] < 1e-6 and s["shape_rms"] < 1e-6
+
+
+def test_global_mapper_coverage_step(clean):
+    seq = two_view(clean)
+    rec = Colmap(mode="global").reconstruct(seq)
+    s = score(seq, rec)
+    assert rec.info["mapped_points"] == 30  # the global mapper keeps tracks of 3 views or more
+    assert s["points"] == 40 and s["reproj_px"] < 1e-6 and s["shape_rms"] < 1e-6
+
+
+def test_a_point_of_undetermined_depth_is_listed(clean):
+    # One more point 1e5 object radii away along the mean viewing direction: the camera
+    # centres are at most 3.6 apart, so its rays meet at ~0.002 degrees, under min_angle.
+    tr = clean.truth
+    centres = -np.einsum("mji,mj->mi", tr.R, tr.t)
+    axis = tr.R[:, 2].mean(axis=0)
+    X = np.vstack([tr.points, centres.mean(axis=0) + 1e5 * axis / np.linalg.norm(axis)])
+    seq = Sequence("far", project(X, tr.R, tr.t, K), K, truth=Truth(X, tr.R, tr.t))
+    rec = Colmap().reconstruct(seq)
+    assert rec.info["undetermined_points"] == [40] and rec.info["undetermined"] == 1
+    assert rec.info["partial"] and "1 of 41 tracks" in rec.info["partial_reason"]
+    assert np.isnan(rec.points[40]).all()
+    s = score(seq, rec)
+    assert s["points"] == 40 and s["shape_rms"] < 1e-6
+
+
+def test_undetermined_by_angle_and_by_depth():
+    # Two cameras looking down z from (-1, 0, 0) and (1, 0, 0): a point at (0, 0, Z) is seen
+    # under 2 atan(1 / Z) degrees; one at z = -5 is behind both. A third frame is not posed.
+    R = np.stack([np.eye(3)] * 2 + [np.full((3, 3), np.nan)])
+    t = np.array([[1.0, 0, 0], [-1.0, 0, 0], [np.nan] * 3])  # x_cam = X + t: centres -t
+    X = np.array([[0, 0, 10.0], [0, 0, 100.0], [0, 0, 1000.0], [0.1, 0, -5.0]])
+    seq = Sequence("two", np.zeros((3, 4, 2)), K)
+    angle = np.degrees(2 * np.arctan(1 / 1000))  # 0.1146 degrees; 1.146 at Z = 100
+    np.testing.assert_array_equal(undetermined(seq, R, t, X, 0.5), [False, False, True, True])
+    np.testing.assert_array_equal(undetermined(seq, R, t, X, angle * 0.999),
+                                  [False, False, False, True])
+    np.testing.assert_array_equal(undetermined(seq, R, t, X, angle * 1.001),
+                                  [False, False, True, True])
+
+
+def test_multi_start_keeps_the_most_frames_then_points_then_the_lowest_cost(clean, monkeypatch):
+    R, t, X = clean.truth.R, clean.truth.t, clean.truth.points
+    fewer = R.copy()
+    fewer[0] = np.nan
+    canned = {0: (R, t, X, 3.0), 1: (R, t, X, 1.0), 2: (fewer, t, X, 0.5),
+              3: (R, t, X, 1.0 + 1e-12), 4: (R, t, X[:-1], 0.1)}
+
+    def start(self, sequence, folder, seed, hint):
+        R, t, X, cost = canned[seed]
+        X = np.vstack([X, np.full((sequence.points - len(X), 3), np.nan)])
+        return R, t, X, dict(cost_after=cost)
+
+    monkeypatch.setattr(Colmap, "_start", start)
+    rec = Colmap(starts=5).reconstruct(clean)
+    # seed 2 registers fewer frames, seed 4 fewer points; 1 and 3 tie to 1e-9 px: the first
+    assert rec.info["start"] == 1 and rec.info["start_seeds"] == [0, 1, 2, 3, 4]
+    assert rec.info["start_costs"] == [3.0, 1.0, 0.5, 1.0 + 1e-12, 0.1]
+    assert Colmap(starts=2, seed=3).reconstruct(clean).info["start"] == 0  # seed 3
+
+
+def test_refine_runs_an_init_that_needs_complete_tracks_on_incomplete_ones(clean):
+    tracks = clean.tracks.copy()
+    hide = np.random.default_rng(4).random(tracks.shape[:2]) < 0.15
+    tracks[hide] = np.nan
+    seq = Sequence("holes", tracks, K, truth=clean.truth)
+    with pytest.raises(InputError, match="needs complete tracks; .* missing=complete"):
+        Colmap(mode="refine", init=AffineIterative()).reconstruct(seq)
+    for missing, points in (("complete", 40), ("block", int((~hide).all(axis=0).sum()))):
+        rec = Colmap(mode="refine", init=AffineIterative(), init_missing=missing).reconstruct(seq)
+        s = score(seq, rec)
+        assert s["points"] == points and s["shape_rms"] < 1e-6 and s["reproj_px"] < 1e-6
+
+
+def test_the_runner_gives_refine_the_cells_missing():
+    from omegaconf import OmegaConf
+
+    from bench.runner import resolve_init
+
+    def compose(name):
+        return OmegaConf.create({"_target_": "methods.affine_iterative.AffineIterative"})
+
+    method = resolve_init(Colmap(mode="refine", init="affine_iterative"), compose, "complete")
+    assert isinstance(method.init, AffineIterative) and method.init_missing == "complete"
+    kept = resolve_init(Colmap(mode="refine", init="affine_iterative", init_missing="block"),
+                        compose, "complete")
+    assert kept.init_missing == "block"
