@@ -56,7 +56,7 @@ from methods.completion import complete
 log = logging.getLogger(__name__)
 
 MODES = ("mapper", "global", "refine", "bound")
-COVERS = ("triangulate", "joint")
+COVERS = ("triangulate", "joint", "none")
 INIT_MISSING = (None, "block", "complete", "skip")
 MIRROR = np.diag([-1.0, -1.0, 1.0])
 
@@ -236,6 +236,10 @@ class Colmap(Method):
 
         won = min(runs, key=rank)
         R, t, X, info = runs[won]
+        info.update(start=won - self.seed, start_seeds=seeds, start_errors=errors,
+                    start_costs=[runs[s][3]["cost_after"] if s in runs else None for s in seeds])
+        if self.cover == "none":
+            return R, t, X, info
         bad = undetermined(sequence, R, t, X, self.min_angle)
         if bad.any():
             X = np.where(bad[:, None], np.nan, X)
@@ -246,29 +250,30 @@ class Colmap(Method):
         # min_angle, or over its 4 px) or taken out above.
         seen = (sequence.observed() & np.isfinite(R).all(axis=(1, 2))[:, None]).sum(axis=0)
         left = np.flatnonzero((seen >= 2) & ~np.isfinite(X).all(axis=1)).tolist()
-        info.update(start=won - self.seed, start_seeds=seeds, start_errors=errors,
-                    start_costs=[runs[s][3]["cost_after"] if s in runs else None for s in seeds],
-                    undetermined_points=left, undetermined=len(left))
+        info.update(undetermined_points=left, undetermined=len(left))
         return R, t, X, info
 
     def _start(self, sequence: Sequence, folder, seed: int, hint: str) -> tuple:
         """One start: the mapper from `seed` and the bundle adjustment of its result (from
         both mirror branches), then the coverage step: COLMAP's triangulator adds the tracks
         the mapper left out with those poses held, and every point is adjusted with the
-        poses held (`cover` triangulate) or jointly with them (`cover` joint)."""
+        poses held (`cover` triangulate) or jointly with them (`cover` joint); `cover` none
+        keeps the mapper's points alone."""
         pycolmap.set_random_seed(seed)
         options = dict(min_inliers=self.min_inliers, seed=seed)
         rec, models = colmap_db.run_mapper(folder, mode=self.mode, hint=hint, **options)
         R, t, X, info = self._adjust(sequence, reversals(*read_reconstruction(
             rec, sequence.observed())))
         mapped = np.isfinite(X).all(axis=1)
+        info.update(models=models, mapped_points=int(mapped.sum()), mapped_cost=info["cost_after"])
+        if self.cover == "none":
+            return R, t, X, info
         rec = colmap_db.triangulate_rest(folder, build_reconstruction(sequence, R, t, X),
                                          min_angle=self.min_angle, **options)
         added = read_reconstruction(rec, sequence.observed())[2]
         X = np.where(mapped[:, None], X, added)
         R, t, X, final = self._bundle(sequence, R, t, X, poses=self.cover == "joint")
-        info.update(final, models=models, mapped_points=int(mapped.sum()),
-                    mapped_cost=info["cost_after"])
+        info.update(final)
         return R, t, X, info
 
     def _bundle(self, sequence: Sequence, R, t, X, poses: bool = True) -> tuple:

@@ -12,7 +12,8 @@ init_missing: null  # refine: incomplete tracks for an init that needs complete 
 seed: 0
 starts: 4           # mapper / global: runs from seeds seed .. seed + starts - 1; the best is kept
 min_angle: 0.1      # coverage step: least triangulation angle (degrees) of an added point
-cover: triangulate  # added tracks: triangulate (poses held) or joint (adjusted with the poses)
+cover: triangulate  # added tracks: triangulate (poses held), joint (adjusted with the poses),
+                    # none (the mapper's points alone)
 min_inliers: 15     # the mapper's inlier minima (COLMAP's defaults are for SIFT-sized sets)
 max_iterations: 200
 tolerance: 1.0e-12  # Ceres function / gradient / parameter tolerance
