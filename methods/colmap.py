@@ -1,6 +1,6 @@
 """COLMAP, through pycolmap 4.x: the perspective maximum-likelihood reference.
 
-Three modes, all with the intrinsics K held fixed:
+Four modes, all with the intrinsics K held fixed:
 
 - `mapper`: COLMAP's incremental mapper on the tracks alone (methods.colmap_db), then a
   bundle adjustment on the float64 tracks (the database stores float32 keypoints, which
@@ -8,25 +8,41 @@ Three modes, all with the intrinsics K held fixed:
   reversal (below), keeping the lower cost: under near-affine viewing COLMAP's two-view
   initialisation lands in the reversed local minimum on about a third of the `approach`
   trials (shape error ~0.9 against the bound's 0.04, at a higher reprojection cost);
+- `global`: the same with COLMAP's global mapper (GLOMAP) in place of the incremental one;
 - `refine`: perspective bundle adjustment started from another method's result (`init`).
   This is the "iterative non-linear computation based on perspective projection" that
-  Kanatani, Sugaya and Ackermann (2007, Sect. 7) recommend after affine factorization;
+  Kanatani, Sugaya and Ackermann (2007, Sect. 7) recommend after affine factorization.
+  An init that needs complete tracks gets them as a cell with `init_missing` (the cell's
+  `missing` when run by the harness) would give them: affine completion or the block;
 - `bound`: the same bundle adjustment started from the truth: the accuracy that a
   perspective maximum-likelihood estimate reaches on that very trial.
 
-An affine seed (not a perspective camera, or t_z unknown) is turned into a perspective
-start by keeping its rotations and shape and refitting, per frame, the weak-perspective
-camera of Kanatani et al. (2007) Eq. (4) with the known K: normalized image points
-q_mn = s_m R_m[:2] (X_n - c) + b_m (least squares in s_m, b_m; c the shape's centroid),
-so that the centroid's depth is t'_z = 1 / s_m and t' = (b_m / s_m, 1 / s_m). Such a
-seed is only determined up to the mirror reversal (Kanatani et al. Sect. 5, indeterminacy
-3; Christy and Horaud 1996, Sect. 5): X -> 2c - X with R_m -> diag(-1, -1, 1) R_m gives
-the same affine images, so both branches are refined and the lower final cost is kept
-(info: branch, branch_costs). A perspective seed (perspective=True, t finite) is refined
-as given.
+The mappers keep out the tracks seen in two frames only (COLMAP's default) and those
+seen under less than 1.5 degrees of triangulation angle: on the recorded scenes, most
+of them (12% kept on Library). The coverage step, after the float64 adjustment, gives
+COLMAP's own triangulator (pycolmap.triangulate_points) those tracks with the poses held,
+two-view tracks allowed and `min_angle` (0.1 degrees) as its least angle, and adjusts every
+point: with the poses held (`cover` triangulate, the default: the mapper's points and
+poses stay what they were, each added point is its own maximum-likelihood triangulation),
+or jointly with them (`cover` joint: the maximum-likelihood estimate on every track).
+A point whose depth stays undetermined (behind a frame that sees it, or under `min_angle`)
+is taken out; every track seen in two registered frames without a point is listed in
+info `undetermined_points`, with the count `undetermined`.
 
-info also holds cost_before / cost_after (RMS reprojection px over observed coordinates),
-iterations, converged, and unregistered_frames / untriangulated_points (indices, NaN rows
+Multi-start: the mapper runs from seeds seed, seed + 1, ..., seed + starts - 1 (one
+database, verified once), each start with its coverage step; the start that registers the
+most frames, then reconstructs the most points, then has the lowest final cost (RMS px;
+costs within 1e-9 px count as equal, the first start wins) is kept (info: start, the index
+of the winner; start_seeds; start_costs, None for a start that failed; start_errors).
+On the VGG dinosaur, seed 0 ends in a local minimum at 0.90 px and seeds 1 to 3 in the
+truth's basin at 0.344 px.
+
+An affine seed is made a perspective start, from both mirror branches, by
+methods.colmap_seed.
+
+info also holds cost_before / cost_after (RMS reprojection px over observed coordinates,
+of the last adjustment), iterations, converged, mapped_points / mapped_cost (the mapper's
+own points and their cost), and unregistered_frames / untriangulated_points (indices, NaN rows
 in the result), with partial=True and partial_reason when either is not empty.
 """
 from __future__ import annotations
@@ -47,18 +63,17 @@ if int(pycolmap.__version__.split(".")[0]) != 4:  # pragma: no cover
                       "pip install 'pycolmap>=4,<5'")
 
 from bench.types import (ConfigError, DegenerateError, InputError, Method, Reconstruction,
-                         Sequence, check_array, unmet_camera, unmet_needs)
+                         Sequence, check_array)
 from methods import colmap_db
+from methods.colmap_seed import init_input, perspective_translations, reversals
 from methods.colmap_ba import (build_reconstruction, bundle_adjust, read_reconstruction,
                                undetermined)
-from methods.completion import complete
 
 log = logging.getLogger(__name__)
 
 MODES = ("mapper", "global", "refine", "bound")
 COVERS = ("triangulate", "joint", "none")
 INIT_MISSING = (None, "block", "complete", "skip")
-MIRROR = np.diag([-1.0, -1.0, 1.0])
 
 
 def quiet() -> None:
@@ -70,44 +85,6 @@ def quiet() -> None:
 
 
 quiet()
-
-
-def perspective_translations(sequence: Sequence, R: np.ndarray, points: np.ndarray
-                             ) -> np.ndarray:
-    """t (M, 3) of a perspective start for rotations R (M,3,3) and shape points (N,3) of an
-    affine seed: the per-frame weak-perspective fit of Kanatani et al. (2007) Eq. (4) with
-    the known K, in least squares over the observed entries (see the module docstring)."""
-    Kinv = np.linalg.inv(sequence.intrinsics())
-    q = np.einsum("mij,mnj->mni", Kinv[:, :2, :2], sequence.tracks) + Kinv[:, None, :2, 2]
-    c = np.nanmean(points, axis=0)
-    p = np.einsum("mij,nj->mni", R[:, :2], points - c)  # (M, N, 2)
-    posed = np.isfinite(R).all(axis=(1, 2))
-    w = (sequence.observed() & np.isfinite(points).all(axis=1) & posed[:, None])[..., None]
-    cnt = w.sum(axis=1)  # (M, 1)
-    if np.any(cnt[posed] < 2):
-        raise DegenerateError("refine: a frame of the seed sees fewer than 2 of its points; "
-                              "its camera cannot be fitted")
-    with np.errstate(invalid="ignore", divide="ignore"):  # unposed frames give NaN
-        qbar = np.where(w, q, 0).sum(axis=1) / cnt
-        pbar = np.where(w, p, 0).sum(axis=1) / cnt
-        dq, dp = np.where(w, q - qbar[:, None], 0), np.where(w, p - pbar[:, None], 0)
-        s = np.where(posed, (dq * dp).sum(axis=(1, 2)) / (dp * dp).sum(axis=(1, 2)), np.nan)
-    bad = posed & ~(s > 0)
-    if bad.any():
-        raise DegenerateError(f"refine: the seed's camera of frame {int(np.flatnonzero(bad)[0])} "
-                              "has a non-positive scale; it cannot be made a perspective camera")
-    b = qbar - s[:, None] * pbar
-    t_c = np.c_[b / s[:, None], 1 / s]  # pose relative to the centroid
-    return t_c - R @ c
-
-
-def reversals(R: np.ndarray, t: np.ndarray, points: np.ndarray) -> dict:
-    """The start and its mirror reversal about the centroid c: points 2c - X, rotations
-    diag(-1, -1, 1) R, the centroid's camera coordinates t + R c kept (the same affine
-    images; Kanatani et al. 2007 Sect. 5, Christy and Horaud 1996 Sect. 5)."""
-    c = np.nanmean(points, axis=0)
-    Rm = MIRROR @ R
-    return {"given": (R, t, points), "mirrored": (Rm, t + R @ c - Rm @ c, 2 * c - points)}
 
 
 def pinhole_view(sequence: Sequence) -> Sequence:
@@ -136,29 +113,6 @@ def pinhole_view(sequence: Sequence) -> Sequence:
     tracks = np.einsum("mij,mnj->mni", A[:, :2, :2], sequence.tracks) + A[:, None, :2, 2]
     K = K0[0] if np.ndim(sequence.K) == 2 else K0
     return Sequence(sequence.name, tracks, K, None, sequence.truth, dict(sequence.meta))
-
-
-def init_input(init: Method, sequence: Sequence, missing: str | None
-               ) -> tuple[Sequence, np.ndarray | None]:
-    """What refine's init reconstructs, and the indices of its points in `sequence` (None:
-    all of them): the sequence itself, or, when the init needs complete tracks and the
-    sequence has missing entries, as a cell with that `missing` gives them: the affine
-    completion of the tracks ("complete", methods.completion) or the complete tracks alone
-    ("block"). Raises InputError when the init cannot run on it."""
-    needs_complete = not init.accepts_missing and not sequence.complete()
-    if needs_complete and unmet_camera(init, sequence) is None:
-        if missing == "complete":
-            filled = complete(sequence.tracks).tracks
-            return Sequence(sequence.name, filled, sequence.K, sequence.principal_point,
-                            sequence.truth, dict(sequence.meta)), None
-        if missing == "block":
-            keep = np.flatnonzero(sequence.observed().all(axis=0))
-            return sequence.subset(keep), keep
-    why = unmet_needs(init, sequence)
-    if why is not None:
-        hint = "; missing=complete or missing=block adapts the tracks" if needs_complete else ""
-        raise InputError(f"colmap mode=refine: its init cannot run: {why}{hint}")
-    return sequence, None
 
 
 @dataclass
@@ -251,6 +205,10 @@ class Colmap(Method):
         seen = (sequence.observed() & np.isfinite(R).all(axis=(1, 2))[:, None]).sum(axis=0)
         left = np.flatnonzero((seen >= 2) & ~np.isfinite(X).all(axis=1)).tolist()
         info.update(undetermined_points=left, undetermined=len(left))
+        if np.isfinite(X).all(axis=1).sum() < 3:
+            raise DegenerateError(f"colmap {self.mode}: the depths of {len(left)} of the "
+                                  f"{int((seen >= 2).sum())} tracks seen twice are undetermined "
+                                  "and fewer than 3 points remain (baselines too narrow)")
         return R, t, X, info
 
     def _start(self, sequence: Sequence, folder, seed: int, hint: str) -> tuple:

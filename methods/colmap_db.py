@@ -1,4 +1,5 @@
-"""COLMAP's incremental mapper run on tracks alone (no images): the database and the run.
+"""COLMAP's mappers run on tracks alone (no images): the database, the incremental or
+global mapper, and the coverage step's triangulation (COLMAP's own triangulator).
 
 The database (in a temporary folder, removed even when the run fails) holds the cameras
 of methods.colmap_ba.make_cameras, one image per frame, the observed track entries as
@@ -122,6 +123,16 @@ def relaxed_options(seed: int, min_inliers: int, min_angle: float
 
 
 @contextmanager
+def errors_only() -> Iterator[None]:
+    """COLMAP's log at error level inside the block (the images are absent by design)."""
+    level, pycolmap.logging.minloglevel = pycolmap.logging.minloglevel, 2
+    try:
+        yield
+    finally:
+        pycolmap.logging.minloglevel = level
+
+
+@contextmanager
 def database(sequence: Sequence, *, pairs: str | int, verify: bool, min_inliers: int,
              seed: int) -> Iterator[Path]:
     """A temporary folder (removed even when a run fails) with the sequence's database,
@@ -148,13 +159,15 @@ def run_mapper(folder: Path, *, mode: str, min_inliers: int, seed: int, hint: st
     out = Path(tempfile.mkdtemp(prefix=f"{mode}-{seed}-", dir=folder))
     args = (folder / "database.db", folder / "images", out)
     if mode == "global":
-        models = pycolmap.global_mapping(*args, global_options(seed, min_inliers))
+        with errors_only():  # it warns once per frame that the image file cannot be read
+            models = pycolmap.global_mapping(*args, global_options(seed, min_inliers))
     else:
         models = pycolmap.incremental_mapping(*args, mapper_options(seed, min_inliers))
     # With narrow baselines the mapper may register frames but filter every point out.
     usable = [r for r in models.values() if r.num_reg_images() >= 2 and r.num_points3D() >= 3]
     if not usable:
-        raise DegenerateError(f"COLMAP's {mode} made {len(models)} reconstructions, none with "
+        name = "global mapper" if mode == "global" else "mapper"
+        raise DegenerateError(f"COLMAP's {name} made {len(models)} reconstructions, none with "
                               "2 frames and 3 points (baselines too narrow: points under 1.5 "
                               f"degrees of triangulation angle are dropped, or too few shared "
                               f"tracks{hint})")
@@ -166,10 +179,7 @@ def triangulate_rest(folder: Path, rec: pycolmap.Reconstruction, *, min_inliers:
     """The coverage step: COLMAP's own triangulator (relaxed_options) adds, with the poses
     of `rec` fixed, the database's tracks that `rec` left out; its points are kept."""
     out = Path(tempfile.mkdtemp(prefix=f"triangulated-{seed}-", dir=folder))
-    level, pycolmap.logging.minloglevel = pycolmap.logging.minloglevel, 2
-    try:  # it warns once per frame that the (absent) image file cannot be read
+    with errors_only():  # it warns once per frame that the image file cannot be read
         return pycolmap.triangulate_points(rec, folder / "database.db", folder / "images", out,
                                            clear_points=False,
                                            options=relaxed_options(seed, min_inliers, min_angle))
-    finally:
-        pycolmap.logging.minloglevel = level

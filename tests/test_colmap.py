@@ -17,8 +17,9 @@ from datasets.synthetic import Approach, Orbit
 pycolmap = pytest.importorskip("pycolmap")
 from methods import colmap_db  # noqa: E402
 from methods.affine_iterative import AffineIterative  # noqa: E402
-from methods.colmap import MIRROR, Colmap, pinhole_view  # noqa: E402
+from methods.colmap import Colmap, pinhole_view  # noqa: E402
 from methods.colmap_ba import undetermined  # noqa: E402
+from methods.colmap_seed import MIRROR  # noqa: E402
 
 K = np.array([[600.0, 0, 300], [0, 600, 300], [0, 0, 1]])
 
@@ -162,6 +163,16 @@ def test_narrow_baselines_need_distant_pairs_or_more_starts():
     bound = score(seq, Colmap(mode="bound").reconstruct(seq))
     assert score(seq, rec)["reproj_px"] == pytest.approx(bound["reproj_px"], rel=1e-9)
     assert not Colmap(pairs="all").reconstruct(seq).info["partial"]
+
+
+def test_too_narrow_for_either_mapper():
+    # 0.05 degrees per frame, 0.5 in all: the incremental mapper finds no initial pair; the
+    # global one registers every frame but leaves all but one depth undetermined.
+    seq = scene(np.random.default_rng(0), frames=11, points=50, step=0.05, sigma=1.0)
+    with pytest.raises(DegenerateError, match="mapper made .* baselines too narrow"):
+        Colmap().reconstruct(seq)
+    with pytest.raises(DegenerateError, match="undetermined and fewer than 3 points remain"):
+        Colmap(mode="global").reconstruct(seq)
 
 
 def test_temporary_files_removed_even_on_failure(clean, tmp_path, monkeypatch):
