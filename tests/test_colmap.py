@@ -169,7 +169,7 @@ def test_too_narrow_for_either_mapper():
     # 0.05 degrees per frame, 0.5 in all: the incremental mapper finds no initial pair; the
     # global one registers every frame but leaves all but one depth undetermined.
     seq = scene(np.random.default_rng(0), frames=11, points=50, step=0.05, sigma=1.0)
-    with pytest.raises(DegenerateError, match="mapper made .* baselines too narrow"):
+    with pytest.raises(DegenerateError, match="mapper made .* points .baselines too narrow"):
         Colmap().reconstruct(seq)
     with pytest.raises(DegenerateError, match="undetermined and fewer than 3 points remain"):
         Colmap(mode="global").reconstruct(seq)
