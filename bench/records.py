@@ -120,6 +120,10 @@ class Record:
     seconds: float | None = None
     frames: int | None = None
     points: int | None = None
+    coverage: float | None = None
+    frame_coverage: float | None = None
+    completeness: float | None = None
+    auc: float | None = None
     points_total: int | None = None
     ml_ratio: float | None = None
     completion_px: float | None = None

@@ -72,6 +72,20 @@ def align_rms(truth: np.ndarray, est: np.ndarray, mirror: bool = False) -> float
 def aligned_rms_pair(truth: np.ndarray, est: np.ndarray) -> tuple[float, float]:
     """(proper rotations only, the better of est and its mirror) of `align_rms`, from one
     normalization and one SVD."""
+    _, proper, best = aligned_residuals(truth, est)
+    return _rms(proper), _rms(best)
+
+
+def _rms(residuals: np.ndarray) -> float:
+    return math.sqrt((residuals * residuals).sum() / len(residuals))
+
+
+def aligned_residuals(truth: np.ndarray,
+                      est: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(keep, proper, best): the mask (N,) of the rows finite in both, and the residuals
+    (n, 3) of the kept true points after the alignment of `align_rms`, with a proper
+    rotation and with the better of it and its mirror, in units of the kept truth's RMS
+    radius."""
     truth = np.asarray(truth, dtype=np.float64)
     est = np.asarray(est, dtype=np.float64)
     if truth.shape != est.shape or truth.ndim != 2 or truth.shape[1] != 3:
@@ -89,13 +103,12 @@ def aligned_rms_pair(truth: np.ndarray, est: np.ndarray) -> tuple[float, float]:
     # for rotations only. The residuals are formed explicitly (not as sqrt(2 - 2 tr(S D) / n),
     # which cancels below ~1e-8).
     Rt = u @ vt  # R^T for D = I
-    r = g - e @ Rt
-    mirrored = math.sqrt((r * r).sum() / n)
+    mirrored = g - e @ Rt
     if _det3(Rt) >= 0:  # a rotation already: the same map for both
-        return mirrored, mirrored
-    r = g - e @ ((u * (1.0, 1.0, -1.0)) @ vt)
-    proper = math.sqrt((r * r).sum() / n)
-    return proper, min(proper, mirrored)
+        return keep, mirrored, mirrored
+    proper = g - e @ ((u * (1.0, 1.0, -1.0)) @ vt)
+    better = proper if (proper * proper).sum() <= (mirrored * mirrored).sum() else mirrored
+    return keep, proper, better
 
 
 def rotation_error_deg(R_true: np.ndarray, R_est: np.ndarray) -> float:
@@ -136,32 +149,115 @@ def pixel_rms(predicted: np.ndarray, tracks: np.ndarray) -> float:
     return math.sqrt(total / count) if count else math.nan
 
 
-def score(sequence: Sequence, rec: Reconstruction) -> dict:
+#: `completeness` counts a point within TOLERANCE of the truth, and `auc` is the mean of
+#: that share over tolerances from 0 to TOLERANCE_MAX: in units of the true object's RMS
+#: radius ("shape", 3-D truth) or in pixels ("px", image truth or the tracks).
+TOLERANCE = {"shape": 0.05, "px": 2.0}
+TOLERANCE_MAX = {"shape": 0.25, "px": 10.0}
+
+
+def model_images(sequence: Sequence, rec: Reconstruction) -> np.ndarray | None:
+    """The method's model images (M, N, 2), NaN where not reconstructed: its `fitted`
+    images, else its perspective reprojection (when it gives one and the sequence has K),
+    else None."""
+    if rec.fitted is not None:
+        return rec.fitted
+    return _reprojection(sequence, rec)
+
+
+def _reprojection(sequence: Sequence, rec: Reconstruction) -> np.ndarray | None:
+    if rec.perspective and rec.R is not None and rec.t is not None and sequence.K is not None:
+        return perspective_projection(rec.points, rec.R, rec.t, sequence.intrinsics())
+    return None
+
+
+def _radius(points: np.ndarray) -> float:
+    c = points - points.mean(axis=0)
+    return math.sqrt((c * c).sum() / len(c))
+
+
+def shape_point_errors(truth: np.ndarray, keep: np.ndarray,
+                       residuals: np.ndarray) -> np.ndarray:
+    """Each point's distance (N,) from its true position after an alignment of
+    aligned_residuals (`keep`, `residuals`), in units of the RMS radius of all the true
+    points `truth` (N, 3); NaN where the method did not reconstruct it."""
+    errors = np.full(len(truth), np.nan)
+    scale = _radius(truth[keep]) / _radius(truth)  # the residuals' unit is the kept radius
+    errors[keep] = np.sqrt((residuals * residuals).sum(axis=1)) * scale
+    return errors
+
+
+def image_point_errors(model: np.ndarray | None, target: np.ndarray) -> np.ndarray:
+    """Each point's RMS over the frames (N,) of the image distance, pixels, between its
+    model images (M, N, 2) and `target` (M, N, 2: the true images, or the tracks); frames
+    where either is missing are left out, NaN where none is left (or no model)."""
+    errors = np.full(target.shape[1], np.nan)
+    if model is None:
+        return errors
+    d2 = ((model - target) ** 2).sum(axis=2)  # (M, N), NaN where either is missing
+    seen = np.isfinite(d2)
+    frames = seen.sum(axis=0)
+    total = np.where(seen, d2, 0.0).sum(axis=0)
+    some = frames > 0
+    errors[some] = np.sqrt(total[some] / frames[some])
+    return errors
+
+
+def threshold_scores(errors: np.ndarray, unit: str, total: int) -> tuple[float, float]:
+    """(completeness, auc) of per-point errors (N,) over `total` scoreable points, a NaN
+    error (not reconstructed) and every point not in `errors` counted as a miss:
+    completeness is the share within TOLERANCE[unit]; auc the mean of that share over
+    tolerances from 0 to TOLERANCE_MAX[unit], which is the mean over the points of
+    max(0, 1 - error / TOLERANCE_MAX) (exact, no grid of tolerances)."""
+    done = errors[np.isfinite(errors)]
+    within = int(np.count_nonzero(done <= TOLERANCE[unit]))
+    credit = float(np.maximum(0.0, 1.0 - done / TOLERANCE_MAX[unit]).sum())
+    return within / total, credit / total
+
+
+def score(sequence: Sequence, rec: Reconstruction, total_points: int | None = None) -> dict:
     """All scores of one reconstruction: shape_rms, shape_rms_mirror, mirror_ok,
-    rot_err_deg, fit_px, reproj_px, truth_px, points (NaN / None where undefined).
+    rot_err_deg, fit_px, reproj_px, truth_px, points, coverage, frame_coverage,
+    completeness, auc (NaN / None where undefined).
 
     truth_px: RMS over every coordinate of every point and frame the method reconstructed,
     observed or not, of its model images (`fitted`, else the perspective reprojection)
     minus the noise-free true images (truth.images): how well it predicts where the true
-    scene projects, the unseen entries included."""
+    scene projects, the unseen entries included.
+
+    total_points: the dataset's points when `sequence` holds only some of them (the
+    complete block), for coverage (points / total_points), completeness and auc; a frame
+    is reconstructed when the model images have a point in it (frame_coverage)."""
     rec.validate(sequence.frames, sequence.points)
     out = dict(shape_rms=math.nan, shape_rms_mirror=math.nan, mirror_ok=None,
                rot_err_deg=math.nan, fit_px=math.nan, reproj_px=math.nan, truth_px=math.nan)
     out["points"] = int(np.count_nonzero(np.isfinite(rec.points).all(axis=1)))
+    total = sequence.points if total_points is None else total_points
+    out["coverage"] = out["points"] / total
     truth = sequence.truth
+    errors = None
     if truth is not None and truth.points is not None:
-        out["shape_rms"], out["shape_rms_mirror"] = aligned_rms_pair(truth.points, rec.points)
+        keep, proper, best = aligned_residuals(truth.points, rec.points)
+        out["shape_rms"], out["shape_rms_mirror"] = _rms(proper), _rms(best)
         out["mirror_ok"] = bool(out["shape_rms"] <= out["shape_rms_mirror"] + 1e-12)
+        errors, unit = shape_point_errors(truth.points, keep, best), "shape"
     if truth is not None and truth.R is not None and rec.R is not None:
         out["rot_err_deg"] = rotation_error_deg(truth.R, rec.R)
     model = rec.fitted
     if model is not None:
         out["fit_px"] = pixel_rms(model, sequence.tracks)
-    if rec.perspective and rec.R is not None and rec.t is not None and sequence.K is not None:
-        proj = perspective_projection(rec.points, rec.R, rec.t, sequence.intrinsics())
+    proj = _reprojection(sequence, rec)
+    if proj is not None:
         out["reproj_px"] = pixel_rms(proj, sequence.tracks)
         if model is None:  # the method's own model is this perspective camera
             out["fit_px"], model = out["reproj_px"], proj
     if model is not None and truth is not None and truth.images is not None:
         out["truth_px"] = pixel_rms(model, truth.images)  # NaN model entries: not reconstructed
+    out["frame_coverage"] = (math.nan if model is None else
+                             float(np.isfinite(model[..., 0]).any(axis=1).mean()))
+    if errors is None:  # no 3-D truth: the image truth, else the tracks
+        has_images = truth is not None and truth.images is not None
+        errors, unit = image_point_errors(model, truth.images if has_images
+                                          else sequence.tracks), "px"
+    out["completeness"], out["auc"] = threshold_scores(errors, unit, total)
     return out

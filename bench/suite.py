@@ -7,7 +7,8 @@ name under reports/baselines/: compare with it, write regression.csv and regress
 exit 1 on a regression), `update_baseline` (write the baseline from this run instead),
 `accuracy_relative`, `accuracy_floor`, `speed_threshold`, `speed_threshold_long`
 (reports.regression), `history`
-(a history store to record every run of the suite in, e.g. `${history}`);
+(a history store to record every run of the suite in, e.g. `${history}`), `leaderboard`
+(true: write the leaderboard, reports.leaderboard, which report.html then shows);
 and `shards` / `shard` to split the cells over the jobs of a multirun
 (`-m suite=nightly suite.shards=4 suite.shard=0,1,2,3`): job i runs every 4th cell from
 cell i, and the multirun's end (bench.callbacks) finishes the suite on the combined table,
@@ -59,6 +60,10 @@ def finish_suite(suite: DictConfig, df: pd.DataFrame, out_dir: Path,
         for path in write_paper(suite.paper, df, out_dir).values():
             log.info("wrote %s", path)
         print((out_dir / f"{suite.paper}.md").read_text())
+    if suite.get("leaderboard"):
+        from reports.leaderboard import write_leaderboard
+
+        print(write_leaderboard(out_dir, df=df)["md"].read_text())
     verdict, label = None, None
     meta = provenance(df)
     path = baseline_path(suite.baseline) if suite.get("baseline") else None

@@ -19,13 +19,14 @@ import numpy as np
 
 log = logging.getLogger(__name__)
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 
 #: The columns that other tools rely on, in this order (DESIGN.md "Results").
 RESULT_COLUMNS = (
     "method", "dataset", "trial", "seed", "status", "error",
     "shape_rms", "shape_rms_mirror", "mirror_ok", "rot_err_deg",
     "fit_px", "reproj_px", "truth_px", "iterations", "converged", "seconds", "frames", "points",
+    "coverage", "frame_coverage", "completeness", "auc",
 )
 
 #: Method needs of the camera, weakest first.

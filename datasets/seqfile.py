@@ -8,7 +8,7 @@ NPZ (read with allow_pickle=False semantics; no pickle is ever unpickled): keys
 - `tracks_true` (M, N, 2): the noise-free true images of every point in every frame,
   seen or not (image truth, for `truth_px`);
 - `name`: a 0-d string;
-- `rec_points3d`, `rec_R`, `rec_t`: the result part of a saved reconstruction
+- `rec_points3d`, `rec_R`, `rec_t`, `rec_images`: the result part of a saved reconstruction
   (runner, `save=true`); accepted and ignored, so such files load as their sequence.
 
 CSV: a folder (or its tracks file, any *.csv) holding
@@ -53,7 +53,7 @@ CSV_ROW_BYTES = 320
 MAX_JSON_BYTES = 64 * 2**20
 
 NPZ_KEYS = ("tracks", "K", "principal_point", "points3d", "R", "t", "tracks_true", "name")
-IGNORED_KEYS = ("rec_points3d", "rec_R", "rec_t")
+IGNORED_KEYS = ("rec_points3d", "rec_R", "rec_t", "rec_images")
 CAMERA_KEYS = ("K", "principal_point", "R", "t", "name")
 TRACKS_HEADER = ("frame", "point", "x", "y")
 POINTS_HEADER = ("point", "X", "Y", "Z")

@@ -8,6 +8,7 @@
     python -m reports history [--history FILE] [--out FILE] [--baseline FILE]
         [--add RESULTS ...]
     python -m reports docs RUN_FOLDER [--page docs/papers.md]
+    python -m reports leaderboard RESULTS [--out DIR]
 
 RESULTS is a results.csv, a run folder or a sweep folder. Exit status 0 on success,
 2 on bad input (one-line message), 1 on an internal error or a detected regression.
@@ -75,6 +76,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--add", type=Path, action="append", default=[],
                    help="record this results folder first (with its regression.csv)")
 
+    p = sub.add_parser("leaderboard", help="common-support leaderboard, profiles and ranks")
+    p.add_argument("results", type=Path)
+    p.add_argument("--out", type=Path, help="folder to write into (default: the results')")
+
     p = sub.add_parser("docs", help="put a paper suite's tables into a docs page")
     p.add_argument("folder", type=Path, help="the run folder of python -m bench suite=KIND")
     p.add_argument("--page", type=Path, default=Path("docs/papers.md"))
@@ -106,6 +111,10 @@ def run(args: argparse.Namespace) -> int:
         return 0
     if args.command == "history":
         return show_history(args)
+    if args.command == "leaderboard":
+        from reports.leaderboard import write_leaderboard  # loads matplotlib
+        print(write_leaderboard(args.results, args.out)["md"].read_text())
+        return 0
     results = load_results(args.results)
     if args.write_baseline:
         print(regression.write_baseline(results, args.baseline, history.provenance(results)))

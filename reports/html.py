@@ -32,7 +32,14 @@ img { max-width: 100%; }
 {% else %}<li>every cell unchanged, no method slower</li>{% endfor %}</ul>
 <p>{{ verdict.counts }}; details in regression.md and regression.csv{% if history %}; <a href="{{ history }}">history of the runs</a>{% endif %}</p></section>
 {% endif %}<p class="note">{{ about }}</p>
-<p class="note">{{ note }}</p>
+{% if board %}<section id="leaderboard"><h2>Leaderboard: the common support</h2>
+<p class="note">{{ board.legend }}</p>
+{{ board.glance|safe }}
+<figure><img alt="performance profiles" src="data:image/png;base64,{{ board.plot }}"><figcaption>Performance profiles: the share of the datasets on which a method's common-support score is within tau times the best (profiles.csv)</figcaption></figure>
+<p>Mean rank over the datasets, with a bootstrap 95% interval (ranks.csv):</p>
+{{ board.ranks|safe }}
+<details><summary>Every score (leaderboard.csv)</summary>{{ board.full|safe }}</details></section>
+{% endif %}<p class="note">{{ note }}</p>
 {% for section in sections %}
 <h2 id="{{ section.anchor }}">{{ section.dataset }}</h2>
 <p>metric: {{ section.metric }}</p>
@@ -87,13 +94,25 @@ def _verdict(table: pd.DataFrame) -> dict:
             "counts": ", ".join(f"{n} {v}" for v, n in counts.items()) + " rows"}
 
 
+def _board(outputs: dict) -> dict:
+    """The leaderboard section's parts from reports.leaderboard.load_outputs."""
+    from reports.leaderboard import LEGEND, at_a_glance, full_table
+
+    board, ranks = outputs["board"], outputs["ranks"]
+    return {"legend": LEGEND, "plot": _image(Plot("", outputs["plot"]))["data"],
+            "glance": at_a_glance(board).to_html(index=False, border=0),
+            "ranks": formatted(ranks).to_html(index=False, border=0),
+            "full": full_table(board).to_html(index=False, border=0)}
+
+
 def report_html(df: pd.DataFrame, summary: pd.DataFrame, plots: list[Plot],
                 title: str, verdict: pd.DataFrame | None = None,
-                history: str | None = None) -> str:
+                history: str | None = None, leaderboard: dict | None = None) -> str:
     """The page for results `df`, its summary table (tables.summary_table) and the plots
     of plots.write_plots (distribution plots with their dataset, the others under
     "Swept parameters"); first the regression verdict (a regression.csv table) and the
-    link to the history page, when given."""
+    link to the history page, when given, then the leaderboard (its tables and profile
+    plot: reports.leaderboard.load_outputs), when given."""
     sections = []
     for dataset, rows in summary.groupby("dataset", sort=False):
         images = [_image(p) for p in plots if p.dataset == dataset]
@@ -106,14 +125,15 @@ def report_html(df: pd.DataFrame, summary: pd.DataFrame, plots: list[Plot],
     return PAGE.render(
         title=title, about=_about(df), note=NOTE, sections=sections, sweeps=sweeps,
         failures=failures.to_html(index=False, border=0) if len(failures) else "",
-        verdict=None if verdict is None else _verdict(verdict), history=history)
+        verdict=None if verdict is None else _verdict(verdict), history=history,
+        board=None if leaderboard is None else _board(leaderboard))
 
 
 def write_html(df: pd.DataFrame, summary: pd.DataFrame, plots: list[Plot],
                path: str | Path, title: str, verdict: pd.DataFrame | None = None,
-               history: str | None = None) -> Path:
+               history: str | None = None, leaderboard: dict | None = None) -> Path:
     """Write report_html(...) to `path`."""
     path = Path(path)
-    path.write_text(report_html(df, summary, plots, title, verdict, history),
+    path.write_text(report_html(df, summary, plots, title, verdict, history, leaderboard),
                     encoding="utf-8")
     return path

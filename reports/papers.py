@@ -135,7 +135,7 @@ def christy_figure(table: pd.DataFrame, path: Path) -> Path:
 
 def write_paper(kind: str, df: pd.DataFrame, folder: Path) -> dict[str, Path]:
     """Write the tables (.md, .csv) and the figure (.png) of experiment `kind`; the real-data
-    suites (hopkins155, recorded: reports.realdata) have a table and no figure."""
+    suite hopkins155 (reports.realdata) has a table and no figure."""
     from reports import realdata
 
     folder = Path(folder)
@@ -143,8 +143,6 @@ def write_paper(kind: str, df: pd.DataFrame, folder: Path) -> dict[str, Path]:
     if kind in realdata.TABLES:
         table = realdata.TABLES[kind](df)
         text = realdata.markdown(table)
-        if kind == "recorded":  # the short form first (the README shows it)
-            text = realdata.markdown(realdata.at_a_glance(table)) + "\n" + text
     elif kind == "kanatani2007":
         table = kanatani_table(df)
         fig = kanatani_figure(df, folder / f"{kind}.png")

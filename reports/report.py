@@ -16,7 +16,8 @@ REPORT_FILE = "report.html"
 def build(path: str | Path, out: str | Path | None = None,
           history: str | None = None) -> dict[str, Path]:
     """Rebuild summary.md, summary.csv, summary.tex, plots/*.png and report.html (with the
-    verdict of the folder's regression.csv first, when there is one).
+    verdict of the folder's regression.csv first, when there is one, then its leaderboard,
+    when it has a leaderboard.csv: reports.leaderboard).
 
     path: a results.csv, a run folder or a sweep folder (see results.find_tables);
     out: the folder to write into (default: the folder of the results); history: a link
@@ -25,6 +26,7 @@ def build(path: str | Path, out: str | Path | None = None,
     """
     # matplotlib loads only when a report is built, not for every import of reports
     from reports.html import write_html
+    from reports.leaderboard import load_outputs
     from reports.plots import write_plots
 
     path = Path(path)
@@ -36,7 +38,8 @@ def build(path: str | Path, out: str | Path | None = None,
     paths.update({f"plot:{p.title}": p.path for p in plots})
     paths["html"] = write_html(df, summary, plots, out / REPORT_FILE,
                                title=f"Benchmark report: {path.resolve().name}",
-                               verdict=load_verdict(out), history=history)
+                               verdict=load_verdict(out), history=history,
+                               leaderboard=load_outputs(out))
     log.debug("report written to %s", paths["html"])
     return paths
 

@@ -24,7 +24,8 @@ STATUSES = ("ok", "partial", "failed", "skipped")
 SCORED = ("ok", "partial")
 NUMERIC = ("trial", "seed", "shape_rms", "shape_rms_mirror", "rot_err_deg", "fit_px",
            "reproj_px", "truth_px", "iterations", "seconds", "frames", "points", "points_total",
-           "ml_ratio", "ref_seconds", "schema")
+           "ml_ratio", "ref_seconds", "schema", "coverage", "frame_coverage", "completeness",
+           "auc")
 FLAGS = ("mirror_ok", "converged")
 _FLAG_VALUES = {"true": 1.0, "1": 1.0, "1.0": 1.0, "false": 0.0, "0": 0.0, "0.0": 0.0,
                 "": np.nan}
