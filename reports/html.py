@@ -99,7 +99,7 @@ def _board(outputs: dict) -> dict:
     from reports.leaderboard import LEGEND, at_a_glance, full_table
 
     board, ranks = outputs["board"], outputs["ranks"]
-    return {"legend": LEGEND, "plot": _image(Plot("", outputs["plot"]))["data"],
+    return {"legend": LEGEND.replace("`", ""), "plot": _image(Plot("", outputs["plot"]))["data"],
             "glance": at_a_glance(board).to_html(index=False, border=0),
             "ranks": formatted(ranks).to_html(index=False, border=0),
             "full": full_table(board).to_html(index=False, border=0)}

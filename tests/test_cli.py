@@ -41,8 +41,10 @@ def test_single_run_writes_results_summary_config_and_report(tmp_path):
         assert (run / name).is_file()
     assert "| weak" in r.stdout and "approach" in r.stdout
     with np.load(run / "reconstructions" / "approach-weak-3.npz", allow_pickle=False) as z:
-        assert {"tracks", "K", "points3d", "R", "t", "rec_points3d", "rec_R", "rec_t"} <= set(z)
+        assert {"tracks", "K", "points3d", "R", "t", "rec_points3d", "rec_R", "rec_t",
+                "rec_images"} <= set(z)
         assert z["tracks"].shape == (11, 50, 2) and z["rec_points3d"].shape == (50, 3)
+        assert z["rec_images"].shape == (11, 50, 2)
 
 
 def test_overridden_parameters_label_the_cell(tmp_path):

@@ -1,4 +1,4 @@
-"""Hopkins 155 (datasets/hopkins.py), CMU house (datasets/cmu.py) and the real-data tables."""
+"""Hopkins 155 (datasets/hopkins.py), CMU house (datasets/cmu.py) and its real-data table."""
 from __future__ import annotations
 
 import json
@@ -16,7 +16,7 @@ from datasets.cmu import CmuHouse
 from datasets.hopkins import Hopkins, category, load_group, sequences
 from methods.para import Para
 from methods.weak import Weak
-from reports.realdata import at_a_glance, hopkins_table, leaderboard
+from reports.realdata import hopkins_table
 
 CONF = Path(__file__).resolve().parents[1] / "bench" / "conf" / "dataset"
 
@@ -135,31 +135,6 @@ def test_hopkins_table_medians_per_category():
     assert t.loc["articulated", "symmetric"] == np.inf  # its one group failed
     assert t.loc["all", "weak"] == 4.0 and t.loc["all", "symmetric"] == 5.0  # 2, 4, 6, inf
     assert np.isnan(t.loc["all", "para"])
-
-
-def test_leaderboard_puts_colmap_first_and_divides_by_it():
-    t = leaderboard(_rows([
-        ("weak", "house", {}, "ok", {"shape": 0.2, "fit": 1.0}),
-        ("colmap", "house", {}, "ok", {"shape": 0.01, "fit": 0.5}),
-        ("weak", "wadham", {}, "ok", {"truth": 3.0, "fit": 2.0}),
-        ("colmap", "wadham", {}, "partial", {"truth": 0.5, "fit": 0.4}),
-        ("weak", "cmu", {}, "ok", {"fit": 0.8}),
-        ("colmap", "cmu", {}, "skipped", {}),
-    ]))
-    assert t["method"].tolist() == ["colmap", "weak"] * 3
-    house, wadham, cmu = t.iloc[:2], t.iloc[2:4], t.iloc[4:]
-    assert house["/ colmap"].tolist() == pytest.approx([1.0, 20.0])
-    assert house["truth_px"].isna().all()
-    assert wadham["/ colmap"].tolist() == pytest.approx([1.0, 6.0])
-    assert wadham["shape_rms_mirror"].isna().all()
-    assert wadham["status"].tolist() == ["partial", "ok"]
-    assert np.isnan(cmu["fit_px"].iloc[0]) and cmu["fit_px"].iloc[1] == 0.8
-    assert cmu["/ colmap"].isna().all()
-    glance = at_a_glance(t).set_index("dataset")
-    assert glance["score"].tolist() == ["shape_rms_mirror", "truth_px", "fit_px"]
-    assert glance.loc["house", ["colmap", "weak"]].tolist() == [0.01, 0.2]
-    assert glance.loc["wadham", ["colmap", "weak"]].tolist() == [0.5, 3.0]
-    assert np.isnan(glance.loc["cmu", "colmap"]) and glance.loc["cmu", "weak"] == 0.8
 
 
 def test_suites_cover_every_group_and_recorded_sequence():
