@@ -181,9 +181,11 @@ def shape_point_errors(truth: np.ndarray, keep: np.ndarray,
     """Each point's distance (N,) from its true position after an alignment of
     aligned_residuals (`keep`, `residuals`), in units of the RMS radius of all the true
     points `truth` (N, 3); NaN where the method did not reconstruct it."""
+    distances = np.sqrt((residuals * residuals).sum(axis=1))
+    if len(residuals) == len(truth):  # every point kept: the units agree
+        return distances
     errors = np.full(len(truth), np.nan)
-    scale = _radius(truth[keep]) / _radius(truth)  # the residuals' unit is the kept radius
-    errors[keep] = np.sqrt((residuals * residuals).sum(axis=1)) * scale
+    errors[keep] = distances * (_radius(truth[keep]) / _radius(truth))  # from the kept radius
     return errors
 
 
