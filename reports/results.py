@@ -20,6 +20,8 @@ log = logging.getLogger(__name__)
 
 RESULTS_FILE = "results.csv"
 STATUSES = ("ok", "partial", "failed", "skipped")
+#: Older results schemas that read as this one, with the columns they lack (read empty).
+OLDER_SCHEMAS = {"2": ("coverage", "frame_coverage", "completeness", "auc")}
 #: Trials with scores: partial ones are scored on the points the method reconstructed.
 SCORED = ("ok", "partial")
 NUMERIC = ("trial", "seed", "shape_rms", "shape_rms_mirror", "rot_err_deg", "fit_px",
@@ -73,11 +75,14 @@ def read_table(path: Path) -> pd.DataFrame:
     if "schema" not in raw.columns:
         raise InputError(f"{path}: no 'schema' column, so not a results table of this "
                          f"harness (schema {SCHEMA_VERSION} expected)")
-    stale = sorted(set(raw["schema"].str.strip()) - {str(SCHEMA_VERSION)})
+    versions = set(raw["schema"].str.strip())
+    stale = sorted(versions - {str(SCHEMA_VERSION)} - set(OLDER_SCHEMAS))
     if stale:
         raise InputError(f"{path}: results schema {', '.join(map(repr, stale))}; this version "
-                         f"reads schema {SCHEMA_VERSION} only: rerun the benchmark or use the "
-                         "harness version that wrote it")
+                         f"reads schema {SCHEMA_VERSION} (and {', '.join(OLDER_SCHEMAS)}) only: "
+                         "rerun the benchmark or use the harness version that wrote it")
+    for version in versions & set(OLDER_SCHEMAS):  # e.g. a rerun of an older commit
+        raw = raw.assign(**{c: "" for c in OLDER_SCHEMAS[version] if c not in raw.columns})
     missing = [c for c in RESULT_COLUMNS if c not in raw.columns]
     if missing:
         raise InputError(f"{path}: missing result columns {', '.join(missing)}")

@@ -212,3 +212,15 @@ def test_leaderboard_command_on_a_sweep_and_its_report(tmp_path):
     html = (sweep / "report.html").read_text()
     board_at, first_dataset = html.index("Leaderboard: the common support"), html.index("<h2 id=")
     assert board_at < first_dataset and html.index('alt="performance profiles"') > board_at
+
+
+def test_a_schema_2_table_reads_with_the_coverage_columns_empty(tmp_path):
+    """What an older commit writes (a bisect's rerun): schema 2 had no coverage columns."""
+    from reports.results import load_results
+
+    old = [c for c in COLUMNS if c not in ("coverage", "frame_coverage", "completeness", "auc")]
+    row = record(method="weak", dataset="d", trial=0, seed=0, status="ok", error="",
+                 shape_rms_mirror=0.1, schema=2)
+    pd.DataFrame([row], columns=old).to_csv(tmp_path / "results.csv", index=False)
+    df = load_results(tmp_path / "results.csv")
+    assert df["shape_rms_mirror"].tolist() == [0.1] and df["coverage"].isna().all()
