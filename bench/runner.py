@@ -11,6 +11,7 @@ import logging
 import math
 import time
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -58,6 +59,21 @@ def whole_number(cfg: DictConfig, key: str, minimum: int) -> int:
     return value
 
 
+def trial_subset(cfg: DictConfig, trials: int) -> list[int]:
+    """The cell's trials to run: all of range(trials), or cfg.only_trials (a list of trial
+    indices in that range, e.g. the trials a bisection reruns), or ConfigError."""
+    only = cfg.get("only_trials")
+    if only is None:
+        return list(range(trials))
+    only = OmegaConf.to_container(only) if OmegaConf.is_config(only) else only
+    if (not isinstance(only, list) or not only
+            or not all(isinstance(k, int) and not isinstance(k, bool) and 0 <= k < trials
+                       for k in only)):
+        raise ConfigError(f"only_trials={only!r}; give a non-empty list of trial indices "
+                          f"from 0 to {trials - 1}, e.g. only_trials=[0,{trials - 1}]")
+    return sorted(set(only))
+
+
 def params_of(node: DictConfig) -> dict:
     return {k: v for k, v in OmegaConf.to_container(node, resolve=True).items()
             if k != "_target_"}
@@ -103,6 +119,7 @@ class Prepared:
     scored: Sequence | None
     skip: str | None = None
     completion_px: float | None = None
+    kept: np.ndarray | None = None  # the points of `scored` in the sequence (None: all)
 
 
 def prepare(sequence: Sequence, method: Method, missing: str) -> Prepared:
@@ -118,7 +135,7 @@ def prepare(sequence: Sequence, method: Method, missing: str) -> Prepared:
             return Prepared(None, None, f"only {len(keep)} tracks are complete (at least "
                                         f"{MIN_POINTS} needed); try missing=complete")
         block = sequence.subset(keep)
-        return Prepared(block, block)
+        return Prepared(block, block, kept=keep)
     if missing == "complete":
         from methods.completion import complete
 
@@ -138,7 +155,10 @@ def run_trial(method: Method, sequence: Sequence, rec_template: dict, missing: s
               timeout: float | None = None) -> tuple[Record, Reconstruction | None]:
     """Run and score one trial; every failure becomes a failed record.
 
-    With a timeout, reconstruct runs in a child process that is killed at the limit."""
+    With a timeout, reconstruct runs in a child process that is killed at the limit, unless
+    the method runs an outside program and keeps the limit itself (`runs_program`). The
+    reconstruction returned is in the points of `sequence` (NaN rows for the points left
+    out of the complete block)."""
     record = Record(**rec_template, frames=sequence.frames, points_total=sequence.points)
     try:
         prep = prepare(sequence, method, missing)
@@ -151,11 +171,17 @@ def run_trial(method: Method, sequence: Sequence, rec_template: dict, missing: s
     record.completion_px = prep.completion_px
     result = None
     try:
-        result, record.seconds = guard.call(method.reconstruct, prep.given, timeout=timeout)
+        if method.runs_program:
+            result, record.seconds = guard.call(partial(method.reconstruct, timeout=timeout),
+                                                prep.given)
+        else:
+            result, record.seconds = guard.call(method.reconstruct, prep.given,
+                                                timeout=timeout)
         if not isinstance(result, Reconstruction):
             raise InputError(f"reconstruct returned {type(result).__name__}, "
                              "expected a Reconstruction")
-        scores = scoring.score(prep.scored, result)
+        record.seconds = result.info.get("seconds", record.seconds)
+        scores = scoring.score(prep.scored, result, total_points=sequence.points)
         for k, v in scores.items():
             setattr(record, k, finite_or_none(v) if k != "mirror_ok" else v)
         info = result.info
@@ -169,12 +195,29 @@ def run_trial(method: Method, sequence: Sequence, rec_template: dict, missing: s
         log.debug("trial %s failed", rec_template["trial"], exc_info=True)
         record.status, record.error = "failed", one_line(exc)
         for k in ("shape_rms", "shape_rms_mirror", "mirror_ok", "rot_err_deg", "fit_px",
-                  "reproj_px", "truth_px", "points", "ml_ratio"):
+                  "reproj_px", "truth_px", "points", "coverage", "frame_coverage",
+                  "completeness", "auc", "ml_ratio"):
             setattr(record, k, None)
         result = None
     if bound is not None and record.shape_rms_mirror is not None:
         record.ml_ratio = ml_ratio(record.shape_rms_mirror, bound, prep.scored)
+    if result is not None and prep.kept is not None:
+        result = in_sequence(result, prep.scored, prep.kept, sequence.points)
     return record, result
+
+
+def in_sequence(result: Reconstruction, scored: Sequence, kept: np.ndarray,
+                points: int) -> Reconstruction:
+    """A reconstruction of the points `kept` of a sequence of `points` points as one of all
+    of them: NaN for the others; `fitted` becomes its model images (scoring.model_images)."""
+    model = scoring.model_images(scored, result)
+    full = np.full((points, 3), np.nan)
+    full[kept] = result.points
+    fitted = None
+    if model is not None:
+        fitted = np.full((len(model), points, 2), np.nan)
+        fitted[:, kept] = model
+    return Reconstruction(full, result.R, result.t, fitted, result.perspective, result.info)
 
 
 def ml_ratio(error: float, bound: Method, sequence: Sequence) -> float | None:
@@ -190,9 +233,13 @@ def ml_ratio(error: float, bound: Method, sequence: Sequence) -> float | None:
 
 
 def save_reconstruction(path: Path, sequence: Sequence, result: Reconstruction) -> None:
-    """The trial's sequence in sequence-file keys plus rec_points3d, rec_R, rec_t."""
+    """The trial's sequence in sequence-file keys plus rec_points3d, rec_R, rec_t and
+    rec_images (the model images, scoring.model_images, NaN where not reconstructed)."""
     arrays = {"tracks": sequence.tracks, "name": np.array(sequence.name),
               "rec_points3d": result.points}
+    images = scoring.model_images(sequence, result)
+    if images is not None:
+        arrays["rec_images"] = images
     if sequence.K is not None:
         arrays["K"] = np.asarray(sequence.K)
     tr = sequence.truth
@@ -244,6 +291,7 @@ def run_cell(cfg: DictConfig, method_label: str, dataset_label: str, results: Re
         bound = Colmap(mode="bound")
     stochastic = getattr(dataset, "stochastic", True)
     trials = wanted if stochastic else 1
+    subset = trial_subset(cfg, trials)
     template = dict(method=method_label, dataset=dataset_label, seed=seed,
                     method_params=params_of(cfg.method), dataset_params=params_of(cfg.dataset))
     first = dataset.sequence(trial_rng(seed, 0))  # bad data fails here, before any output
@@ -255,7 +303,7 @@ def run_cell(cfg: DictConfig, method_label: str, dataset_label: str, results: Re
     template.update(identity(template["method_params"], template["dataset_params"], seed,
                              run_params))
     done = results.done(Record(**template, trial=0), resume=bool(cfg.resume))
-    todo = [k for k in range(trials) if k not in done]
+    todo = [k for k in subset if k not in done]
     records = []
     bar = tqdm(total=len(todo), desc=f"{method_label} on {dataset_label}", unit="trial",
                delay=2.0, disable=not cfg.progress, leave=False)
