@@ -65,9 +65,9 @@ if int(pycolmap.__version__.split(".")[0]) != 4:  # pragma: no cover
 from bench.types import (ConfigError, DegenerateError, InputError, Method, Reconstruction,
                          Sequence, check_array)
 from methods import colmap_db
-from methods.colmap_seed import init_input, perspective_translations, reversals
 from methods.colmap_ba import (build_reconstruction, bundle_adjust, read_reconstruction,
                                undetermined)
+from methods.colmap_seed import init_input, perspective_translations, reversals
 
 log = logging.getLogger(__name__)
 
@@ -235,6 +235,7 @@ class Colmap(Method):
         return R, t, X, info
 
     def _bundle(self, sequence: Sequence, R, t, X, poses: bool = True) -> tuple:
+        """bundle_adjust with this method's Ceres settings (`poses` false: points only)."""
         return bundle_adjust(sequence, R, t, X, max_iterations=self.max_iterations,
                              tolerance=self.tolerance, poses=poses)
 
