@@ -116,6 +116,7 @@ def test_noisy_modes_agree_with_the_bound(noisy):
 @pytest.mark.parametrize("name", ["mapper", "refine"])
 def test_same_seed_same_numbers(noisy, name):
     a, b = (METHODS[name].reconstruct(noisy) for _ in range(2))
+    assert a.info.get("start_costs") == b.info.get("start_costs")
     for x, y in ((a.points, b.points), (a.R, b.R), (a.t, b.t)):
         np.testing.assert_array_equal(x, y)
 
@@ -154,7 +155,7 @@ def test_narrow_baselines_need_distant_pairs_or_more_starts():
     seq = scene(np.random.default_rng(0), frames=11, points=50, step=0.3, sigma=1.0)
     with pytest.raises(DegenerateError, match="baselines too narrow"):
         Colmap(pairs=1, starts=1).reconstruct(seq)
-    rec = Colmap(pairs=1).reconstruct(seq)  # starts 0 and 1 fail, 2 and 3 reach the bound
+    rec = Colmap(pairs=1).reconstruct(seq)  # starts 0 and 1 fail, the better of 2 and 3 wins
     info = rec.info
     assert sorted(info["start_errors"]) == [0, 1]
     assert "baselines too narrow" in info["start_errors"][0]
