@@ -40,11 +40,16 @@ def compose_method(name: str) -> DictConfig:
     return compose(config_name="config", overrides=[f"method={name}"]).method
 
 
-def suite_cells(suite: DictConfig) -> list[tuple[list[str], int, bool]]:
+def suite_cells(suite: DictConfig, recorded: bool | None = None) -> list[tuple[list[str], int, bool]]:
     """(overrides, trials, recorded) for every cell of a suite's blocks (cross products of
-    methods x datasets x swept values)."""
+    methods x datasets x swept values); the recorded blocks only when `recorded` (default:
+    the suite's `recorded`, true unless set)."""
+    if recorded is None:
+        recorded = bool(suite.get("recorded", True))
     cells = []
     for block in suite.blocks:
+        if block.get("recorded", False) and not recorded:
+            continue
         sweep = dict(block.get("sweep") or {})
         keys = list(sweep)
         for m, d, *values in itertools.product(block.methods, block.datasets,
@@ -126,10 +131,11 @@ def run_single(cfg: DictConfig, out_dir: Path) -> int:
 
 def run_suite(cfg: DictConfig, out_dir: Path) -> int:
     """Every cell of the suite into one results.csv, then its report and regression check."""
-    from bench.suite import finish_suite, thresholds
+    from bench.suite import allowed_missing, finish_suite, thresholds, write_not_run
 
     suite = cfg.suite
     thresholds(suite)
+    allowed_missing(suite)
     results = ResultsFile(out_dir / "results.csv")
     # Command-line overrides apply to every cell, except the choices the cells make.
     base = [o for o in HydraConfig.get().overrides.task
@@ -137,21 +143,49 @@ def run_suite(cfg: DictConfig, out_dir: Path) -> int:
             and not o.startswith("suite.")]
     shard = suite.get("shard")  # one job of a sharded suite: every shards-th cell
     cells = shard_cells(suite_cells(suite), suite.get("shards", 1), shard)
+    not_run = {}  # cell labels -> why it did not run
+    empty = _no_recorded_data(cfg.get("data_root"))
+    if empty and any(recorded for _, _, recorded in cells):
+        if all(recorded for _, _, recorded in suite_cells(suite)):
+            raise ConfigError(empty)
+        log.warning("the recorded cells do not run: %s", empty)
     for i, (overrides, trials, recorded) in enumerate(cells, 1):
+        m, d = cell_labels(overrides)
+        if recorded and empty:
+            not_run[(m, d)] = empty
+            continue
         cell_cfg = compose(config_name="config", overrides=base + overrides +
                            [f"trials={trials}"])
-        m, d = cell_labels(overrides)
         log.info("[%d/%d] %s on %s", i, len(cells), m, d)
         try:
             run_cell(cell_cfg, m, d, results, out_dir, compose_method)
         except ConfigError as exc:
             if not recorded:
                 raise
-            log.warning("skipping %s on %s: %s", m, d, exc)
+            not_run[(m, d)] = " ".join(str(exc).split())
+            log.warning("%s on %s did not run: %s", m, d, not_run[(m, d)])
+    ran = (out_dir / "results.csv").exists()
+    if not ran and shard is None:
+        raise ConfigError(f"no cell of suite {suite.get('name', '')} ran; the first said: "
+                          f"{next(iter(not_run.values()), 'nothing')}")
+    write_not_run(out_dir, not_run)
+    if shard is not None:  # bench.callbacks finishes the suite on the combined table
+        if ran:
+            write_outputs(out_dir, full=False)
+        return 0
     df = write_outputs(out_dir, full=False)
-    if shard is not None:
-        return 0  # bench.callbacks finishes the suite on the combined table
     return finish_suite(suite, df, out_dir, cfg.history if cfg.get("record") else None)
+
+
+def _no_recorded_data(root) -> str | None:
+    """Why no recorded cell can run when the data root is absent or empty, else None."""
+    from datasets.fetch import data_root
+
+    path = data_root(root)
+    if path.is_dir() and any(not p.name.startswith(".") for p in path.iterdir()):
+        return None
+    return (f"no recorded data in the data root {path}; fetch it with `python -m datasets "
+            "fetch all`, or point data_root=PATH or BENCH_DATA_ROOT at a copy")
 
 
 def main(cfg: DictConfig) -> int:

@@ -6,8 +6,11 @@ methods x datasets x swept values, see bench.app.suite_cells) and optionally
 name under reports/baselines/: compare with it, write regression.csv and regression.md,
 exit 1 on a regression), `update_baseline` (write the baseline from this run instead),
 `accuracy_relative`, `accuracy_floor`, `speed_threshold`, `speed_threshold_long`
-(reports.regression), `history`
-(a history store to record every run of the suite in, e.g. `${history}`);
+(reports.regression), `recorded` (false: leave the recorded blocks out, and judge the
+generated cells only), `allow_missing` (cells that may be absent: a method, a dataset or
+'METHOD on DATASET', wildcards * and ?), `history` (a history store to record every run
+of the suite in, e.g. `${history}`: on a machine other than the baseline's, speed is
+judged against the suite's recent runs there);
 and `shards` / `shard` to split the cells over the jobs of a multirun
 (`-m suite=nightly suite.shards=4 suite.shard=0,1,2,3`): job i runs every 4th cell from
 cell i, and the multirun's end (bench.callbacks) finishes the suite on the combined table,
@@ -23,6 +26,9 @@ import pandas as pd
 from omegaconf import DictConfig
 
 log = logging.getLogger(__name__)
+
+#: Written into a run folder: the suite's cells that did not run, and why.
+NOT_RUN = "not-run.csv"
 
 
 def baseline_path(name: str) -> Path:
@@ -45,11 +51,81 @@ def thresholds(suite: DictConfig) -> dict:
     return values
 
 
+def suite_labels(suite: DictConfig, recorded: bool | None = None) -> dict:
+    """The suite's cells (method label, dataset label) -> True for a recorded cell
+    (see bench.app.suite_cells)."""
+    from bench.app import cell_labels, suite_cells
+
+    return {cell_labels(o): rec for o, _, rec in suite_cells(suite, recorded)}
+
+
+def allowed_missing(suite: DictConfig) -> dict:
+    """The cells suite.allow_missing names (InputError for a pattern naming none): checked
+    before the cells run."""
+    from reports.regression import allowed_missing as allowed
+
+    return allowed(list(suite.get("allow_missing") or []), list(suite_labels(suite, True)),
+                   "suite.allow_missing")
+
+
+def write_not_run(out_dir: Path, not_run: dict) -> None:
+    """The cells that did not run (cell -> reason) into NOT_RUN (removed when none)."""
+    path = out_dir / NOT_RUN
+    if not not_run:
+        path.unlink(missing_ok=True)
+        return
+    pd.DataFrame([(m, d, why) for (m, d), why in not_run.items()],
+                 columns=["method", "dataset", "reason"]).to_csv(path, index=False)
+
+
+def read_not_run(out_dir: Path) -> dict:
+    """The cells that did not run in `out_dir` or in its shards' folders."""
+    found = {}
+    for path in [out_dir / NOT_RUN, *sorted(out_dir.glob(f"*/{NOT_RUN}"))]:
+        if path.is_file():
+            table = pd.read_csv(path, dtype=str, keep_default_na=False)
+            found.update({(m, d): why for m, d, why in table.itertuples(index=False)})
+    return found
+
+
+def coverage(suite: DictConfig, baseline, out_dir: Path):
+    """Why the baseline's cells that are absent from this run are absent: the reasons
+    recorded while the cells ran, the cells the suite no longer has; and those left out
+    on purpose (suite.recorded=false, suite.allow_missing)."""
+    from reports.regression import Coverage
+
+    cells = suite_labels(suite, True)
+    not_run = {c: f"not a cell of suite {suite.get('name', '')} (rewrite the baseline on "
+                  "purpose)" for c in baseline.cells() if c not in cells}
+    not_run.update(read_not_run(out_dir))
+    left_out = {} if suite.get("recorded", True) else {
+        c: "suite.recorded=false: the recorded cells did not run" for c, rec in cells.items()
+        if rec}
+    left_out.update(allowed_missing(suite))
+    return Coverage(not_run, left_out)
+
+
+def speed_reference(baseline, meta: dict, store: str | None, suite: DictConfig):
+    """The baseline's speed rows on the machine that made them; elsewhere the median of
+    the suite's recent runs on this machine in the history store."""
+    from reports.history import same_machine, speed_reference as recent
+    from reports.regression import SpeedReference, baseline_speed
+
+    if same_machine(baseline.meta.get("machine"), meta["machine"]):
+        return baseline_speed(baseline, "the baseline's time ratios (made on this machine, "
+                                        f"commit {baseline.meta.get('commit', '?')[:12]})")
+    if not store:
+        return SpeedReference(None, "nothing: the baseline was made on another machine and "
+                                    "no history store is kept here (history=null)")
+    return recent(store, str(suite.get("name", "")), meta["machine"])
+
+
 def finish_suite(suite: DictConfig, df: pd.DataFrame, out_dir: Path,
                  history: str | None = None) -> int:
     """Check the baseline (or rewrite it), record the run in the history store (`history`,
     else the suite's own `history`), write the report with the verdict first (and paper
-    outputs). Returns the exit status: 1 on a regression, else 0."""
+    outputs). Returns the exit status: 1 when the check failed (a regression, or a
+    baseline cell that did not run or could not be paired), else 0."""
     from reports import regression
     from reports.history import provenance, record_run, write_page
     from reports.papers import write_paper
@@ -63,6 +139,7 @@ def finish_suite(suite: DictConfig, df: pd.DataFrame, out_dir: Path,
     meta = provenance(df)
     path = baseline_path(suite.baseline) if suite.get("baseline") else None
     base = None
+    store = history or suite.get("history")
     if path is not None:
         if suite.get("update_baseline"):
             path.parent.mkdir(parents=True, exist_ok=True)
@@ -71,10 +148,12 @@ def finish_suite(suite: DictConfig, df: pd.DataFrame, out_dir: Path,
             label = "new baseline"
         else:
             base = regression.read_baseline(path)
-            verdict = regression.check(df, base, **thresholds(suite))
+            verdict = regression.check(df, base, **thresholds(suite),
+                                       coverage=coverage(suite, base, out_dir),
+                                       speed_reference=speed_reference(base, meta, store,
+                                                                       suite))
             verdict.write(out_dir)
             print(verdict.markdown())
-    store = history or suite.get("history")
     page = None
     if store:
         record_run(store, df, None if verdict is None else verdict.table,
@@ -86,4 +165,4 @@ def finish_suite(suite: DictConfig, df: pd.DataFrame, out_dir: Path,
         print(f"history: {page}")
     link = None if page is None else os.path.relpath(page.resolve(), out_dir.resolve())
     print(f"report: {build(out_dir, history=link)['html']}")
-    return 1 if verdict is not None and verdict.regressed else 0
+    return 1 if verdict is not None and verdict.failed else 0

@@ -4,13 +4,14 @@
     python -m reports compare RESULTS [RESULTS_B] --a METHOD [--b METHOD]
         [--metric shape_rms_mirror] [--min-effect 0.005] [--dataset NAME ...]
     python -m reports check RESULTS --baseline FILE [--relative X] [--floor X] [--speed X]
-        [--speed-long X] [--out DIR] [--write-baseline]
+        [--speed-long X] [--allow-missing PATTERN ...] [--out DIR] [--write-baseline]
     python -m reports history [--history FILE] [--out FILE] [--baseline FILE]
         [--add RESULTS ...]
     python -m reports docs RUN_FOLDER [--page docs/papers.md]
 
 RESULTS is a results.csv, a run folder or a sweep folder. Exit status 0 on success,
-2 on bad input (one-line message), 1 on an internal error or a detected regression.
+2 on bad input (one-line message), 1 on an internal error or a failed check (a
+regression, or a baseline cell that is missing or could not be paired).
 """
 from __future__ import annotations
 
@@ -61,6 +62,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="speed threshold: regressed beyond a growth of 1 + SPEED")
     p.add_argument("--speed-long", type=float, default=regression.SPEED_LONG,
                    help="speed threshold of methods with trials of milliseconds")
+    p.add_argument("--allow-missing", action="append", default=[], metavar="PATTERN",
+                   help="baseline cells that may be absent: a method, a dataset or "
+                        "'METHOD on DATASET' (wildcards * and ?; repeatable)")
     p.add_argument("--out", type=Path, help="write regression.csv and regression.md here")
     p.add_argument("--write-baseline", action="store_true",
                    help="rewrite the baseline from RESULTS instead of checking")
@@ -110,13 +114,16 @@ def run(args: argparse.Namespace) -> int:
     if args.write_baseline:
         print(regression.write_baseline(results, args.baseline, history.provenance(results)))
         return 0
-    verdict = regression.check(results, regression.read_baseline(args.baseline),
-                               args.relative, args.floor, args.speed, args.speed_long)
+    baseline = regression.read_baseline(args.baseline)
+    allowed = regression.allowed_missing(args.allow_missing, baseline.cells(),
+                                         "--allow-missing")
+    verdict = regression.check(results, baseline, args.relative, args.floor, args.speed,
+                               args.speed_long, coverage=regression.Coverage(left_out=allowed))
     if args.out:
         args.out.mkdir(parents=True, exist_ok=True)
         verdict.write(args.out)
     print(verdict.markdown())
-    return 1 if verdict.regressed else 0
+    return 1 if verdict.failed else 0
 
 
 def show_history(args: argparse.Namespace) -> int:
@@ -131,7 +138,10 @@ def show_history(args: argparse.Namespace) -> int:
     hist = history.load(args.history)
     page = history.write_page(args.history, args.out, baseline, hist)
     spread = history.speed_spread(hist)
-    print(markdown_table(spread) if len(spread) else "No checked runs in the store.")
+    print(history.holdings(hist))
+    print(markdown_table(spread) if len(spread) else
+          "No run checked against a baseline yet, so no speed spread: `python -m bench "
+          "suite=nightly` records checked runs.")
     print(page)
     return 0
 

@@ -23,10 +23,11 @@ from bench.types import InputError
 from reports import stats
 from reports.results import METRICS
 from reports.tables import markdown_table
+from reports.verdicts import TRIAL_KEY, pair_trials
 
 log = logging.getLogger(__name__)
 
-KEY = ["dataset", "trial", "seed"]
+KEY = ["dataset", *TRIAL_KEY]
 OVERALL = "overall"
 COLUMNS = ["dataset", "pairs", "failed_a", "failed_b", "mean_a", "mean_b", "diff",
            "ci95_low", "ci95_high", "verdict"]
@@ -67,7 +68,7 @@ def pairs(a_rows: pd.DataFrame, b_rows: pd.DataFrame, a: str, b: str, metric: st
         raise InputError(f"metric {metric!r} is not an error metric; valid: {', '.join(METRICS)}")
     sa = _side(a_rows, a, metric, "results A")
     sb = _side(b_rows, b, metric, "results B")
-    joined = sa.merge(sb, on=KEY, suffixes=("_a", "_b"))
+    joined = pair_trials(sa, sb, on=KEY)
     joined = joined.rename(columns={"value_a": "a", "value_b": "b"})
     if datasets:
         unknown = [d for d in datasets if d not in set(joined["dataset"])]

@@ -2,14 +2,18 @@
 
 Each recorded run is one row of `runs` (time, commit, dirty flag, package versions,
 machine, suite, folder, verdict) with its per-cell summaries (`cells`: the summary
-statistics and the time ratio), its per-trial values (`trials`: the cell's error metric,
-seconds, ref_seconds) and, for a checked run, its verdict rows (`verdicts`: the columns
-of regression.csv). A run is appended in one transaction (BEGIN IMMEDIATE, with a busy
-timeout), so concurrent writers wait for each other and a reader never sees half a run.
-A store of another SCHEMA is refused, not misread.
+statistics, the timed trials and the time ratio), its per-trial values (`trials`: the
+cell's error metric, seconds, ref_seconds), for a checked run its verdict rows
+(`verdicts`: the columns of regression.csv) and, once a bisection found them, the commits
+that moved its cells (`culprits`). A run is appended in one transaction (BEGIN IMMEDIATE,
+with a busy timeout), so concurrent writers wait for each other and a reader never sees
+half a run. A store of schema 1 is brought to SCHEMA in place; another is refused.
 
-Change points: per cell, every run whose per-trial values differ from the cell's run
-before (a trial's status, or its value by more than rounding), with the size of the change.
+Series: the runs of one suite on one machine (ad-hoc `record=true` runs of single cells
+are their own series, AD_HOC). Change points, per series: per cell, every run whose
+per-trial values differ from the cell's run before (a status, or a value by more than
+rounding), with the commit range between the two runs; per method, every run whose time
+ratio stepped beyond its speed threshold against the median of the previous K runs.
 """
 from __future__ import annotations
 
@@ -29,17 +33,24 @@ import pandas as pd
 
 from bench.records import git_output
 from bench.types import InputError
-from reports.regression import (ROUNDING, TIME_RATIO, VERDICT_COLUMNS, Baseline,
-                                anchor, cell_mean, time_ratios, trial_table)
+from reports import regression
+from reports.regression import (ALL_DATASETS, TIME_RATIO, VERDICT_COLUMNS, Baseline,
+                                SpeedReference, anchor, cell_mean, speed_rows, time_ratios,
+                                trial_table)
 from reports.results import SCORED
 from reports.tables import formatted, summary_table
+from reports.verdicts import ROUNDING, any_regressed, equal_to_rounding, failed, pair_trials
 
 log = logging.getLogger(__name__)
 
-SCHEMA = 1
+SCHEMA = 2
 PAGE_FILE = "history.html"
 BUSY_SECONDS = 60.0
 PACKAGES = ("affine-bench", "numpy", "scipy", "pandas", "pycolmap", "hydra-core")
+#: The series of runs recorded outside a suite (record=true on one cell).
+AD_HOC = "ad hoc"
+#: Speed is judged against the median of this many previous runs of the series.
+K = 5
 
 _TABLES = """
 CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -48,15 +59,53 @@ CREATE TABLE runs (id INTEGER PRIMARY KEY AUTOINCREMENT, time TEXT NOT NULL,
     verdict TEXT);
 CREATE TABLE cells (run INTEGER NOT NULL REFERENCES runs(id), method TEXT, dataset TEXT,
     metric TEXT, trials INTEGER, ok INTEGER, failed INTEGER, skipped INTEGER, mean REAL,
-    ci_low REAL, ci_high REAL, time_ratio REAL, PRIMARY KEY (run, method, dataset));
+    ci_low REAL, ci_high REAL, time_ratio REAL, timed INTEGER,
+    PRIMARY KEY (run, method, dataset));
 CREATE TABLE trials (run INTEGER NOT NULL REFERENCES runs(id), method TEXT, dataset TEXT,
     trial INTEGER, seed INTEGER, status TEXT, value REAL, seconds REAL, ref_seconds REAL);
 CREATE INDEX trials_by_run ON trials (run);
 CREATE TABLE verdicts (run INTEGER NOT NULL REFERENCES runs(id), method TEXT,
     dataset TEXT, metric TEXT, verdict TEXT, baseline REAL, current REAL, difference REAL,
     ci_low REAL, ci_high REAL, threshold REAL, pairs INTEGER, new_failures INTEGER,
-    fixed_failures INTEGER);
+    fixed_failures INTEGER, mde REAL, note TEXT);
+CREATE TABLE culprits (run INTEGER NOT NULL REFERENCES runs(id), method TEXT, dataset TEXT,
+    metric TEXT, commit_id TEXT, subject TEXT);
 """
+# Schema 1 to 2: the timed trials of a cell, the verdict's mde and note, the culprits.
+_UPGRADE = """
+ALTER TABLE cells ADD COLUMN timed INTEGER;
+ALTER TABLE verdicts ADD COLUMN mde REAL;
+ALTER TABLE verdicts ADD COLUMN note TEXT;
+CREATE TABLE culprits (run INTEGER NOT NULL REFERENCES runs(id), method TEXT, dataset TEXT,
+    metric TEXT, commit_id TEXT, subject TEXT);
+UPDATE meta SET value = '2' WHERE key = 'schema'
+"""
+
+
+def machine() -> dict:
+    """What identifies this machine for speed: host name, architecture, CPU count and
+    model, memory (GB)."""
+    model = platform.processor()
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as fh:
+            model = next((ln.split(":", 1)[1] for ln in fh if ln.startswith("model name")),
+                         model)
+    except OSError:
+        pass
+    try:
+        memory = round(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2 ** 30)
+    except (ValueError, OSError, AttributeError):
+        memory = None
+    return {"node": platform.node(), "machine": platform.machine(), "cpus": os.cpu_count(),
+            "cpu": " ".join(str(model).split()), "memory_gb": memory}
+
+
+def same_machine(a: str | None, b: str | None) -> bool:
+    """Two machine records (JSON, as provenance writes them) name the same machine."""
+    try:
+        return json.loads(a or "null") == json.loads(b or "null") and a is not None
+    except json.JSONDecodeError:
+        return False
 
 
 def provenance(results: pd.DataFrame) -> dict:
@@ -72,35 +121,46 @@ def provenance(results: pd.DataFrame) -> dict:
             pass
     return {"commit": ",".join(commits), "dirty": None if status is None else bool(status),
             "versions": json.dumps(versions, sort_keys=True),
-            "machine": json.dumps({"node": platform.node(), "machine": platform.machine(),
-                                   "cpus": os.cpu_count()}, sort_keys=True)}
+            "machine": json.dumps(machine(), sort_keys=True)}
+
+
+def _script(conn: sqlite3.Connection, script: str) -> None:
+    for statement in script.strip().split(";"):
+        if statement.strip():
+            conn.execute(statement)
 
 
 def connect(path: str | Path, create: bool = True) -> sqlite3.Connection:
-    """The store at `path` (made when `create` and absent), its schema checked."""
+    """The store at `path` (made when `create` and absent), its schema checked (and a
+    store of schema 1 upgraded in place)."""
     path = Path(path)
     if not path.exists() and not create:
         raise InputError(f"{path}: no history store there; record runs with `python -m "
                          "bench suite=nightly` (or record=true), or give --history FILE")
     path.parent.mkdir(parents=True, exist_ok=True)
     has_meta = "SELECT 1 FROM sqlite_master WHERE name = 'meta'"
+    schema = "SELECT value FROM meta WHERE key = 'schema'"
     try:
         conn = sqlite3.connect(path, timeout=BUSY_SECONDS, isolation_level=None)
         if create and not conn.execute(has_meta).fetchone():
             conn.execute("BEGIN IMMEDIATE")  # two first writers must not both make the tables
             if not conn.execute(has_meta).fetchone():
-                for statement in _TABLES.strip().split(";"):
-                    if statement.strip():
-                        conn.execute(statement)
+                _script(conn, _TABLES)
                 conn.execute("INSERT INTO meta VALUES ('schema', ?)", (str(SCHEMA),))
             conn.execute("COMMIT")
-        (found,) = conn.execute("SELECT value FROM meta WHERE key = 'schema'").fetchone()
+        (found,) = conn.execute(schema).fetchone()
+        if found == "1":
+            conn.execute("BEGIN IMMEDIATE")
+            if conn.execute(schema).fetchone()[0] == "1":  # not upgraded by another writer
+                _script(conn, _UPGRADE)
+            conn.execute("COMMIT")
+            found = str(SCHEMA)
     except sqlite3.DatabaseError as exc:
         raise InputError(f"{path}: not a history store of this harness ({exc})") from None
     if found != str(SCHEMA):
         conn.close()
         raise InputError(f"{path}: history schema {found}; this version reads schema "
-                         f"{SCHEMA} only: use another --history file")
+                         f"{SCHEMA} (and upgrades 1) only: use another --history file")
     return conn
 
 
@@ -115,8 +175,16 @@ def _sql(v):
     return v
 
 
-def _rows(table: pd.DataFrame, columns: list[str], run: int) -> list[tuple]:
-    return [(run, *map(_sql, row)) for row in table[columns].itertuples(index=False)]
+def _insert(conn: sqlite3.Connection, name: str, table: pd.DataFrame, run: int,
+            columns: dict | None = None) -> None:
+    """Rows of `table` into store table `name` for run `run`: the store's columns that the
+    table has (`columns` renames the table's to the store's)."""
+    have = [r[1] for r in conn.execute(f"PRAGMA table_info({name})")][1:]
+    table = table.rename(columns=columns or {})
+    cols = [c for c in have if c in table.columns]
+    rows = [(run, *map(_sql, row)) for row in table[cols].itertuples(index=False)]
+    conn.executemany(f"INSERT INTO {name} (run, {', '.join(cols)}) VALUES "
+                     f"({', '.join('?' * (len(cols) + 1))})", rows)
 
 
 def record_run(path: str | Path, results: pd.DataFrame, verdict: pd.DataFrame | None = None,
@@ -125,12 +193,14 @@ def record_run(path: str | Path, results: pd.DataFrame, verdict: pd.DataFrame | 
     """Append one run (results table, and its verdict table when checked) to the store at
     `path` in one transaction; returns the run's id.
 
-    label: the run's verdict word (default: regressed / passed from `verdict`, else
-    empty); meta: provenance(results) unless given; when: UTC ISO time (default: now)."""
+    suite: the suite's name ("" for an ad-hoc run); label: the run's verdict word
+    (default: regressed / failed / passed from `verdict`, else empty); meta:
+    provenance(results) unless given; when: UTC ISO time (default: now)."""
     meta = meta or provenance(results)
     when = when or datetime.now(timezone.utc).isoformat(timespec="seconds")
     if label is None and verdict is not None:
-        label = "regressed" if (verdict["verdict"] == "regressed").any() else "passed"
+        label = ("regressed" if any_regressed(verdict) else "failed" if failed(verdict)
+                 else "passed")
     cells = summary_table(results).merge(time_ratios(results), on=["method", "dataset"],
                                          how="left")
     trials = trial_table(results).join(results[["seconds", "ref_seconds"]])
@@ -142,17 +212,10 @@ def record_run(path: str | Path, results: pd.DataFrame, verdict: pd.DataFrame | 
             "verdict) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
             (when, meta["commit"], _sql(meta["dirty"]), meta["versions"], meta["machine"],
              suite, folder, label or "")).lastrowid
-        conn.executemany("INSERT INTO cells VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                         _rows(cells, ["method", "dataset", "metric", "trials", "ok", "failed",
-                                       "skipped", "mean", "ci95_low", "ci95_high",
-                                       TIME_RATIO], run))
-        conn.executemany("INSERT INTO trials VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                         _rows(trials, ["method", "dataset", "trial", "seed", "status",
-                                        "value", "seconds", "ref_seconds"], run))
+        _insert(conn, "cells", cells, run, {"ci95_low": "ci_low", "ci95_high": "ci_high"})
+        _insert(conn, "trials", trials, run)
         if verdict is not None:
-            marks = ", ".join("?" * (len(VERDICT_COLUMNS) + 1))
-            conn.executemany(f"INSERT INTO verdicts VALUES ({marks})",
-                             _rows(verdict, list(VERDICT_COLUMNS), run))
+            _insert(conn, "verdicts", verdict, run)
         conn.execute("COMMIT")
     except BaseException:
         conn.execute("ROLLBACK")
@@ -165,12 +228,24 @@ def record_run(path: str | Path, results: pd.DataFrame, verdict: pd.DataFrame | 
 
 @dataclass
 class History:
-    """The store's tables as DataFrames, runs in the order they were recorded."""
+    """The store's tables as DataFrames, runs in the order they were recorded; runs has
+    a `series` column (the suite's name, or AD_HOC)."""
 
     runs: pd.DataFrame
     cells: pd.DataFrame
     trials: pd.DataFrame
     verdicts: pd.DataFrame
+    culprits: pd.DataFrame
+
+    def series_runs(self, series: str, machine_record: str | None) -> pd.DataFrame:
+        """The runs of one series on one machine, in order."""
+        runs = self.runs
+        mine = [same_machine(m, machine_record) for m in runs["machine"]]
+        return runs[(runs["series"] == series) & np.array(mine, dtype=bool)]
+
+
+def series_name(suite: str | None) -> str:
+    return suite or AD_HOC
 
 
 def load(path: str | Path) -> History:
@@ -180,42 +255,148 @@ def load(path: str | Path) -> History:
         tables = {name: pd.read_sql_query(f"SELECT * FROM {name} ORDER BY {order}", conn)
                   for name, order in (("runs", "id"), ("cells", "run"),
                                       ("trials", "run, method, dataset, trial"),
-                                      ("verdicts", "run"))}
+                                      ("verdicts", "run"), ("culprits", "run"))}
     finally:
         conn.close()
+    runs = tables["runs"]
+    tables["runs"] = runs.assign(series=[series_name(s) for s in runs["suite"].fillna("")])
+    cells = tables["cells"]
+    tables["cells"] = cells.assign(timed=cells["timed"].fillna(cells["ok"]))
     return History(**tables)
 
 
-def change_points(hist: History) -> pd.DataFrame:
-    """Per cell, every run whose per-trial values differ from the run before that has the
-    cell: method, dataset, run, commit, previous (run), changed (trials), difference (mean
-    paired difference over the trials scored in both), relative (to the previous mean),
-    note."""
+def reference_ratios(cells: pd.DataFrame, runs: list[int]) -> pd.DataFrame:
+    """Per cell (method, dataset): `value`, the median time ratio over `runs`."""
+    mine = cells[cells["run"].isin(runs) & cells[TIME_RATIO].notna()]
+    return mine.groupby(["method", "dataset"], sort=False)[TIME_RATIO].median().rename(
+        "value").reset_index()
+
+
+def _describe(runs: pd.DataFrame, series: str) -> str:
+    span = (f"run {runs['id'].iloc[0]}" if len(runs) == 1 else
+            f"runs {runs['id'].iloc[0]}-{runs['id'].iloc[-1]}")
+    return (f"the median of the last {len(runs)} runs of {series} on this machine in the "
+            f"history store ({span}, {str(runs['time'].iloc[0])[:10]} to "
+            f"{str(runs['time'].iloc[-1])[:10]})")
+
+
+def speed_reference(store: str | Path, suite: str, machine_record: str,
+                    k: int = K) -> SpeedReference:
+    """What a new run of `suite` on this machine is judged against for speed: per cell the
+    median time ratio of the last `k` runs of the same series and machine in the store;
+    ratios None (speed not judged) when the store holds none yet."""
+    series = series_name(suite)
+    hist = load(store) if Path(store).exists() else None
+    runs = pd.DataFrame() if hist is None else hist.series_runs(series, machine_record)
+    if runs.empty:
+        return SpeedReference(None, f"nothing: the baseline was made on another machine and "
+                                    f"the history store ({store}) holds no run of {series} "
+                                    "on this one yet; this run is recorded, and the next "
+                                    "one is judged against it")
+    last = runs.tail(k)
+    return SpeedReference(reference_ratios(hist.cells, list(last["id"])),
+                          _describe(last, series))
+
+
+CHANGE_COLUMNS = ["method", "dataset", "metric", "series", "run", "previous", "since",
+                  "commit", "changed", "difference", "relative", "culprit", "note"]
+
+
+def change_points(hist: History, k: int = K) -> pd.DataFrame:
+    """Per series and machine: per cell, every run whose per-trial values differ from the
+    run before that has the cell; per method, every run whose time ratio stepped beyond
+    its threshold against the median of the previous `k` runs (dataset ALL_DATASETS,
+    metric time_ratio). Columns CHANGE_COLUMNS: since..commit is the commit range between
+    the previous run and this one; changed (trials), difference (mean paired difference
+    over the trials scored in both; for speed the growth - 1), relative (to the previous
+    mean), culprit (from the culprits table), note."""
     rows = []
-    commits = dict(zip(hist.runs["id"], hist.runs["commit_id"]))
-    for (method, dataset), cell in hist.trials.groupby(["method", "dataset"], sort=False):
-        prev = None
-        for run, now in cell.groupby("run", sort=True):
-            if prev is not None:
-                change = _change(prev[1], now)
+    runs = hist.runs.set_index("id")
+    groups = hist.runs.groupby(["series", "machine"], sort=False, dropna=False)["id"]
+    for (series, _), ids in groups:
+        ids = list(ids)
+        trials = hist.trials[hist.trials["run"].isin(ids)]
+        for (method, dataset), cell in trials.groupby(["method", "dataset"], sort=False):
+            prev = None
+            for run, now in cell.groupby("run", sort=True):
+                change = None if prev is None else _change(prev[1], now)
                 if change:
-                    rows.append(dict(method=method, dataset=dataset, run=run,
-                                     commit=commits.get(run, ""), previous=prev[0], **change))
-            prev = (run, now)
-    return pd.DataFrame(rows, columns=["method", "dataset", "run", "commit", "previous",
-                                       "changed", "difference", "relative", "note"])
+                    rows.append(dict(method=method, dataset=dataset, metric=_metric(
+                        hist, run, method, dataset), series=series, run=run,
+                        previous=prev[0], **change))
+                prev = (run, now)
+        rows += _speed_steps(hist, ids, series, k)
+    table = pd.DataFrame(rows, columns=[c for c in CHANGE_COLUMNS if c not in (
+        "since", "commit", "culprit")] if rows else CHANGE_COLUMNS)
+    if not rows:
+        return table
+    commits = runs["commit_id"].fillna("")
+    dirty = runs["dirty"].fillna(0).astype(int)
+    table = table.assign(
+        since=table["previous"].map(commits),
+        commit=table["run"].map(commits) + table["run"].map(dirty).map({1: "+", 0: ""}),
+        culprit=[_culprit(hist.culprits, r.run, r.method, r.dataset, r.metric)
+                 for r in table.itertuples()])
+    return table[CHANGE_COLUMNS].sort_values(["series", "run"], kind="stable").reset_index(
+        drop=True)
+
+
+def _metric(hist: History, run: int, method: str, dataset: str) -> str:
+    cells = hist.cells
+    row = cells[(cells["run"] == run) & (cells["method"] == method)
+                & (cells["dataset"] == dataset)]
+    return str(row["metric"].iloc[0]) if len(row) else ""
+
+
+def _culprit(culprits: pd.DataFrame, run: int, method: str, dataset: str, metric: str) -> str:
+    found = culprits[(culprits["run"] == run) & (culprits["method"] == method)
+                     & (culprits["dataset"] == dataset) & (culprits["metric"] == metric)]
+    if found.empty:
+        return ""
+    first = found.iloc[-1]
+    return f"{first['commit_id']} {first['subject'] or ''}".strip()
+
+
+def _speed_steps(hist: History, ids: list[int], series: str, k: int) -> list[dict]:
+    """The speed change points of one series: per method, each run whose time ratio
+    stepped against the median of the (up to `k`) runs before it since the method's last
+    step, so that a lasting step is one change point (see change_points)."""
+    rows = []
+    cells = hist.cells[hist.cells["run"].isin(ids)]
+    v = hist.verdicts
+    limits = v[v["metric"] == TIME_RATIO].set_index(["run", "method"])["threshold"]
+    for method, mine in cells.groupby("method", sort=False):
+        runs = [r for r in ids if r in set(mine["run"])]
+        start = 0
+        for i, run in enumerate(runs[1:], 1):
+            before = runs[max(start, i - k):i]
+            limit = limits.get((run, method), np.nan)
+            speed = (dict(speed=limit, speed_long=limit) if pd.notna(limit) else
+                     dict(speed=regression.SPEED, speed_long=regression.SPEED_LONG))
+            now = mine[mine["run"] == run][["method", "dataset", "timed", TIME_RATIO]]
+            [row] = speed_rows(now, SpeedReference(reference_ratios(mine, before), ""),
+                               resamples=200, seed=0, **speed)
+            if row["verdict"] in ("regressed", "improved"):
+                start = i
+                rows.append(dict(method=method, dataset=ALL_DATASETS, metric=TIME_RATIO,
+                                 series=series, run=run, previous=before[-1],
+                                 changed=row["pairs"], difference=row["difference"],
+                                 relative=row["difference"],
+                                 note=f"time ratio x{row['difference'] + 1:.3g} of the median "
+                                      f"of the {len(before)} runs before"))
+    return rows
 
 
 def _change(a: pd.DataFrame, b: pd.DataFrame) -> dict | None:
     """How the trials of one cell moved from run a to run b; None if not at all."""
-    keys = ["trial", "seed"]
-    if not np.array_equal(a[keys].to_numpy(), b[keys].to_numpy()):
+    p = pair_trials(a, b)
+    if len(p) != len(a) or len(p) != len(b):
         return dict(changed=max(len(a), len(b)), difference=np.nan, relative=np.nan,
                     note="trials or seeds differ")
-    status_a, status_b = a["status"].to_numpy(), b["status"].to_numpy()
-    va, vb = a["value"].to_numpy(np.float64), b["value"].to_numpy(np.float64)
+    status_a, status_b = p["status_a"].to_numpy(), p["status_b"].to_numpy()
+    va, vb = p["value_a"].to_numpy(np.float64), p["value_b"].to_numpy(np.float64)
     scored = np.isin(status_a, SCORED) & np.isin(status_b, SCORED) & ~np.isnan(va + vb)
-    moved = np.abs(vb - va) > ROUNDING * np.maximum(np.abs(va), np.abs(vb))
+    moved = ~equal_to_rounding(va, vb)
     changed = (status_a != status_b) | (scored & moved) | (np.isnan(va) != np.isnan(vb))
     if not changed.any():
         return None
@@ -228,13 +409,27 @@ def _change(a: pd.DataFrame, b: pd.DataFrame) -> dict | None:
                 note=f"{flips} trials changed status" if flips else "")
 
 
+def holdings(hist: History) -> str:
+    """What the store holds, in a sentence: runs per series, checked runs, cells, trials."""
+    if hist.runs.empty:
+        return "The store holds no run yet."
+    per = hist.runs["series"].value_counts(sort=False)
+    checked = hist.verdicts["run"].nunique()
+    return (f"The store holds {len(hist.runs)} runs ("
+            + ", ".join(f"{n} of {s}" for s, n in per.items())
+            + f"; {checked} checked against a baseline), {len(hist.cells)} cell results and "
+            f"{len(hist.trials)} trials, from {hist.runs['time'].iloc[0]} to "
+            f"{hist.runs['time'].iloc[-1]}.")
+
+
 def speed_spread(hist: History) -> pd.DataFrame:
-    """Per method, over the checked runs: runs, the smallest and largest speed growth
-    against the baseline (time ratio current / baseline) and how many runs judged it
-    regressed; then one row `accuracy` counting the runs with a regressed cell: the
+    """Per method, over the checked runs that judged its speed: runs, the smallest and
+    largest speed growth against the reference (time ratio current / reference: the
+    baseline's, or the recent runs') and how many runs judged it regressed; then one row `accuracy` counting the runs with a regressed cell: the
     false-alarm count when the code did not change."""
     v = hist.verdicts
-    speed = v[v["metric"] == TIME_RATIO].assign(growth=lambda t: t["difference"] + 1)
+    speed = v[(v["metric"] == TIME_RATIO) & v["difference"].notna()].assign(
+        growth=lambda t: t["difference"] + 1)
     out = speed.groupby("method", sort=False).agg(
         runs=("run", "nunique"), min_growth=("growth", "min"),
         max_growth=("growth", "max"),
@@ -306,20 +501,25 @@ td:first-child, th:first-child {{ text-align: left; }}
 <h1>{title}</h1>
 <p class="note">{about}</p>
 <h2 id="change-points">Change points</h2>
-<p class="note">Per cell, each run whose per-trial values differ from the cell's run before
-(a status, or a value by more than a relative {rounding:g}); difference: mean paired change
-of the error over the trials scored in both runs; relative: to the run before's mean.</p>
+<p class="note">Per series (the runs of one suite on one machine; ad-hoc runs are their
+own), per cell: each run whose per-trial values differ from the cell's run before (a
+status, or a value by more than a relative {rounding:g}); difference: mean paired change
+of the error over the trials scored in both runs; relative: to the run before's mean. Per
+method (dataset *, time_ratio): each run whose time ratio stepped beyond the speed
+threshold against the median of the {k} runs before. commits: the range between the run
+before and this one (+: uncommitted changes); culprit: the commit a bisection named.</p>
 {changes}
-<h2 id="speed">Speed against the baseline</h2>
-<p class="note">Per method over the checked runs: the smallest and largest growth of its
-time ratio against the baseline, and the runs that judged it regressed.</p>
+<h2 id="speed">Speed against its reference</h2>
+<p class="note">Per method over the checked runs that judged its speed: the smallest and
+largest growth of its time ratio against the reference (the baseline's on its own machine,
+else the recent runs'), and the runs that judged it regressed.</p>
 {speed}
 <h2 id="runs">Runs</h2>
 {runs}
 <h2 id="cells">Cells</h2>
-<p class="note">Mean error (failures as inf) and time ratio (lower quartile of the trials'
-seconds over that of the reference computation timed after each trial) per run; the
-baseline dashed, change points in red.</p>
+<p class="note">Per series, the mean error (failures as inf) and time ratio (lower
+quartile of the trials' seconds over that of the reference computation timed after each
+trial) per run; the baseline dashed, change points in red.</p>
 {cells}
 </body></html>
 """
@@ -330,54 +530,80 @@ def _table(df: pd.DataFrame) -> str:
         "<p>None.</p>"
 
 
-def history_html(hist: History, baseline: Baseline | None = None,
-                 title: str = "Benchmark history") -> str:
-    """The page of a store: change points, speed spread, runs, and per cell the mean error
-    and time ratio over the runs (commit and date on the axis)."""
-    runs = hist.runs
+def _compact(texts) -> list[str]:
+    return [", ".join(f"{k} {v}" for k, v in json.loads(t or "{}").items()) for t in texts]
+
+
+def _baseline_values(baseline: Baseline | None) -> tuple[dict, dict]:
+    """Per cell, the baseline's mean error and time ratio."""
+    if baseline is None:
+        return {}, {}
+    table = baseline.table
+    err = {key: cell_mean(rows) for key, rows in
+           table[table["metric"] != TIME_RATIO].groupby(["method", "dataset"])}
+    speed = table[table["metric"] == TIME_RATIO]
+    return err, dict(zip(zip(speed["method"], speed["dataset"]), speed["value"]))
+
+
+def _series_section(hist: History, runs: pd.DataFrame, points: pd.DataFrame,
+                    base_err: dict, base_time: dict, heading: str, key: str) -> str:
+    """The charts of one series: per cell, its mean error and time ratio over the runs."""
     index = {run: i for i, run in enumerate(runs["id"])}
     labels = [f"{str(c or '?')[:7]}{'+' if d == 1 else ''} {str(t)[5:10]}"
               for c, d, t in zip(runs["commit_id"], runs["dirty"], runs["time"])]
-    points = change_points(hist)
-    base_err, base_time = {}, {}
-    if baseline is not None:
-        table = baseline.table
-        for key, rows in table[table["metric"] != TIME_RATIO].groupby(["method", "dataset"]):
-            base_err[key] = cell_mean(rows)
-        speed = table[table["metric"] == TIME_RATIO]
-        base_time = dict(zip(zip(speed["method"], speed["dataset"]), speed["value"]))
-    sections = []
-    for (method, dataset), cell in hist.cells.groupby(["method", "dataset"], sort=False):
+    points = points[points["run"].isin(index)]
+    cells = hist.cells[hist.cells["run"].isin(index)]
+    out = [f"<h3>{html.escape(heading)}</h3>"]
+    for (method, dataset), cell in cells.groupby(["method", "dataset"], sort=False):
         err, ratio = np.full(len(runs), np.nan), np.full(len(runs), np.nan)
         pos = cell["run"].map(index).to_numpy()
         err[pos] = cell["mean"].to_numpy(np.float64)
         ratio[pos] = cell[TIME_RATIO].to_numpy(np.float64)
         mine = points[(points["method"] == method) & (points["dataset"] == dataset)]
-        marks = {index[r] for r in mine["run"]}
-        key = (method, dataset)
-        name = f"{method} on {dataset}"
-        sections.append(
-            f'<div class="cell" id="{anchor("cell", method, dataset)}"><h3>{html.escape(name)}</h3>'
-            + _svg(err, labels, base_err.get(key, np.nan), marks,
+        steps = points[(points["method"] == method) & (points["dataset"] == ALL_DATASETS)]
+        pair = (method, dataset)
+        out.append(
+            f'<div class="cell" id="{anchor("cell", key, method, dataset)}"><h4>'
+            f'{html.escape(f"{method} on {dataset}")}</h4>'
+            + _svg(err, labels, base_err.get(pair, np.nan), {index[r] for r in mine["run"]},
                    f"mean {cell['metric'].iloc[0]}")
-            + " " + _svg(ratio, labels, base_time.get(key, np.nan), marks, "time ratio")
+            + " " + _svg(ratio, labels, base_time.get(pair, np.nan),
+                         {index[r] for r in steps["run"]}, "time ratio")
             + "</div>")
-    shown = points.assign(cell=[f'<a href="#{anchor("cell", m, d)}">{html.escape(m)} on '
-                                f'{html.escape(d)}</a>' for m, d in
-                                zip(points["method"], points["dataset"])])
-    changes = (shown[["cell", "run", "commit", "previous", "changed", "difference",
-                      "relative", "note"]])
+    return "\n".join(out)
+
+
+def history_html(hist: History, baseline: Baseline | None = None,
+                 title: str = "Benchmark history") -> str:
+    """The page of a store: change points, speed spread, runs, and per series and cell
+    the mean error and time ratio over the runs (commit and date on the axis)."""
+    runs = hist.runs
+    points = change_points(hist)
+    base_err, base_time = _baseline_values(baseline)
+    sections, key_of = [], {}  # key_of: run -> the anchor key of its series section
+    for n, ((series, machine_record), group) in enumerate(runs.groupby(
+            ["series", "machine"], sort=False, dropna=False)):
+        key = series if series not in key_of.values() else f"{series}-{n}"
+        key_of.update(dict.fromkeys(group["id"], key))
+        heading = f"{series} on {', '.join(_compact([machine_record]))}"
+        sections.append(_series_section(hist, group, points[points["series"] == series],
+                                        base_err, base_time, heading, key))
+    shown = points.assign(
+        cell=[f'<a href="#{anchor("cell", key_of[r], m, d)}">{html.escape(m)} on '
+              f'{html.escape(d)}</a>' for r, m, d in
+              zip(points["run"], points["method"], points["dataset"])],
+        commits=[html.escape(f"{str(a)[:12]}..{str(b)[:12]}") for a, b in
+                 zip(points["since"], points["commit"])],
+        culprit=[html.escape(str(c)) for c in points["culprit"]])
+    changes = shown[["cell", "metric", "series", "run", "previous", "commits", "changed",
+                     "difference", "relative", "culprit", "note"]]
     changes_html = (formatted(changes).to_html(index=False, border=0, escape=False)
                     if len(changes) else "<p>No change points.</p>")
-    about = (f"{len(runs)} runs from {runs['time'].iloc[0] if len(runs) else '-'} to "
-             f"{runs['time'].iloc[-1] if len(runs) else '-'}; commits marked + had "
-             "uncommitted changes")
-    compact = (lambda texts: [", ".join(f"{k} {v}" for k, v in json.loads(t or "{}").items())
-                              for t in texts])
+    about = (f"{holdings(hist)} Commits marked + had uncommitted changes.")
     shown_runs = runs.rename(columns={"commit_id": "commit"}).assign(
-        versions=compact(runs["versions"]), machine=compact(runs["machine"]))
+        versions=_compact(runs["versions"]), machine=_compact(runs["machine"]))
     return PAGE.format(title=html.escape(title), about=html.escape(about),
-                       rounding=ROUNDING, changes=changes_html,
+                       rounding=ROUNDING, k=K, changes=changes_html,
                        speed=_table(speed_spread(hist)),
                        runs=_table(shown_runs).replace("<table", '<table class="runs"', 1),
                        cells="\n".join(sections))
@@ -392,4 +618,3 @@ def write_page(store: str | Path, out: str | Path | None = None,
                    encoding="utf-8")
     log.info("history page written to %s", out)
     return out
-

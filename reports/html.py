@@ -9,8 +9,9 @@ import jinja2
 import pandas as pd
 
 from reports.plots import Plot
-from reports.regression import TIME_RATIO, anchor, notable
+from reports.regression import TIME_RATIO, anchor, coverage_line, headline
 from reports.tables import NOTE, failures_table, formatted
+from reports.verdicts import notable
 
 PAGE = jinja2.Template("""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>{{ title }}</title>
@@ -24,10 +25,12 @@ img { max-width: 100%; }
 .note { color: #555; }
 .verdict li { margin: 0.2em 0; } .verdict a { color: inherit; }
 .regressed { color: #b00; font-weight: bold; } .improved { color: #070; }
-.changed, .not-comparable { color: #a60; } .new, .missing { color: #04a; }
+.missing, .not-comparable { color: #b00; } .changed, .not-judged { color: #a60; }
+.new, .left-out { color: #04a; }
 </style></head><body>
 <h1>{{ title }}</h1>
-{% if verdict %}<section class="verdict" id="verdict"><h2 class="{{ verdict.css }}">Regression check: {{ verdict.title }}</h2>
+{% if verdict %}<section class="verdict" id="verdict">{% if verdict.coverage %}<h2 class="regressed">{{ verdict.coverage }}</h2>
+<p class="regressed">Regression check: {{ verdict.title }}</p>{% else %}<h2 class="{{ verdict.css }}">Regression check: {{ verdict.title }}</h2>{% endif %}
 <ul>{% for item in verdict.rows %}<li class="{{ item.css }}"><a href="#{{ item.anchor }}">{{ item.text }}</a></li>
 {% else %}<li>every cell unchanged, no method slower</li>{% endfor %}</ul>
 <p>{{ verdict.counts }}; details in regression.md and regression.csv{% if history %}; <a href="{{ history }}">history of the runs</a>{% endif %}</p></section>
@@ -76,14 +79,17 @@ def _verdict(table: pd.DataFrame) -> dict:
             f": {r.difference:+.3g}")
         if r.new_failures > 0 or r.fixed_failures > 0:
             numbers += f", {r.new_failures:g} new / {r.fixed_failures:g} fixed failures"
+        if r.verdict in ("missing", "left out", "not comparable", "not judged"):
+            numbers = f": {r.note}"
         where = "speed" if r.metric == TIME_RATIO else f"on {r.dataset}"
         items.append({"css": r.verdict.replace(" ", "-"), "text":
                       f"{r.verdict}: {r.method} {where} ({r.metric}{numbers})",
-                      "anchor": "verdict" if r.metric == TIME_RATIO else anchor("ds", r.dataset)})
-    regressed = bool((table["verdict"] == "regressed").any())
+                      "anchor": "verdict" if r.metric == TIME_RATIO or r.verdict in (
+                          "missing", "left out") else anchor("ds", r.dataset)})
+    title = headline(table)
     counts = table["verdict"].value_counts()
-    return {"title": "REGRESSED" if regressed else "passed",
-            "css": "regressed" if regressed else "improved", "rows": items,
+    return {"title": title, "coverage": coverage_line(table),
+            "css": "improved" if title == "passed" else "regressed", "rows": items,
             "counts": ", ".join(f"{n} {v}" for v, n in counts.items()) + " rows"}
 
 

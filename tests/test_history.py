@@ -60,7 +60,7 @@ def test_a_store_of_another_schema_or_no_store_is_refused(tmp_path):
     record(store, run("aaa"))
     with sqlite3.connect(store) as conn:
         conn.execute("UPDATE meta SET value = '99' WHERE key = 'schema'")
-    with pytest.raises(InputError, match="history schema 99; this version reads schema 1"):
+    with pytest.raises(InputError, match="history schema 99; this version reads schema 2"):
         history.load(store)
     (tmp_path / "junk.sqlite").write_text("not a database at all " * 100)
     with pytest.raises(InputError, match="not a history store"):
@@ -69,19 +69,122 @@ def test_a_store_of_another_schema_or_no_store_is_refused(tmp_path):
         history.load(tmp_path / "none.sqlite")
 
 
-def test_change_points_name_the_run_and_commit_that_moved_a_cell(tmp_path):
+def test_change_points_name_the_commit_range_between_two_runs(tmp_path):
     store = tmp_path / "h.sqlite"
     for commit, factor in (("aaa", 1.0), ("bbb", 1.05), ("ccc", 1.05), ("ddd", 1.0)):
         record(store, run(commit, factor))
     points = history.change_points(history.load(store))
-    assert points[["method", "dataset", "run", "commit", "previous"]].values.tolist() == [
-        ["weak", "approach", 2, "bbb", 1], ["weak", "approach", 4, "ddd", 3]]
+    assert points[["method", "dataset", "metric", "series", "run", "previous", "since",
+                   "commit"]].values.tolist() == [
+        ["weak", "approach", "shape_rms_mirror", "mini", 2, 1, "aaa", "bbb"],
+        ["weak", "approach", "shape_rms_mirror", "mini", 4, 3, "ccc", "ddd"]]
     df = run("aaa")
     mean = df.loc[(df["method"] == "weak") & (df["dataset"] == "approach"),
                   "shape_rms_mirror"].mean()
     assert points["difference"].tolist() == pytest.approx([0.05 * mean, -0.05 * mean])
     assert points["relative"].iloc[0] == pytest.approx(0.05)
     assert points["changed"].tolist() == [20, 20]
+    assert points["culprit"].tolist() == ["", ""]
+
+
+def test_a_culprit_found_by_a_bisection_is_named_with_its_change_point(tmp_path):
+    store = tmp_path / "h.sqlite"
+    record(store, run("aaa"))
+    bad = record(store, run("ccc", 1.05))
+    with sqlite3.connect(store) as conn:
+        conn.execute("INSERT INTO culprits VALUES (?, 'weak', 'approach', 'shape_rms_mirror', "
+                     "'bbb', 'weak: stretch depth')", (bad,))
+    [point] = history.change_points(history.load(store)).itertuples()
+    assert (point.since, point.commit, point.culprit) == ("aaa", "ccc",
+                                                          "bbb weak: stretch depth")
+    page = history.write_page(store).read_text()
+    assert "aaa..ccc" in page and "bbb weak: stretch depth" in page
+
+
+def test_ad_hoc_runs_and_other_machines_are_series_of_their_own(tmp_path):
+    store = tmp_path / "h.sqlite"
+    record(store, run("aaa"))
+    history.record_run(store, run("bbb", 1.05), meta=dict(META, commit="bbb"))  # ad hoc
+    history.record_run(store, run("ccc", 1.05), suite="mini",
+                       meta=dict(META, commit="ccc", machine='{"node": "other"}'))
+    record(store, run("ddd"))
+    h = history.load(store)
+    assert h.runs["series"].tolist() == ["mini", "ad hoc", "mini", "mini"]
+    assert history.change_points(h).empty  # each series repeats its own numbers
+    record(store, run("eee", 1.05))
+    [point] = history.change_points(history.load(store)).itertuples()
+    assert (point.series, point.run, point.previous, point.since) == ("mini", 5, 4, "ddd")
+
+
+def slower(commit: str, factor: float) -> pd.DataFrame:
+    df = run(commit)
+    df.loc[df["method"] == "para", "seconds"] *= factor
+    return df
+
+
+def test_a_speed_step_against_the_previous_runs_is_a_change_point(tmp_path):
+    """Ratios 0.2 (0.002 s over 0.01 s) for three runs, then para 1.6x slower for three
+    (a step at run 4: x1.6 over the median of runs 1-3; runs 5 and 6 are judged against
+    the runs since that step, the same), then fast again (a step down at run 7)."""
+    store = tmp_path / "h.sqlite"
+    for commit, factor in (("a", 1), ("b", 1), ("c", 1), ("d", 1.6), ("e", 1.6), ("f", 1.6),
+                           ("g", 1)):
+        record(store, slower(commit, factor))
+    points = history.change_points(history.load(store))
+    speed = points[points["metric"] == "time_ratio"]
+    assert speed[["method", "dataset", "run", "previous", "since", "commit"]].values.tolist() \
+        == [["para", "*", 4, 3, "c", "d"], ["para", "*", 7, 6, "f", "g"]]
+    assert speed["difference"].tolist() == pytest.approx([0.6, 1 / 1.6 - 1], abs=0.05)
+    assert (points["metric"] != "time_ratio").sum() == 0
+
+
+def test_speed_reference_is_the_median_of_the_last_runs_on_this_machine(tmp_path):
+    store = tmp_path / "h.sqlite"
+    here = '{"node": "here"}'
+    ref = history.speed_reference(store, "mini", here)
+    assert ref.ratios is None and "holds no run of mini on this one yet" in ref.about
+    for i, factor in enumerate((1.0, 1.0, 2.0, 2.0, 2.0, 2.0, 3.0), 1):
+        history.record_run(store, slower(f"c{i}", factor), suite="mini",
+                           meta=dict(META, commit=f"c{i}", machine=here), when=f"2026-12-0{i}")
+    history.record_run(store, slower("x", 9.0), suite="mini",
+                       meta=dict(META, commit="x", machine='{"node": "elsewhere"}'))
+    ref = history.speed_reference(store, "mini", here, k=5)
+    para = ref.ratios[ref.ratios["method"] == "para"]["value"]
+    # the last five runs here have para 2, 2, 2, 2, 3 times 0.002 s over 0.01 s: median 0.4
+    assert para.tolist() == pytest.approx([0.4, 0.4], rel=0.1)
+    assert ref.about.startswith("the median of the last 5 runs of mini on this machine in "
+                                "the history store (runs 3-7, 2026-12-03 to 2026-12-07)")
+
+
+def test_a_store_of_schema_1_is_upgraded_in_place(tmp_path):
+    store = tmp_path / "h.sqlite"
+    with sqlite3.connect(store) as conn:
+        conn.executescript(SCHEMA_1)
+        conn.execute("INSERT INTO runs (time, suite) VALUES ('2026-12-01', 'nightly')")
+        conn.execute("INSERT INTO cells (run, method, dataset, ok, time_ratio) VALUES "
+                     "(1, 'weak', 'approach', 20, 0.2)")
+    record(store, run("bbb"))
+    h = history.load(store)
+    assert h.runs["suite"].tolist() == ["nightly", "mini"] and len(h.culprits) == 0
+    assert h.cells["timed"].tolist()[0] == 20  # before the upgrade: its ok trials
+
+
+SCHEMA_1 = """
+CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+INSERT INTO meta VALUES ('schema', '1');
+CREATE TABLE runs (id INTEGER PRIMARY KEY AUTOINCREMENT, time TEXT NOT NULL,
+    commit_id TEXT, dirty INTEGER, versions TEXT, machine TEXT, suite TEXT, folder TEXT,
+    verdict TEXT);
+CREATE TABLE cells (run INTEGER NOT NULL REFERENCES runs(id), method TEXT, dataset TEXT,
+    metric TEXT, trials INTEGER, ok INTEGER, failed INTEGER, skipped INTEGER, mean REAL,
+    ci_low REAL, ci_high REAL, time_ratio REAL, PRIMARY KEY (run, method, dataset));
+CREATE TABLE trials (run INTEGER NOT NULL REFERENCES runs(id), method TEXT, dataset TEXT,
+    trial INTEGER, seed INTEGER, status TEXT, value REAL, seconds REAL, ref_seconds REAL);
+CREATE TABLE verdicts (run INTEGER NOT NULL REFERENCES runs(id), method TEXT,
+    dataset TEXT, metric TEXT, verdict TEXT, baseline REAL, current REAL, difference REAL,
+    ci_low REAL, ci_high REAL, threshold REAL, pairs INTEGER, new_failures INTEGER,
+    fixed_failures INTEGER);
+"""
 
 
 def test_a_changed_status_is_a_change_point(tmp_path):
@@ -123,10 +226,10 @@ def test_the_page_shows_cells_baseline_and_change_points(tmp_path):
     assert page == tmp_path / "history.html"
     text = page.read_text()
     assert text.count("<svg") == 8  # mean error and time ratio of each of the 4 cells
-    assert 'id="cell-weak-approach"' in text and ">baseline</text>" in text
+    assert 'id="cell-mini-weak-approach"' in text and ">baseline</text>" in text
     changes = text.split('id="change-points"')[1].split('id="speed"')[0]
-    assert '<a href="#cell-weak-approach">weak on approach</a>' in changes
-    assert "<td>bbb</td>" in changes and "ccc" not in changes
+    assert '<a href="#cell-mini-weak-approach">weak on approach</a>' in changes
+    assert "<td>aaa..bbb</td>" in changes and "ccc" not in changes
 
 
 def test_command_line_records_a_folder_and_writes_the_page(tmp_path, capsys):
@@ -142,3 +245,15 @@ def test_command_line_records_a_folder_and_writes_the_page(tmp_path, capsys):
     assert "recorded run 1" in out and str(tmp_path / "history.html") in out
     assert history.load(store).verdicts["verdict"].eq("unchanged").all()
     assert main(["history", "--history", str(tmp_path / "none.sqlite")]) == 2
+
+
+def test_command_line_after_an_ad_hoc_run_says_what_the_store_holds(tmp_path, capsys):
+    store = tmp_path / "h.sqlite"
+    history.record_run(store, run("aaa"), meta=META, when="2026-12-01")
+    assert main(["history", "--history", str(store), "--baseline",
+                 str(tmp_path / "none.csv")]) == 0
+    out = capsys.readouterr().out
+    assert ("The store holds 1 runs (1 of ad hoc; 0 checked against a baseline), 4 cell "
+            "results and 80 trials, from 2026-12-01 to 2026-12-01.") in out
+    assert "No run checked against a baseline yet" in out
+    assert "No checked runs in the store." not in out
