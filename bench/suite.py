@@ -99,7 +99,7 @@ def coverage(suite: DictConfig, baseline, out_dir: Path):
                   "purpose)" for c in baseline.cells() if c not in cells}
     not_run.update(read_not_run(out_dir))
     left_out = {} if suite.get("recorded", True) else {
-        c: "suite.recorded=false: the recorded cells did not run" for c, rec in cells.items()
+        c: "suite.recorded=false" for c, rec in cells.items()
         if rec}
     left_out.update(allowed_missing(suite))
     return Coverage(not_run, left_out)

@@ -223,7 +223,7 @@ def allowed_missing(patterns, cells: list[tuple[str, str]], what: str) -> dict:
             raise InputError(f"{what}: {pattern!r} names no cell of the suite; give a "
                              "method, a dataset or 'METHOD on DATASET' (wildcards * and ?), "
                              f"e.g. {cell_name(*cells[0])!r}" if cells else f"{what}: no cells")
-        found.update({c: f"allowed to be absent ({what}: {pattern})" for c in hits})
+        found.update({c: f"{what}: {pattern}" for c in hits})
     return found
 
 
@@ -429,10 +429,10 @@ class Verdict:
                   for r in unpaired.itertuples()]
         left = acc[acc["verdict"] == "left out"]
         if len(left):
-            lines += ["", f"Left out on purpose: {len(left)} cells ("
-                      + "; ".join(f"{why}: {n}" for why, n in left["note"].value_counts().items())
-                      + "): " + ", ".join(cell_name(m, d) for m, d in
-                                          zip(left["method"], left["dataset"])) + "."]
+            lines += ["", f"Left out on purpose, not judged: {len(left)} baseline cells."]
+            lines += [f"- {why}: " + ", ".join(cell_name(m, d) for m, d in
+                                               zip(rows["method"], rows["dataset"]))
+                      for why, rows in left.groupby("note", sort=False)]
         lines += ["", f"Accuracy ({len(acc)} cells: "
                   + ", ".join(f"{counts[v]} {v}" for v in VERDICTS if v in counts)
                   + f"): paired by trial and seed; regressed when the mean paired difference "
@@ -446,7 +446,8 @@ class Verdict:
                   f"(lower quartile of seconds over that of ref_seconds) grew beyond "
                   f"x{1 + self.speed:g} (median over its cells; x{1 + self.speed_long:g} for "
                   f"methods whose reference time ratio is {LONG:g} or more).", ""]
-        lines += [markdown_table(speed.drop(columns=["note"]))] if len(speed) else [
+        lines += [markdown_table(speed.drop(columns=["new_failures", "fixed_failures",
+                                                     "note"]))] if len(speed) else [
             "No timings compared."]
         lines += [""] + [f"Note: {n}" for n in self.notes]
         return "\n".join(lines).rstrip() + "\n"

@@ -2,8 +2,13 @@
 repository: the unchanged copy passes its own baseline with every accuracy row unchanged;
 a commit whose `weak` stretches depth by 3% and whose `para` is 1.6x slower (a busy-wait
 after its real work) exits 1 with exactly those regressions in regression.csv and in the
-report's verdict; the history names that commit as the change point of weak's cells."""
+report's verdict; the history names that commit (and the one before it) as the change
+point of weak's cells. A tiny suite with a recorded cell: an empty data root fails the
+check naming the cell, suite.recorded=false and suite.allow_missing leave it out on
+purpose; on a machine other than the baseline's, speed is judged against the history."""
+import html
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -138,12 +143,18 @@ def test_nightly_catches_injected_changes_and_remembers_them(tmp_path):
     h = history.load(out / "history.sqlite")
     assert h.runs["verdict"].tolist() == ["new baseline", "passed", "regressed", "passed"]
     points = history.change_points(h)
-    assert set(points["method"]) == {"weak"}  # para only got slower: same numbers
-    first = points.groupby("dataset").first()
+    accuracy = points[points["metric"] != "time_ratio"]
+    assert set(accuracy["method"]) == {"weak"}  # para only got slower: same numbers
+    first = accuracy.groupby("dataset").first()
     assert len(first) == len(DATASETS)
+    unchanged = git(repo, "rev-parse", "HEAD~2")
     assert set(first["commit"]) == {changed} and set(first["run"]) == {3}
+    assert set(first["since"]) == {unchanged}  # the range: the run before's commit..this one
+    steps = points[(points["metric"] == "time_ratio") & (points["method"] == "para")]
+    assert steps["run"].tolist()[:1] == [3]  # the slow para is a speed change point
     page = (out / "history.html").read_text()
-    assert changed in page.split('id="change-points"')[1].split('id="speed"')[0]
+    assert f"{unchanged[:12]}..{changed[:12]}" in page.split('id="change-points"')[1].split(
+        'id="speed"')[0]
 
 
 def test_a_bad_threshold_is_refused_before_any_cell_runs(tmp_path):
@@ -154,3 +165,118 @@ def test_a_bad_threshold_is_refused_before_any_cell_runs(tmp_path):
     assert r.stderr.strip().splitlines()[-1] == (
         "error: regression threshold speed='fast'; give a number >= 0")
     assert not list(tmp_path.rglob("results.csv"))
+
+
+TINY = """
+name: tiny
+trials: 10
+baseline: {baseline}
+update_baseline: false
+history: ${{history}}
+recorded: true
+allow_missing: []
+speed_threshold: 100      # these tests judge coverage and the speed reference, not timings
+speed_threshold_long: 100
+blocks:
+  - methods: [weak, para]
+    datasets: [approach]
+  - methods: [weak]
+    datasets: [house]
+    recorded: true
+"""
+
+
+def tiny(tmp_path, *extra, data_root, out="out"):
+    """`python -m bench suite=tiny ...` with the data root given, out_root tmp_path / out;
+    (result, the run's regression.md)."""
+    conf = tmp_path / "conf" / "suite"
+    if not conf.is_dir():
+        conf.mkdir(parents=True)
+        (conf / "tiny.yaml").write_text(TINY.format(baseline=tmp_path / "baseline.csv"))
+    env = dict(os.environ, BENCH_DATA_ROOT=str(data_root))
+    r = subprocess.run([sys.executable, "-m", "bench", "suite=tiny", "progress=false",
+                        f"hydra.searchpath=[file://{tmp_path / 'conf'}]",
+                        f"out_root={tmp_path / out}", *extra], cwd=tmp_path, env=env,
+                       capture_output=True, text=True, timeout=600)
+    runs = sorted((tmp_path / out / "runs").iterdir()) if (tmp_path / out / "runs").is_dir() \
+        else []
+    md = runs[-1] / "regression.md" if runs else None
+    return r, md.read_text() if md is not None and md.is_file() else ""
+
+
+def test_cells_that_did_not_run_fail_the_check_unless_left_out_on_purpose(tmp_path):
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    r, _ = tiny(tmp_path, "suite.recorded=false", "suite.update_baseline=true",
+                data_root=empty)
+    assert r.returncode == 0, r.stderr[-3000:]
+    with open(tmp_path / "baseline.csv", "a") as fh:  # as if made with the recorded data
+        fh.write("weak,house,0,0,ok,shape_rms_mirror,0.15\n")
+
+    r, md = tiny(tmp_path, data_root=empty)
+    assert r.returncode == 1, r.stdout[-3000:]
+    why = (f"no recorded data in the data root {empty}; fetch it with `python -m datasets "
+           "fetch all`, or point data_root=PATH or BENCH_DATA_ROOT at a copy")
+    assert md.splitlines()[0] == f"# 1 of 3 cells did not run: {why}"
+    assert f"Note: did not run: weak on house ({why})" in md
+    assert "Regression check: FAILED; of the 2 cells that ran: no regression." in r.stdout
+    assert r.stdout.splitlines()[0] == f"the recorded cells do not run: {why}"  # said once
+    report = sorted((tmp_path / "out" / "runs").iterdir())[-1] / "report.html"
+    banner = report.read_text().split('id="verdict"')[1].split("</section>")[0]
+    assert f"1 of 3 cells did not run: {why}" in html.unescape(banner)
+    assert "missing: weak on house" in banner
+
+    r, md = tiny(tmp_path, "suite.recorded=false", data_root=empty)
+    assert r.returncode == 0, r.stdout[-3000:]
+    assert md.startswith("# Regression check: passed")
+    assert ("Left out on purpose, not judged: 1 baseline cells.\n"
+            "- suite.recorded=false: weak on house\n") in md
+    r, md = tiny(tmp_path, "suite.allow_missing=[house]", data_root=empty)
+    assert r.returncode == 0, r.stdout[-3000:]
+    assert "- suite.allow_missing: house: weak on house" in md
+    r, _ = tiny(tmp_path, "suite.allow_missing=[colmap]", data_root=empty)
+    assert (r.returncode, r.stderr.strip().splitlines()[-1]) == (2, (
+        "error: suite.allow_missing: 'colmap' names no cell of the suite; give a method, a "
+        "dataset or 'METHOD on DATASET' (wildcards * and ?), e.g. 'weak on approach'"))
+
+
+def test_a_recorded_suite_without_data_says_so_in_one_line(tmp_path):
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    r = subprocess.run([sys.executable, "-m", "bench", "suite=recorded", "progress=false",
+                        f"out_root={tmp_path / 'out'}"], cwd=tmp_path, timeout=120,
+                       env=dict(os.environ, BENCH_DATA_ROOT=str(empty)),
+                       capture_output=True, text=True)
+    assert r.returncode == 2
+    assert r.stderr == (f"error: no recorded data in the data root {empty}; fetch it with "
+                        "`python -m datasets fetch all`, or point data_root=PATH or "
+                        "BENCH_DATA_ROOT at a copy\n")
+    assert r.stdout == "" and not list(tmp_path.rglob("results.csv"))
+
+
+def test_on_another_machine_speed_is_judged_against_the_local_history(tmp_path):
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    r, md = tiny(tmp_path, "suite.recorded=false", "suite.update_baseline=true",
+                 data_root=empty)
+    assert r.returncode == 0, r.stderr[-3000:]
+    r, md = tiny(tmp_path, "suite.recorded=false", data_root=empty)
+    assert "Speed, against the baseline's time ratios (made on this machine, commit" in md
+    text = (tmp_path / "baseline.csv").read_text()
+    (tmp_path / "baseline.csv").write_text(re.sub(  # the baseline made on another machine
+        r"(?m)^# machine: .*$", '# machine: {"cpus": 64, "node": "elsewhere"}', text))
+
+    # a fresh machine: its first nightly records and says that speed was not judged
+    r, md = tiny(tmp_path, "suite.recorded=false", data_root=empty, out="here")
+    assert r.returncode == 0, r.stdout[-3000:]
+    assert ("Speed, against nothing: the baseline was made on another machine and the "
+            f"history store ({tmp_path / 'here' / 'history.sqlite'}) holds no run of tiny on "
+            "this one yet; this run is recorded, and the next one is judged against it") in md
+    assert md.count("| not judged |") == 2
+    r, md = tiny(tmp_path, "suite.recorded=false", data_root=empty, out="here")
+    assert "Speed, against the median of the last 1 runs of tiny on this machine" in md
+    table = pd.read_csv(sorted((tmp_path / "here" / "runs").iterdir())[-1] / "regression.csv")
+    speed = table[table["metric"] == "time_ratio"]
+    assert set(speed["pairs"]) == {1} and speed["difference"].notna().all()
+    assert set(speed["note"].str[:50]) == {"reference: the median of the last 1 runs of tiny o"}
+    assert r.returncode == 0, r.stdout[-3000:]

@@ -173,8 +173,7 @@ def test_fewer_trials_are_judged_on_the_trials_that_ran():
 def test_cells_left_out_on_purpose_are_said_and_do_not_fail():
     cells = [("weak", "approach"), ("weak", "christy[D=3]")]
     allowed = allowed_missing(["weak on christy*"], cells, "suite.allow_missing")
-    assert allowed == {("weak", "christy[D=3]"): "allowed to be absent (suite.allow_missing: "
-                                                 "weak on christy*)"}
+    assert allowed == {("weak", "christy[D=3]"): "suite.allow_missing: weak on christy*"}
     assert set(allowed_missing(["weak"], cells, "x")) == set(cells)
     with pytest.raises(InputError, match="'colmap' names no cell of the suite"):
         allowed_missing(["colmap"], cells, "suite.allow_missing")
@@ -184,8 +183,8 @@ def test_cells_left_out_on_purpose_are_said_and_do_not_fail():
     assert not verdict.failed
     text = verdict.markdown()
     assert text.startswith("# Regression check: passed")
-    assert ("Left out on purpose: 2 cells (suite.recorded=false: 2): weak on approach, weak "
-            "on christy[D=3].") in text
+    assert ("Left out on purpose, not judged: 2 baseline cells.\n- suite.recorded=false: "
+            "weak on approach, weak on christy[D=3]\n") in text
 
 
 def test_a_slower_method_is_caught_and_a_slower_machine_is_not():
