@@ -273,11 +273,13 @@ def reference_ratios(cells: pd.DataFrame, runs: list[int]) -> pd.DataFrame:
 
 
 def _describe(runs: pd.DataFrame, series: str) -> str:
-    span = (f"run {runs['id'].iloc[0]}" if len(runs) == 1 else
-            f"runs {runs['id'].iloc[0]}-{runs['id'].iloc[-1]}")
+    first, last = runs.iloc[0], runs.iloc[-1]
+    if len(runs) == 1:
+        return (f"the one earlier run of {series} on this machine in the history store "
+                f"(run {first['id']}, {str(first['time'])[:10]})")
     return (f"the median of the last {len(runs)} runs of {series} on this machine in the "
-            f"history store ({span}, {str(runs['time'].iloc[0])[:10]} to "
-            f"{str(runs['time'].iloc[-1])[:10]})")
+            f"history store (runs {first['id']}-{last['id']}, {str(first['time'])[:10]} to "
+            f"{str(last['time'])[:10]})")
 
 
 def speed_reference(store: str | Path, suite: str, machine_record: str,
@@ -425,8 +427,9 @@ def holdings(hist: History) -> str:
 def speed_spread(hist: History) -> pd.DataFrame:
     """Per method, over the checked runs that judged its speed: runs, the smallest and
     largest speed growth against the reference (time ratio current / reference: the
-    baseline's, or the recent runs') and how many runs judged it regressed; then one row `accuracy` counting the runs with a regressed cell: the
-    false-alarm count when the code did not change."""
+    baseline's, or the recent runs') and how many runs judged it regressed; then one row
+    `accuracy` counting the runs with a regressed cell: the false-alarm count when the code
+    did not change."""
     v = hist.verdicts
     speed = v[(v["metric"] == TIME_RATIO) & v["difference"].notna()].assign(
         growth=lambda t: t["difference"] + 1)

@@ -220,9 +220,10 @@ def allowed_missing(patterns, cells: list[tuple[str, str]], what: str) -> dict:
         hits = [c for c in cells if any(fnmatch.fnmatchcase(name, pattern) for name in
                                         (cell_name(*c), c[0], c[1]))]
         if not hits:
+            example = f", e.g. {cell_name(*cells[0])!r}" if cells else ""
             raise InputError(f"{what}: {pattern!r} names no cell of the suite; give a "
-                             "method, a dataset or 'METHOD on DATASET' (wildcards * and ?), "
-                             f"e.g. {cell_name(*cells[0])!r}" if cells else f"{what}: no cells")
+                             "method, a dataset or 'METHOD on DATASET' (wildcards * and ?)"
+                             + example)
         found.update({c: f"{what}: {pattern}" for c in hits})
     return found
 
@@ -430,8 +431,7 @@ class Verdict:
         left = acc[acc["verdict"] == "left out"]
         if len(left):
             lines += ["", f"Left out on purpose, not judged: {len(left)} baseline cells."]
-            lines += [f"- {why}: " + ", ".join(cell_name(m, d) for m, d in
-                                               zip(rows["method"], rows["dataset"]))
+            lines += [f"- {why}: " + ", ".join(map(cell_name, rows["method"], rows["dataset"]))
                       for why, rows in left.groupby("note", sort=False)]
         lines += ["", f"Accuracy ({len(acc)} cells: "
                   + ", ".join(f"{counts[v]} {v}" for v in VERDICTS if v in counts)
@@ -486,8 +486,8 @@ def check(current: pd.DataFrame, baseline: Baseline, rel: float = RELATIVE,
             + speed_rows(time_ratios(current), reference, speed, speed_long, resamples, seed))
     table = pd.DataFrame(rows, columns=list(VERDICT_COLUMNS))
     missing = table[table["verdict"] == "missing"]
-    notes = [f"did not run: {', '.join(cell_name(m, d) for m, d in zip(rows['method'], rows['dataset']))}"
-             f" ({reason})" for reason, rows in missing.groupby("note", sort=False)]
+    notes = [f"did not run: {', '.join(map(cell_name, rows['method'], rows['dataset']))} "
+             f"({reason})" for reason, rows in missing.groupby("note", sort=False)]
     return Verdict(table, rel, floor, speed, speed_long, reference.about, notes)
 
 

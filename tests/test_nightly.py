@@ -24,14 +24,14 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("bench", "methods", "datasets", "reports")
 DATASETS = ("approach", "lateral", "orbit", "axial", "christy")
 
-MINI = """
-name: mini
-trials: 20
+SUITE = """
+name: {name}
+trials: {trials}
 baseline: {baseline}
 update_baseline: false
 history: ${{history}}
 blocks:
-  - methods: [orthographic, weak, para]
+  - methods: [{methods}]
     datasets: [{datasets}]
 """
 
@@ -93,7 +93,8 @@ def test_nightly_catches_injected_changes_and_remembers_them(tmp_path):
     repo.mkdir()
     copy_project(repo)
     (repo / "bench" / "conf" / "suite" / "mini.yaml").write_text(
-        MINI.format(baseline=tmp_path / "baseline.csv", datasets=", ".join(DATASETS)))
+        SUITE.format(name="mini", trials=20, baseline=tmp_path / "baseline.csv",
+                     methods="orthographic, weak, para", datasets=", ".join(DATASETS)))
     git(repo, "add", "-A")
     git(repo, "commit", "-q", "-m", "mini suite")
     env = dict(os.environ, PYTHONPATH=str(repo))
@@ -167,22 +168,15 @@ def test_a_bad_threshold_is_refused_before_any_cell_runs(tmp_path):
     assert not list(tmp_path.rglob("results.csv"))
 
 
-TINY = """
-name: tiny
-trials: 10
-baseline: {baseline}
-update_baseline: false
-history: ${{history}}
-recorded: true
-allow_missing: []
-speed_threshold: 100      # these tests judge coverage and the speed reference, not timings
-speed_threshold_long: 100
-blocks:
-  - methods: [weak, para]
-    datasets: [approach]
-  - methods: [weak]
+# A generated block and a recorded one; these tests judge coverage and the speed
+# reference, not timings (speed thresholds of 100).
+TINY = SUITE + """  - methods: [weak]
     datasets: [house]
     recorded: true
+recorded: true
+allow_missing: []
+speed_threshold: 100
+speed_threshold_long: 100
 """
 
 
@@ -192,7 +186,9 @@ def tiny(tmp_path, *extra, data_root, out="out"):
     conf = tmp_path / "conf" / "suite"
     if not conf.is_dir():
         conf.mkdir(parents=True)
-        (conf / "tiny.yaml").write_text(TINY.format(baseline=tmp_path / "baseline.csv"))
+        (conf / "tiny.yaml").write_text(TINY.format(
+            name="tiny", trials=10, baseline=tmp_path / "baseline.csv", methods="weak, para",
+            datasets="approach"))
     env = dict(os.environ, BENCH_DATA_ROOT=str(data_root))
     r = subprocess.run([sys.executable, "-m", "bench", "suite=tiny", "progress=false",
                         f"hydra.searchpath=[file://{tmp_path / 'conf'}]",
@@ -204,12 +200,18 @@ def tiny(tmp_path, *extra, data_root, out="out"):
     return r, md.read_text() if md is not None and md.is_file() else ""
 
 
-def test_cells_that_did_not_run_fail_the_check_unless_left_out_on_purpose(tmp_path):
+def tiny_baseline(tmp_path):
+    """The tiny suite's baseline of its generated cells; the empty data root it ran with."""
     empty = tmp_path / "empty"
     empty.mkdir()
     r, _ = tiny(tmp_path, "suite.recorded=false", "suite.update_baseline=true",
                 data_root=empty)
     assert r.returncode == 0, r.stderr[-3000:]
+    return empty
+
+
+def test_cells_that_did_not_run_fail_the_check_unless_left_out_on_purpose(tmp_path):
+    empty = tiny_baseline(tmp_path)
     with open(tmp_path / "baseline.csv", "a") as fh:  # as if made with the recorded data
         fh.write("weak,house,0,0,ok,shape_rms_mirror,0.15\n")
 
@@ -255,11 +257,7 @@ def test_a_recorded_suite_without_data_says_so_in_one_line(tmp_path):
 
 
 def test_on_another_machine_speed_is_judged_against_the_local_history(tmp_path):
-    empty = tmp_path / "empty"
-    empty.mkdir()
-    r, md = tiny(tmp_path, "suite.recorded=false", "suite.update_baseline=true",
-                 data_root=empty)
-    assert r.returncode == 0, r.stderr[-3000:]
+    empty = tiny_baseline(tmp_path)
     r, md = tiny(tmp_path, "suite.recorded=false", data_root=empty)
     assert "Speed, against the baseline's time ratios (made on this machine, commit" in md
     text = (tmp_path / "baseline.csv").read_text()
@@ -274,9 +272,9 @@ def test_on_another_machine_speed_is_judged_against_the_local_history(tmp_path):
             "this one yet; this run is recorded, and the next one is judged against it") in md
     assert md.count("| not judged |") == 2
     r, md = tiny(tmp_path, "suite.recorded=false", data_root=empty, out="here")
-    assert "Speed, against the median of the last 1 runs of tiny on this machine" in md
+    assert "Speed, against the one earlier run of tiny on this machine in the history" in md
     table = pd.read_csv(sorted((tmp_path / "here" / "runs").iterdir())[-1] / "regression.csv")
     speed = table[table["metric"] == "time_ratio"]
     assert set(speed["pairs"]) == {1} and speed["difference"].notna().all()
-    assert set(speed["note"].str[:50]) == {"reference: the median of the last 1 runs of tiny o"}
+    assert set(speed["note"].str[:50]) == {"reference: the one earlier run of tiny on this mac"}
     assert r.returncode == 0, r.stdout[-3000:]

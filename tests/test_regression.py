@@ -178,8 +178,8 @@ def test_cells_left_out_on_purpose_are_said_and_do_not_fail():
     with pytest.raises(InputError, match="'colmap' names no cell of the suite"):
         allowed_missing(["colmap"], cells, "suite.allow_missing")
     current = run()
-    verdict = check(current[current["method"] != "weak"], baseline_of(run()), coverage=Coverage(left_out={
-        c: "suite.recorded=false" for c in (("weak", "approach"), ("weak", "christy[D=3]"))}))
+    verdict = check(current[current["method"] != "weak"], baseline_of(run()),
+                    coverage=Coverage(left_out=dict.fromkeys(cells, "suite.recorded=false")))
     assert not verdict.failed
     text = verdict.markdown()
     assert text.startswith("# Regression check: passed")
