@@ -417,7 +417,8 @@ def holdings(hist: History) -> str:
         return "The store holds no run yet."
     per = hist.runs["series"].value_counts(sort=False)
     checked = hist.verdicts["run"].nunique()
-    return (f"The store holds {len(hist.runs)} runs ("
+    runs = len(hist.runs)
+    return (f"The store holds {runs} run{'s' * (runs != 1)} ("
             + ", ".join(f"{n} of {s}" for s, n in per.items())
             + f"; {checked} checked against a baseline), {len(hist.cells)} cell results and "
             f"{len(hist.trials)} trials, from {hist.runs['time'].iloc[0]} to "

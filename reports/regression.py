@@ -430,7 +430,8 @@ class Verdict:
                   for r in unpaired.itertuples()]
         left = acc[acc["verdict"] == "left out"]
         if len(left):
-            lines += ["", f"Left out on purpose, not judged: {len(left)} baseline cells."]
+            lines += ["", f"Left out on purpose, not judged: {len(left)} baseline "
+                      f"cell{'s' * (len(left) != 1)}."]
             lines += [f"- {why}: " + ", ".join(map(cell_name, rows["method"], rows["dataset"]))
                       for why, rows in left.groupby("note", sort=False)]
         lines += ["", f"Accuracy ({len(acc)} cells: "

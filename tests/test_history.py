@@ -253,7 +253,7 @@ def test_command_line_after_an_ad_hoc_run_says_what_the_store_holds(tmp_path, ca
     assert main(["history", "--history", str(store), "--baseline",
                  str(tmp_path / "none.csv")]) == 0
     out = capsys.readouterr().out
-    assert ("The store holds 1 runs (1 of ad hoc; 0 checked against a baseline), 4 cell "
+    assert ("The store holds 1 run (1 of ad hoc; 0 checked against a baseline), 4 cell "
             "results and 80 trials, from 2026-12-01 to 2026-12-01.") in out
     assert "No run checked against a baseline yet" in out
     assert "No checked runs in the store." not in out

@@ -231,7 +231,7 @@ def test_cells_that_did_not_run_fail_the_check_unless_left_out_on_purpose(tmp_pa
     r, md = tiny(tmp_path, "suite.recorded=false", data_root=empty)
     assert r.returncode == 0, r.stdout[-3000:]
     assert md.startswith("# Regression check: passed")
-    assert ("Left out on purpose, not judged: 1 baseline cells.\n"
+    assert ("Left out on purpose, not judged: 1 baseline cell.\n"
             "- suite.recorded=false: weak on house\n") in md
     r, md = tiny(tmp_path, "suite.allow_missing=[house]", data_root=empty)
     assert r.returncode == 0, r.stdout[-3000:]
