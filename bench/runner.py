@@ -11,6 +11,7 @@ import logging
 import math
 import time
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -56,6 +57,21 @@ def whole_number(cfg: DictConfig, key: str, minimum: int) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
         raise ConfigError(f"{key}={value!r}; it must be an integer >= {minimum}")
     return value
+
+
+def trial_subset(cfg: DictConfig, trials: int) -> list[int]:
+    """The cell's trials to run: all of range(trials), or cfg.only_trials (a list of trial
+    indices in that range, e.g. the trials a bisection reruns), or ConfigError."""
+    only = cfg.get("only_trials")
+    if only is None:
+        return list(range(trials))
+    only = OmegaConf.to_container(only) if OmegaConf.is_config(only) else only
+    if (not isinstance(only, list) or not only
+            or not all(isinstance(k, int) and not isinstance(k, bool) and 0 <= k < trials
+                       for k in only)):
+        raise ConfigError(f"only_trials={only!r}; give a non-empty list of trial indices "
+                          f"from 0 to {trials - 1}, e.g. only_trials=[0,{trials - 1}]")
+    return sorted(set(only))
 
 
 def params_of(node: DictConfig) -> dict:
@@ -138,7 +154,8 @@ def run_trial(method: Method, sequence: Sequence, rec_template: dict, missing: s
               timeout: float | None = None) -> tuple[Record, Reconstruction | None]:
     """Run and score one trial; every failure becomes a failed record.
 
-    With a timeout, reconstruct runs in a child process that is killed at the limit."""
+    With a timeout, reconstruct runs in a child process that is killed at the limit, unless
+    the method runs an outside program and keeps the limit itself (`runs_program`)."""
     record = Record(**rec_template, frames=sequence.frames, points_total=sequence.points)
     try:
         prep = prepare(sequence, method, missing)
@@ -151,10 +168,16 @@ def run_trial(method: Method, sequence: Sequence, rec_template: dict, missing: s
     record.completion_px = prep.completion_px
     result = None
     try:
-        result, record.seconds = guard.call(method.reconstruct, prep.given, timeout=timeout)
+        if method.runs_program:
+            result, record.seconds = guard.call(partial(method.reconstruct, timeout=timeout),
+                                                prep.given)
+        else:
+            result, record.seconds = guard.call(method.reconstruct, prep.given,
+                                                timeout=timeout)
         if not isinstance(result, Reconstruction):
             raise InputError(f"reconstruct returned {type(result).__name__}, "
                              "expected a Reconstruction")
+        record.seconds = result.info.get("seconds", record.seconds)
         scores = scoring.score(prep.scored, result)
         for k, v in scores.items():
             setattr(record, k, finite_or_none(v) if k != "mirror_ok" else v)
@@ -240,6 +263,7 @@ def run_cell(cfg: DictConfig, method_label: str, dataset_label: str, results: Re
         bound = Colmap(mode="bound")
     stochastic = getattr(dataset, "stochastic", True)
     trials = wanted if stochastic else 1
+    subset = trial_subset(cfg, trials)
     template = dict(method=method_label, dataset=dataset_label, seed=seed,
                     method_params=params_of(cfg.method), dataset_params=params_of(cfg.dataset))
     first = dataset.sequence(trial_rng(seed, 0))  # bad data fails here, before any output
@@ -251,7 +275,7 @@ def run_cell(cfg: DictConfig, method_label: str, dataset_label: str, results: Re
     template.update(identity(template["method_params"], template["dataset_params"], seed,
                              run_params))
     done = results.done(Record(**template, trial=0), resume=bool(cfg.resume))
-    todo = [k for k in range(trials) if k not in done]
+    todo = [k for k in subset if k not in done]
     records = []
     bar = tqdm(total=len(todo), desc=f"{method_label} on {dataset_label}", unit="trial",
                delay=2.0, disable=not cfg.progress, leave=False)

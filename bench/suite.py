@@ -10,7 +10,8 @@ exit 1 on a regression), `update_baseline` (write the baseline from this run ins
 generated cells only), `allow_missing` (cells that may be absent: a method, a dataset or
 'METHOD on DATASET', wildcards * and ?), `history` (a history store to record every run
 of the suite in, e.g. `${history}`: on a machine other than the baseline's, speed is
-judged against the suite's recent runs there);
+judged against the suite's recent runs there), `bisect` (true: on a regression, find
+the commit that caused it, reports.bisect);
 and `shards` / `shard` to split the cells over the jobs of a multirun
 (`-m suite=nightly suite.shards=4 suite.shard=0,1,2,3`): job i runs every 4th cell from
 cell i, and the multirun's end (bench.callbacks) finishes the suite on the combined table,
@@ -24,6 +25,8 @@ from pathlib import Path
 
 import pandas as pd
 from omegaconf import DictConfig
+
+from bench.types import InputError
 
 log = logging.getLogger(__name__)
 
@@ -165,4 +168,11 @@ def finish_suite(suite: DictConfig, df: pd.DataFrame, out_dir: Path,
         print(f"history: {page}")
     link = None if page is None else os.path.relpath(page.resolve(), out_dir.resolve())
     print(f"report: {build(out_dir, history=link)['html']}")
+    if suite.get("bisect") and store and verdict is not None and verdict.regressed:
+        from reports.bisect import bisect_folder
+
+        try:  # the culprit, into the report; the nightly's verdict stands either way
+            bisect_folder(out_dir, store)
+        except InputError as exc:
+            print(f"bisect: error: {exc}")
     return 1 if verdict is not None and verdict.failed else 0

@@ -23,7 +23,7 @@ import logging
 import os
 import platform
 import sqlite3
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from importlib import metadata
 from pathlib import Path
@@ -76,8 +76,8 @@ _UPGRADE = """
 ALTER TABLE cells ADD COLUMN timed INTEGER;
 ALTER TABLE verdicts ADD COLUMN mde REAL;
 ALTER TABLE verdicts ADD COLUMN note TEXT;
-CREATE TABLE culprits (run INTEGER NOT NULL REFERENCES runs(id), method TEXT, dataset TEXT,
-    metric TEXT, commit_id TEXT, subject TEXT);
+CREATE TABLE IF NOT EXISTS culprits (run INTEGER NOT NULL REFERENCES runs(id),
+    method TEXT, dataset TEXT, metric TEXT, commit_id TEXT, subject TEXT);
 UPDATE meta SET value = '2' WHERE key = 'schema'
 """
 
@@ -235,7 +235,9 @@ class History:
     cells: pd.DataFrame
     trials: pd.DataFrame
     verdicts: pd.DataFrame
-    culprits: pd.DataFrame
+    #: The first bad commit per cell of a run, when bisected (reports.bisect).
+    culprits: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(
+        columns=["run", "method", "dataset", "metric", "commit_id", "subject"]))
 
     def series_runs(self, series: str, machine_record: str | None) -> pd.DataFrame:
         """The runs of one series on one machine, in order."""
@@ -389,19 +391,32 @@ def _speed_steps(hist: History, ids: list[int], series: str, k: int) -> list[dic
     return rows
 
 
+def movement(a: pd.DataFrame, b: pd.DataFrame) -> np.ndarray:
+    """How far each trial of one cell moved from run a to run b (rows of the same trials
+    and seeds, in the same order; columns status, value): inf for a change of status or of
+    having a value, |b - a| where both are scored and differ beyond rounding, else 0."""
+    status_a, status_b = a["status"].to_numpy(), b["status"].to_numpy()
+    va, vb = a["value"].to_numpy(np.float64), b["value"].to_numpy(np.float64)
+    scored = np.isin(status_a, SCORED) & np.isin(status_b, SCORED) & ~np.isnan(va + vb)
+    out = np.where(scored & ~equal_to_rounding(va, vb), np.abs(vb - va), 0.0)
+    out[(status_a != status_b) | (np.isnan(va) != np.isnan(vb))] = np.inf
+    return out
+
+
 def _change(a: pd.DataFrame, b: pd.DataFrame) -> dict | None:
     """How the trials of one cell moved from run a to run b; None if not at all."""
     p = pair_trials(a, b)
     if len(p) != len(a) or len(p) != len(b):
         return dict(changed=max(len(a), len(b)), difference=np.nan, relative=np.nan,
                     note="trials or seeds differ")
-    status_a, status_b = p["status_a"].to_numpy(), p["status_b"].to_numpy()
-    va, vb = p["value_a"].to_numpy(np.float64), p["value_b"].to_numpy(np.float64)
-    scored = np.isin(status_a, SCORED) & np.isin(status_b, SCORED) & ~np.isnan(va + vb)
-    moved = ~equal_to_rounding(va, vb)
-    changed = (status_a != status_b) | (scored & moved) | (np.isnan(va) != np.isnan(vb))
+    a, b = (p[[f"status_{s}", f"value_{s}"]].set_axis(["status", "value"], axis=1)
+            for s in "ab")
+    changed = movement(a, b) > 0
     if not changed.any():
         return None
+    status_a, status_b = a["status"].to_numpy(), b["status"].to_numpy()
+    va, vb = a["value"].to_numpy(np.float64), b["value"].to_numpy(np.float64)
+    scored = np.isin(status_a, SCORED) & np.isin(status_b, SCORED) & ~np.isnan(va + vb)
     d = (vb - va)[scored]
     diff = float(d.mean()) if len(d) else np.nan
     base = float(va[scored].mean()) if len(d) else np.nan
@@ -513,6 +528,10 @@ method (dataset *, time_ratio): each run whose time ratio stepped beyond the spe
 threshold against the median of the {k} runs before. commits: the range between the run
 before and this one (+: uncommitted changes); culprit: the commit a bisection named.</p>
 {changes}
+<h2 id="culprits">Culprits</h2>
+<p class="note">Per bisected run and cell, the first commit that moved its numbers
+(python -m reports bisect RUN_FOLDER).</p>
+{culprits}
 <h2 id="speed">Speed against its reference</h2>
 <p class="note">Per method over the checked runs that judged its speed: the smallest and
 largest growth of its time ratio against the reference (the baseline's on its own machine,
@@ -608,6 +627,7 @@ def history_html(hist: History, baseline: Baseline | None = None,
         versions=_compact(runs["versions"]), machine=_compact(runs["machine"]))
     return PAGE.format(title=html.escape(title), about=html.escape(about),
                        rounding=ROUNDING, k=K, changes=changes_html,
+                       culprits=_table(hist.culprits),
                        speed=_table(speed_spread(hist)),
                        runs=_table(shown_runs).replace("<table", '<table class="runs"', 1),
                        cells="\n".join(sections))

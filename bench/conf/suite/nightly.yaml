@@ -21,6 +21,7 @@ recorded: true            # false: leave the recorded blocks out (judge the gene
 allow_missing: []         # cells that may be absent: a method, a dataset or
                           # "METHOD on DATASET" (wildcards * and ?); any other baseline
                           # cell that did not run fails the check
+bisect: false             # true: on a regression, bisect the commits since the last good run
 blocks:
   - methods: [orthographic, weak, para, symmetric, affine_iterative]
     datasets: [approach, lateral, orbit, axial, deep, christy]
