@@ -68,7 +68,7 @@ def run(tmp_path_factory):
         git(repo, "commit", "-q", "-am", message)
         commits.append(git(repo, "rev-parse", "HEAD"))
     folder = nightly()
-    before = pd.read_csv(folder / "regression.csv")
+    before = regression.load_verdict(folder)
     r = subprocess.run([sys.executable, "-m", "reports", "bisect", str(folder)], cwd=tmp,
                        env=env, capture_output=True, text=True, timeout=600)
     return dict(tmp=tmp, repo=repo, out=out, folder=folder, commits=commits, before=before,
