@@ -53,16 +53,17 @@ def build(node: DictConfig, what: str):
         raise ConfigError(f"{what} ({target}): {detail}") from None
 
 
-def build_once(node: DictConfig, what: str, built: dict | None):
-    """build(node, what), or the object built before from an equal config when `built` (a
-    suite's cache: instantiate costs milliseconds a call) holds it. A method or dataset
-    object serves every trial of a cell already, each trial alone (trial_rng); on an error
-    nothing is kept, and build raises it."""
+def build_once(node: DictConfig, what: str, built: dict | None, *context):
+    """build(node, what), or the object built before from an equal config (and equal
+    `context`: what else the caller sets on it) when `built` (a suite's cache: instantiate
+    costs milliseconds a call) holds it. A method or dataset object serves every trial of a
+    cell already, each trial alone (trial_rng); on an error nothing is kept, and build
+    raises it."""
     if built is None:
         return build(node, what)
     try:
         key = (what.split()[0], json.dumps(OmegaConf.to_container(node, resolve=True),
-                                           sort_keys=True, default=str))
+                                           sort_keys=True, default=str), *context)
     except Exception:  # noqa: BLE001 - e.g. a `???` left unset: build says what
         return build(node, what)
     if key not in built:
@@ -166,6 +167,7 @@ class Prepared:
     scored: Sequence | None
     skip: str | None = None
     completion_px: float | None = None
+    kept: np.ndarray | None = None  # the points of `scored` in the sequence (None: all)
 
 
 def prepare(sequence: Sequence, method: Method, missing: str) -> Prepared:
@@ -181,7 +183,7 @@ def prepare(sequence: Sequence, method: Method, missing: str) -> Prepared:
             return Prepared(None, None, f"only {len(keep)} tracks are complete (at least "
                                         f"{MIN_POINTS} needed); try missing=complete")
         block = sequence.subset(keep)
-        return Prepared(block, block)
+        return Prepared(block, block, kept=keep)
     if missing == "complete":
         from methods.completion import complete
 
@@ -203,7 +205,9 @@ def run_trial(method: Method, sequence: Sequence, rec_template: dict, missing: s
     ref_seconds is timed right after reconstruct returns (reference_seconds).
 
     With a timeout, reconstruct runs in a child process that is killed at the limit, unless
-    the method runs an outside program and keeps the limit itself (`runs_program`)."""
+    the method runs an outside program and keeps the limit itself (`runs_program`). The
+    reconstruction returned is in the points of `sequence` (NaN rows for the points left
+    out of the complete block)."""
     record = Record(**rec_template, frames=sequence.frames, points_total=sequence.points)
     try:
         prep = prepare(sequence, method, missing)
@@ -228,7 +232,7 @@ def run_trial(method: Method, sequence: Sequence, rec_template: dict, missing: s
             raise InputError(f"reconstruct returned {type(result).__name__}, "
                              "expected a Reconstruction")
         record.seconds = result.info.get("seconds", record.seconds)
-        scores = scoring.score(prep.scored, result)
+        scores = scoring.score(prep.scored, result, total_points=sequence.points)
         for k, v in scores.items():
             setattr(record, k, finite_or_none(v) if k != "mirror_ok" else v)
         info = result.info
@@ -242,12 +246,29 @@ def run_trial(method: Method, sequence: Sequence, rec_template: dict, missing: s
         log.debug("trial %s failed", rec_template["trial"], exc_info=True)
         record.status, record.error = "failed", one_line(exc)
         for k in ("shape_rms", "shape_rms_mirror", "mirror_ok", "rot_err_deg", "fit_px",
-                  "reproj_px", "truth_px", "points", "ml_ratio"):
+                  "reproj_px", "truth_px", "points", "coverage", "frame_coverage",
+                  "completeness", "auc", "ml_ratio"):
             setattr(record, k, None)
         result = None
     if bound is not None and record.shape_rms_mirror is not None:
         record.ml_ratio = ml_ratio(record.shape_rms_mirror, bound, prep.scored)
+    if result is not None and prep.kept is not None:
+        result = in_sequence(result, prep.scored, prep.kept, sequence.points)
     return record, result
+
+
+def in_sequence(result: Reconstruction, scored: Sequence, kept: np.ndarray,
+                points: int) -> Reconstruction:
+    """A reconstruction of the points `kept` of a sequence of `points` points as one of all
+    of them: NaN for the others; `fitted` becomes its model images (scoring.model_images)."""
+    model = scoring.model_images(scored, result)
+    full = np.full((points, 3), np.nan)
+    full[kept] = result.points
+    fitted = None
+    if model is not None:
+        fitted = np.full((len(model), points, 2), np.nan)
+        fitted[:, kept] = model
+    return Reconstruction(full, result.R, result.t, fitted, result.perspective, result.info)
 
 
 def ml_ratio(error: float, bound: Method, sequence: Sequence) -> float | None:
@@ -263,9 +284,13 @@ def ml_ratio(error: float, bound: Method, sequence: Sequence) -> float | None:
 
 
 def save_reconstruction(path: Path, sequence: Sequence, result: Reconstruction) -> None:
-    """The trial's sequence in sequence-file keys plus rec_points3d, rec_R, rec_t."""
+    """The trial's sequence in sequence-file keys plus rec_points3d, rec_R, rec_t and
+    rec_images (the model images, scoring.model_images, NaN where not reconstructed)."""
     arrays = {"tracks": sequence.tracks, "name": np.array(sequence.name),
               "rec_points3d": result.points}
+    images = scoring.model_images(sequence, result)
+    if images is not None:
+        arrays["rec_images"] = images
     if sequence.K is not None:
         arrays["K"] = np.asarray(sequence.K)
     tr = sequence.truth
@@ -283,11 +308,14 @@ def save_reconstruction(path: Path, sequence: Sequence, result: Reconstruction) 
     tmp.replace(path)
 
 
-def resolve_init(method: Method, compose_method) -> Method:
-    """A method whose `init` names another method (e.g. colmap refine) gets an instance."""
+def resolve_init(method: Method, compose_method, missing: str) -> Method:
+    """A method whose `init` names another method (e.g. colmap refine) gets an instance,
+    and, unless its `init_missing` is set, the cell's `missing` for that init's tracks."""
     init = getattr(method, "init", None)
     if isinstance(init, str):
         method.init = build(compose_method(init), f"method {init!r} (init)")
+    if hasattr(method, "init_missing") and method.init_missing is None:
+        method.init_missing = missing
     return method
 
 
@@ -303,8 +331,9 @@ def run_cell(cfg: DictConfig, method_label: str, dataset_label: str, results: Re
     wanted, seed = whole_number(cfg, "trials", 1), whole_number(cfg, "seed", 0)
     timeout = guard.check_timeout(cfg.timeout)
     dataset = build_once(cfg.dataset, f"dataset {dataset_label!r}", built)
-    method = resolve_init(build_once(cfg.method, f"method {method_label!r}", built),
-                          compose_method)
+    # resolve_init gives the method the cell's `missing`: one object per value of it
+    method = resolve_init(build_once(cfg.method, f"method {method_label!r}", built,
+                                     cfg.missing), compose_method, cfg.missing)
     if not isinstance(method, Method):
         raise ConfigError(f"method {method_label!r}: {type(method).__name__} is not a "
                           "bench.types.Method")
