@@ -23,18 +23,16 @@ import json
 import math
 import os
 import re
-import subprocess
 from dataclasses import dataclass, field
 from importlib import metadata
 from pathlib import Path
 
+from bench.kernel import IDENTITY, git_output
 from bench.types import RESULT_COLUMNS, SCHEMA_VERSION, ConfigError, InputError
 
 EXTRA_COLUMNS = ("points_total", "ml_ratio", "completion_px", "ref_seconds", "method_params",
                  "dataset_params", "info", "config_digest", "run_params", "version", "commit",
                  "schema")
-#: What a row's identity is made of: rows that differ here are never counted as each other.
-IDENTITY = ("config_digest", "version", "commit")
 #: Dataset parameters that say where the data is or how much memory it may take, not what it
 #: is (its digest in run_params covers that): they do not enter the config digest.
 NOT_IDENTITY = frozenset({"root", "max_bytes"})
@@ -49,16 +47,6 @@ def package_version() -> str:
         return metadata.version("affine-bench")
     except metadata.PackageNotFoundError:
         return "unknown"
-
-
-def git_output(*args: str) -> bytes | None:
-    """What `git ARGS` prints in the harness's source tree, or None when git fails."""
-    try:
-        out = subprocess.run(["git", *args], cwd=Path(__file__).parent, capture_output=True,
-                             timeout=5)
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return out.stdout if out.returncode == 0 else None
 
 
 @functools.cache

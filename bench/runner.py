@@ -248,6 +248,8 @@ def run_cell(cfg: DictConfig, method_label: str, dataset_label: str, results: Re
                   "ml_bound": bool(cfg.ml_bound), "timeout": timeout,
                   # generated data follows from the config; other data is digested
                   "data": None if stochastic else sequence_digest(first)}
+    if "category" in first.meta:  # e.g. Hopkins 155's: the reports group by it
+        run_params["category"] = first.meta["category"]
     template.update(identity(template["method_params"], template["dataset_params"], seed,
                              run_params))
     done = results.done(Record(**template, trial=0), resume=bool(cfg.resume))

@@ -33,13 +33,13 @@ _SUB = re.compile(r"_g\d\d$")
 _TRAFFIC = re.compile(r"^(cars.*|truck.*|kanatani[12])$")
 _ARTICULATED = {"arm", "articulated", "dancing", "head", "kanatani3", "people1", "people2",
                 "two_cranes"}
-CATEGORIES = ("checkerboard", "traffic", "articulated")
 NO_K = ("Hopkins 155's K is a normalization: the focal length is unknown; give an assumed one "
         "with dataset.f=PX")
 
 
 def category(sequence: str) -> str:
-    """checkerboard, traffic or articulated (the data's README.txt)."""
+    """checkerboard, traffic or articulated (the data's README.txt; bench.kernel.CATEGORIES);
+    it goes into the sequence's meta, and from there into its rows' run_params."""
     if _TRAFFIC.match(sequence):
         return "traffic"
     return "articulated" if sequence in _ARTICULATED else "checkerboard"

@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from bench.records import git_output
+from bench.kernel import git_output
 from bench.types import InputError
 from reports.regression import (ROUNDING, TIME_RATIO, VERDICT_COLUMNS, Baseline,
                                 anchor, cell_mean, time_ratios, trial_table)

@@ -14,10 +14,12 @@ failure); `markdown` prints them with 4 significant digits, '-' for NaN.
 """
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pandas as pd
 
-from datasets.hopkins import CATEGORIES, category
+from bench.kernel import CATEGORIES
 from reports import stats
 from reports.plots import base_name, params_frame
 from reports.results import SCORED, errors, metric_for
@@ -33,9 +35,10 @@ def _median(rows: pd.DataFrame, metric: str) -> float:
 
 
 def hopkins_table(df: pd.DataFrame) -> pd.DataFrame:
-    """Median fit_px per category and method (columns in order of first appearance)."""
+    """Median fit_px per category and method (columns in order of first appearance); a
+    row's category is the one its run_params carry (rows without one count in "all")."""
     p = params_frame(df)
-    df = df.assign(category=p["dataset.sequence"].map(lambda s: category(str(s))),
+    df = df.assign(category=df["run_params"].map(_category),
                    group=p["dataset.sequence"].astype(str) + "/" + p["dataset.body"].astype(str))
     methods = list(dict.fromkeys(df["method"]))
     rows = []
@@ -46,6 +49,11 @@ def hopkins_table(df: pd.DataFrame) -> pd.DataFrame:
             row[m] = _median(sel[sel["method"] == m], "fit_px")
         rows.append(row)
     return pd.DataFrame(rows)
+
+
+def _category(text) -> str | None:
+    """The category in a row's run_params (JSON text), None without one."""
+    return json.loads(text).get("category") if isinstance(text, str) and text else None
 
 
 def leaderboard(df: pd.DataFrame) -> pd.DataFrame:

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from bench.records import IDENTITY
+from bench.kernel import IDENTITY
 from bench.types import RESULT_COLUMNS, SCHEMA_VERSION, InputError
 
 log = logging.getLogger(__name__)
@@ -138,7 +138,7 @@ def load_raw(path: str | Path) -> pd.DataFrame:
 
 def split_identities(raw: pd.DataFrame, where: str = "results") -> pd.DataFrame:
     """The text table with rows of one (dataset, method) label but different identities
-    (bench.records.IDENTITY: config digest, code version) shown apart: the method label gets
+    (bench.kernel.IDENTITY: config digest, code version) shown apart: the method label gets
     `(config <digest>)` and/or `(code <commit>)`, and a warning says so. Tables without
     identity columns are returned as they are."""
     cols = [c for c in IDENTITY if c in raw.columns]

@@ -11,12 +11,16 @@ import scipy.io
 from hydra.utils import instantiate
 from omegaconf import OmegaConf
 
+from bench.kernel import CATEGORIES
+from bench.records import ResultsFile
+from bench.runner import run_cell
 from bench.types import ConfigError, InputError, unmet_camera
 from datasets.cmu import CmuHouse
 from datasets.hopkins import Hopkins, category, load_group, sequences
 from methods.para import Para
 from methods.weak import Weak
 from reports.realdata import at_a_glance, hopkins_table, leaderboard
+from reports.results import load_results
 
 CONF = Path(__file__).resolve().parents[1] / "bench" / "conf" / "dataset"
 
@@ -53,6 +57,21 @@ def test_sequences_and_categories(data_root):
     # README.txt: 26 checkerboard, 17 traffic and 7 articulated sequences of their own
     # (the rest of the 155 are sub-sequences), plus dancing
     assert counts == {"checkerboard": 26, "traffic": 17, "articulated": 8}
+    assert set(counts) == set(CATEGORIES)
+
+
+@pytest.mark.recorded
+def test_the_category_travels_with_the_results(data_root, tmp_path):
+    from hydra import compose, initialize_config_module
+
+    with initialize_config_module(config_module="bench.conf", version_base=None):
+        cfg = compose("config", ["method=weak", "dataset=hopkins", "dataset.sequence=cars1",
+                                 f"data_root={data_root}", "progress=false"])
+    run_cell(cfg, "weak", "hopkins", ResultsFile(tmp_path / "results.csv"), tmp_path, None)
+    rows = load_results(tmp_path)
+    assert json.loads(rows["run_params"].iloc[0])["category"] == "traffic"
+    t = hopkins_table(rows).set_index("category")
+    assert t["groups"].tolist() == [0, 1, 0, 1]  # checkerboard, traffic, articulated, all
 
 
 @pytest.mark.recorded
@@ -113,8 +132,10 @@ def test_hopkins_yaml(data_root):
 def _rows(cells):
     rows = []
     for method, dataset, params, status, scores in cells:
+        run = {"category": category(params["sequence"])} if "sequence" in params else {}
         rows.append(dict(method=method, dataset=dataset, status=status,
-                         dataset_params=json.dumps(params), points=10.0,
+                         dataset_params=json.dumps(params), run_params=json.dumps(run),
+                         points=10.0,
                          shape_rms_mirror=scores.get("shape"), truth_px=scores.get("truth"),
                          fit_px=scores.get("fit")))
     return pd.DataFrame(rows).astype({"shape_rms_mirror": float, "truth_px": float,
