@@ -1,4 +1,4 @@
-"""Result records and the results.csv they are appended to (DESIGN.md "Results").
+"""Result records and the results.csv they are appended to (docs/results.md).
 
 One row per (method, dataset, trial), long form, one schema (bench.types.SCHEMA_VERSION).
 Rows are appended as trials finish, each as one write(2) of a whole line: once it returns

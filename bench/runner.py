@@ -106,7 +106,8 @@ class Prepared:
 
 
 def prepare(sequence: Sequence, method: Method, missing: str) -> Prepared:
-    """Check the method's needs and adapt incomplete tracks (DESIGN.md "method contract")."""
+    """Check the method's needs and adapt incomplete tracks (docs/comparing.md, "The
+    method contract")."""
     reason = unmet_camera(method, sequence)
     if reason:
         return Prepared(None, None, reason)

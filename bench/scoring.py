@@ -1,4 +1,4 @@
-"""Scores of a reconstruction against the truth (DESIGN.md "Scoring").
+"""Scores of a reconstruction against the truth (docs/results.md, "Scoring").
 
 The shape score is the similarity-aligned RMS error of Kanatani, Sugaya and Ackermann
 (2007), Sect. 6: move both shapes' centroids to the origin, scale each so that the RMS

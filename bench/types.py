@@ -21,7 +21,7 @@ log = logging.getLogger(__name__)
 
 SCHEMA_VERSION = 2
 
-#: The columns that other tools rely on, in this order (DESIGN.md "Results").
+#: The columns that other tools rely on, in this order (docs/results.md).
 RESULT_COLUMNS = (
     "method", "dataset", "trial", "seed", "status", "error",
     "shape_rms", "shape_rms_mirror", "mirror_ok", "rot_err_deg",

@@ -1,4 +1,4 @@
-"""The sequence file: users bring their own tracks as an .npz file or as CSV (DESIGN.md).
+"""The sequence file: users bring their own tracks as an .npz file or as CSV (docs/datasets.md).
 
 NPZ (read with allow_pickle=False semantics; no pickle is ever unpickled): keys
 - `tracks` (M, N, 2) float pixels, NaN where a point is not seen (required);

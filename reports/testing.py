@@ -9,7 +9,7 @@ import pandas as pd
 
 from bench.types import RESULT_COLUMNS, SCHEMA_VERSION
 
-#: The columns the runner writes: the shared ones, then the extras (DESIGN.md "Results").
+#: The columns the runner writes: the shared ones, then the extras (docs/results.md).
 COLUMNS = RESULT_COLUMNS + ("method_params", "dataset_params", "points_total", "ml_ratio",
                             "version", "commit", "schema", "ref_seconds")
 

@@ -11,17 +11,22 @@ import pytest  # noqa: E402
 from bench.types import ConfigError  # noqa: E402
 from datasets.fetch import data_root as resolve_root, files, names  # noqa: E402
 from datasets.recorded import data_file  # noqa: E402
+from needs import missing  # noqa: E402
 
 
 @pytest.fixture(scope="session")
 def data_root() -> str:
     """The recorded-data root: env BENCH_DATA_ROOT, else the per-user cache that `python -m
-    datasets fetch all` fills; skips the test (with the loader's own message, naming the fetch
-    command) unless every dataset's files are there."""
+    datasets fetch all` fills. Unless every dataset's files are there, the test skips (fails
+    under CI=true) with the loader's own message, naming the data root and the fetch
+    command."""
     try:
         for name in names():
             for entry in files([name]):
                 data_file(None, entry.path, name)
     except ConfigError as exc:
-        pytest.skip(f"{exc} (these tests need every dataset: python -m datasets fetch all)")
-    return str(resolve_root())
+        reason = (f"{exc} (these tests need every dataset under the data root "
+                  f"{resolve_root()}: python -m datasets fetch all)")
+    else:
+        return str(resolve_root())
+    missing(reason)  # outside the except: the failure is this line, not a chain

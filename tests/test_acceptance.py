@@ -1,4 +1,7 @@
-"""Acceptance numbers of the issues, on seeded trials (slow: seconds each)."""
+"""Acceptance numbers: Model House (the affine iterations against weak perspective, every
+affine method on all of it through the completion step) and COLMAP against its perspective
+bound over 50 seeded trials of `approach`. Seeded trials and recorded data give the same
+numbers on any machine; only their time depends on it (seconds each on 2 cores: slow)."""
 import numpy as np
 import pytest
 

@@ -12,7 +12,6 @@ stay inside the run folder.
 from __future__ import annotations
 
 import io
-import os
 import pickle
 import shutil
 import subprocess
@@ -26,10 +25,13 @@ from typing import Callable
 import numpy as np
 import pytest
 
+from datasets.fetch import data_root as resolve_root
+from needs import missing
 
 M, N = 5, 8
-REAL_DATA = Path(os.environ.get("BENCH_DATA_ROOT") or
-                 Path(__file__).resolve().parents[2] / "shared" / "data" / "recorded")
+REAL_DATA = resolve_root()  # BENCH_DATA_ROOT, else the per-user cache (as conftest.py)
+NO_DATA = (f"recorded data not found under the data root {REAL_DATA}; set BENCH_DATA_ROOT "
+           "or run python -m datasets fetch all")
 
 
 def arrays(**changes) -> dict:
@@ -369,7 +371,7 @@ def check_line(line: str, case: Case) -> None:
 @pytest.mark.slow
 def test_bad_input_exits_2_with_one_line(outcomes, name):
     if name not in outcomes:
-        pytest.skip(f"recorded data not found under {REAL_DATA}; set BENCH_DATA_ROOT")
+        missing(NO_DATA)
     proc, tmp, out = outcomes[name]
     lines = proc.stderr.strip().splitlines()
     assert proc.returncode == 2, f"exit {proc.returncode}; stderr: {proc.stderr[-2000:]}"
@@ -394,7 +396,7 @@ def test_bad_file_is_an_input_error_naming_it(tmp_path, name):
     from datasets.seqfile import FileDataset
 
     if name in RECORDED and not have_recorded():
-        pytest.skip(f"recorded data not found under {REAL_DATA}; set BENCH_DATA_ROOT")
+        missing(NO_DATA)
     tmp, args = prepare(name, ALL[name], tmp_path)
     opts = dict(a.split("=", 1) for a in args)
     if opts["dataset"] == "file":

@@ -1,4 +1,4 @@
-"""The command line end to end, in a temporary folder (DESIGN.md "Command line")."""
+"""The command line end to end, in a temporary folder (docs/results.md, "Command line")."""
 import os
 import subprocess
 import sys

@@ -6,6 +6,7 @@ import tempfile
 from dataclasses import dataclass
 
 import numpy as np
+import pycolmap  # noqa: F401 - a required dependency: missing, it fails (never skips)
 import pytest
 
 from bench.scoring import score
@@ -14,9 +15,8 @@ from bench.types import (ConfigError, DegenerateError, InputError, Method, Recon
 from datasets.projection import project
 from datasets.synthetic import Approach, Orbit
 
-pycolmap = pytest.importorskip("pycolmap")
-from methods import colmap_db  # noqa: E402
-from methods.colmap import MIRROR, Colmap, pinhole_view  # noqa: E402
+from methods import colmap_db
+from methods.colmap import MIRROR, Colmap, pinhole_view
 
 K = np.array([[600.0, 0, 300], [0, 600, 300], [0, 0, 1]])
 

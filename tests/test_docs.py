@@ -133,7 +133,7 @@ CASES = [(b, i) for b in runnable_blocks() for i in range(len(b.commands))]
     f"{b.page.relative_to(ROOT)}:{b.line}:{b.commands[i]}" for b, i in CASES])
 def test_documented_command_runs(block, index, documented, request):
     if any(names_recorded(c) for c in block.commands[:index + 1]):
-        request.getfixturevalue("data_root")  # skips, with the loader's reason, without it
+        request.getfixturevalue("data_root")  # without it: skips (CI=true: fails), saying why
     _, result = documented.result(block, index)
     if message := failure(block.commands[index], result):
         pytest.fail(message, pytrace=False)
