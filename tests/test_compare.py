@@ -7,7 +7,14 @@ from bench.types import InputError
 from reports.__main__ import main
 from reports.compare import compare, comparison_markdown, pairs, verdict
 from reports.testing import Cell, fixed_results, synthetic_results
+from test_reports import exact_bootstrap_interval
 
+# fixed_results() on christy[D=3], worked out by hand: trial 4 is skipped by para, so 4
+# pairs; affine_iterative 0.05 ... 0.08 (mean 0.065) against para 0.1, 0.2, 0.3 and a
+# failure (mean inf); a - b = -0.05, -0.14, -0.23, -inf: diff -inf. The interval is that
+# of the exact bootstrap (test_the_golden_interval_...): low -inf (a resample with the
+# failure), high -0.095, the mean of (-0.05, -0.05, -0.05, -0.23) and of (-0.05, -0.05,
+# -0.14, -0.14): 5/256 of the means lie above it, 15/256 at or above.
 GOLDEN = """\
 **affine_iterative** vs **para**: shape_rms_mirror, lower is better; diff = mean of (a - b) over paired trials, failures count as inf; 95% bootstrap interval; minimum effect 0.01
 
@@ -30,6 +37,14 @@ def test_golden_markdown():
     result = compare(fixed_results(), "affine_iterative", "para", min_effect=0.01)
     text = comparison_markdown(result, "affine_iterative", "para", "shape_rms_mirror", 0.01)
     assert text == GOLDEN
+
+
+def test_the_golden_interval_is_the_exact_bootstrap_quantile():
+    expected = (-np.inf, -0.095)
+    assert exact_bootstrap_interval([-0.05, -0.14, -0.23, -np.inf]) == pytest.approx(expected)
+    row = compare(fixed_results(), "affine_iterative", "para", min_effect=0.01).iloc[0]
+    assert (row["ci95_low"], row["ci95_high"]) == pytest.approx(expected, abs=1e-12)
+    assert row["mean_a"] == pytest.approx((0.05 + 0.06 + 0.07 + 0.08) / 4)
 
 
 def test_verdict_rule():

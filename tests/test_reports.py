@@ -1,5 +1,6 @@
 """Reports: statistics with failures as inf, loading results, summary tables, plots, the
 HTML page, combining a sweep, the command line."""
+import itertools
 import re
 
 import numpy as np
@@ -16,6 +17,12 @@ from reports.tables import summary_markdown, summary_table, write_summary
 from reports.testing import COLUMNS, Cell, fixed_results, synthetic_results
 
 
+# fixed_results(), worked out by hand. christy[D=3], para: 0.1, 0.2, 0.3, a failure (inf)
+# and a skip: mean inf, median (0.2 + 0.3) / 2, p90 between 0.3 and inf (inf); mirror_ok
+# 2 of 3; seconds the median of 0.001, 0.002, 0.003. affine_iterative: 0.05 ... 0.09:
+# mean 0.07, p90 at position 0.9 * 4 = 3.6, 0.08 + 0.6 * 0.01 = 0.086. dino, para: fit_px
+# 1.5, 2.5: mean 2, p90 1.5 + 0.9 * 1.0 = 2.4. The intervals are those of the exact
+# bootstrap distribution (every resample enumerated, test_golden_intervals_are_...).
 GOLDEN_SUMMARY = """\
 # Summary
 
@@ -79,6 +86,27 @@ def test_bootstrap_is_seeded_and_covers_the_mean():
     assert low < x.mean() < high
     # half-width close to 1.96 standard errors
     assert (high - low) / 2 == pytest.approx(1.96 * x.std(ddof=1) / np.sqrt(50), rel=0.2)
+
+
+def exact_bootstrap_interval(x: list[float], level: float = 0.95) -> tuple[float, float]:
+    """The percentile interval of the exact bootstrap distribution of the mean of x: all
+    n^n equally likely resamples enumerated, a plain computation apart from reports.stats
+    (a failure is inf; means with an inf in them are inf)."""
+    means = sorted(sum(r) / len(r) for r in itertools.product(x, repeat=len(x)))
+    alpha = (1 - level) / 2
+    # the alpha-quantile: the first value whose cumulative share reaches alpha
+    return (means[int(np.ceil(alpha * len(means))) - 1],
+            means[int(np.ceil((1 - alpha) * len(means))) - 1])
+
+
+@pytest.mark.parametrize("x, expected", [
+    ([0.1, 0.2, 0.3, np.inf], (0.15, np.inf)),  # 5/256 of the means lie below 0.15
+    ([0.05, 0.06, 0.07, 0.08, 0.09], (0.058, 0.082)),  # 56/3125 below 0.058, 126 to it
+    ([1.5, 2.5], (1.5, 2.5)),
+])
+def test_golden_intervals_are_the_exact_bootstrap_quantiles(x, expected):
+    assert exact_bootstrap_interval(x) == pytest.approx(expected, abs=1e-12)
+    assert stats.mean_ci([stats.parts(np.array(x))]) == pytest.approx(expected, abs=1e-12)
 
 
 def test_balanced_failures_cancel_in_the_limit():
