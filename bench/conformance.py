@@ -326,6 +326,7 @@ def main(argv: list[str] | None = None) -> int:
     """python -m bench.conformance CONFIG.yaml|package.module.Class ...: run the kit on each
     method (a method YAML with `_target_`, or a class built with its defaults) and print one
     line per check. Exit 0 when nothing failed, 1 when a check failed, 2 on bad arguments."""
+    import argparse
     import importlib
     import sys
     from pathlib import Path
@@ -333,11 +334,19 @@ def main(argv: list[str] | None = None) -> int:
     from hydra.utils import instantiate
     from omegaconf import OmegaConf
 
-    args = sys.argv[1:] if argv is None else argv
-    if not args:
-        print("usage: python -m bench.conformance CONFIG.yaml|package.module.Class ...",
-              file=sys.stderr)
-        return 2
+    parser = argparse.ArgumentParser(
+        prog="python -m bench.conformance",
+        description="Run the conformance kit on methods and print one line per check "
+                    f"({', '.join(c.name for c in CHECKS)}): passed, failed, skipped, xfailed "
+                    "(listed in the class's expected_failures) or xpassed (listed, but it "
+                    "passed). Exit status 0 when nothing failed or xpassed, 1 otherwise, 2 on "
+                    "a bad argument.",
+        epilog="The method's module must be importable: run from its folder with PYTHONPATH=. "
+               "(see docs/comparing.md).")
+    parser.add_argument("methods", nargs="+", metavar="CONFIG.yaml|package.module.Class",
+                        help="a method YAML whose _target_ names the class (its keys are the "
+                             "constructor's parameters), or a class, built with its defaults")
+    args = parser.parse_args(sys.argv[1:] if argv is None else argv).methods
     failed = False
     for arg in args:
         try:

@@ -155,3 +155,16 @@ def test_parametrize_ids_name_method_and_check():
     mark = parametrize_with_checks({"w": Weak()})
     ids = [p.id for p in mark.args[1]]
     assert ids == [f"w-{c.name}" for c in CHECKS]
+
+
+def test_the_command_line_helps_and_names_every_check(capsys):
+    from bench.conformance import main
+
+    with pytest.raises(SystemExit) as exit_:
+        main(["--help"])
+    assert exit_.value.code == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert "CONFIG.yaml|package.module.Class" in text and "expected_failures" in text
+    assert all(c.name in text for c in CHECKS)
+    assert main(["methods.weak.Nothing"]) == 2
+    assert "methods.weak.Nothing: AttributeError" in capsys.readouterr().err
