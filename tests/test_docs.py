@@ -21,7 +21,8 @@ PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 # the pages of the front door and the reference written with it; every page follows the
 # same rules, but the other pages' tables are checked where they are written
 OWN_PAGES = ["README.md", "docs/methods.md", "docs/results.md", "docs/papers.md",
-             "docs/comparing.md", "docs/colmap.md", "docs/development.md"]
+             "docs/comparing.md", "docs/colmap.md", "docs/development.md",
+             "docs/architecture.md"]
 RUNNABLE = "bash runnable"
 SMALL = "trials=2"
 TIMEOUT = 300  # seconds per command; the documented ones take a few
