@@ -322,10 +322,22 @@ def _skipping(check: Check) -> Check:
     return Check(check.name, run)
 
 
+def from_overrides(overrides: list[str]) -> Method:
+    """The method that `python -m bench OVERRIDES` runs, e.g. method=command
+    'method.command="./prog {input} {output}"' method.exact_model=orthographic."""
+    from hydra import compose, initialize_config_module
+    from hydra.utils import instantiate
+
+    with initialize_config_module("bench.conf", version_base="1.3"):
+        return instantiate(compose("config", overrides=overrides).method, _convert_="all")
+
+
 def main(argv: list[str] | None = None) -> int:
-    """python -m bench.conformance CONFIG.yaml|package.module.Class ...: run the kit on each
-    method (a method YAML with `_target_`, or a class built with its defaults) and print one
-    line per check. Exit 0 when nothing failed, 1 when a check failed, 2 on bad arguments."""
+    """python -m bench.conformance CONFIG.yaml|package.module.Class|OVERRIDE ...: run the
+    kit on each method (a method YAML with `_target_`, or a class built with its defaults;
+    the arguments holding `=` are together one method, as `python -m bench` composes it)
+    and print one line per check. Exit 0 when nothing failed, 1 when a check failed, 2 on
+    bad arguments."""
     import argparse
     import importlib
     import sys
@@ -343,14 +355,20 @@ def main(argv: list[str] | None = None) -> int:
                     "a bad argument.",
         epilog="The method's module must be importable: run from its folder with PYTHONPATH=. "
                "(see docs/comparing.md).")
-    parser.add_argument("methods", nargs="+", metavar="CONFIG.yaml|package.module.Class",
+    parser.add_argument("methods", nargs="+", metavar="CONFIG.yaml|package.module.Class|OVERRIDE",
                         help="a method YAML whose _target_ names the class (its keys are the "
-                             "constructor's parameters), or a class, built with its defaults")
+                             "constructor's parameters), a class, built with its defaults, or "
+                             "overrides as for python -m bench (method=command "
+                             "method.command=...): the arguments holding '=' are one method")
     args = parser.parse_args(sys.argv[1:] if argv is None else argv).methods
+    overrides = [a for a in args if "=" in a]
+    args = [a for a in args if "=" not in a] + ([" ".join(overrides)] if overrides else [])
     failed = False
     for arg in args:
         try:
-            if arg.endswith((".yaml", ".yml")):
+            if "=" in arg:
+                method = from_overrides(overrides)
+            elif arg.endswith((".yaml", ".yml")):
                 method = instantiate(OmegaConf.load(Path(arg)), _convert_="all")
             else:
                 module, _, name = arg.rpartition(".")
