@@ -6,7 +6,6 @@ incomplete (bench.callbacks).
 """
 from __future__ import annotations
 
-import itertools
 import logging
 import sys
 from pathlib import Path
@@ -18,6 +17,7 @@ from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 
 from bench import reportproc
+from bench.kernel import cell_labels, label, suite_cells
 from bench.records import ResultsFile
 from bench.runner import run_cell
 from bench.types import ConfigError, HarnessError
@@ -28,33 +28,9 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 
 
-def label(group: str, choice: str, overrides: list[str]) -> str:
-    """`para[f=300]`: the config name plus the parameters overridden for that group."""
-    prefix = group + "."
-    params = [o.lstrip("+~")[len(prefix):] for o in overrides if o.lstrip("+~").startswith(prefix)]
-    return f"{choice}[{','.join(params)}]" if params else choice
-
-
 def compose_method(name: str) -> DictConfig:
     """The config of method `name` (for methods that take another method as `init`)."""
     return compose(config_name="config", overrides=[f"method={name}"]).method
-
-
-def suite_cells(suite: DictConfig) -> list[tuple[list[str], int, bool]]:
-    """(overrides, trials, recorded) for every cell of a suite's blocks (cross products of
-    methods x datasets x swept values)."""
-    cells = []
-    for block in suite.blocks:
-        sweep = dict(block.get("sweep") or {})
-        keys = list(sweep)
-        for m, d, *values in itertools.product(block.methods, block.datasets,
-                                               *(sweep[k] for k in keys)):
-            overrides = [f"method={m}", f"dataset={d}"] + [f"{k}={v}" for k, v in
-                                                           zip(keys, values)]
-            overrides += list(block.get("overrides") or [])
-            cells.append((overrides, int(block.get("trials") or suite.trials),
-                          bool(block.get("recorded", False))))
-    return cells
 
 
 def shard_cells(cells: list, shards, shard) -> list:
@@ -76,12 +52,6 @@ def shard_cells(cells: list, shards, shard) -> list:
         raise ConfigError(f"suite.shard={shard!r} is not valid; valid: an integer from 0 to "
                           f"{shards - 1} (suite.shards={shards})")
     return cells[shard::shards]
-
-
-def cell_labels(overrides: list[str]) -> tuple[str, str]:
-    """(method label, dataset label) of a suite cell's overrides (see suite_cells)."""
-    return (label("method", overrides[0].split("=", 1)[1], overrides),
-            label("dataset", overrides[1].split("=", 1)[1], overrides))
 
 
 def write_outputs(out_dir: Path, full: bool = True) -> pd.DataFrame:

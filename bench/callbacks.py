@@ -28,7 +28,8 @@ from hydra.experimental.callback import Callback
 from hydra.types import RunMode
 from omegaconf import DictConfig
 
-from bench.app import cell_labels, shard_cells, suite_cells
+from bench.app import shard_cells
+from bench.kernel import cell_labels, suite_cells
 from bench.types import ConfigError, HarnessError
 
 log = logging.getLogger(__name__)

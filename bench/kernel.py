@@ -1,23 +1,81 @@
-"""What the harness and the reports both need, besides the types of bench/types.py.
+"""What the harness and the reports both need, besides the types of bench/types.py: the
+identity and file names of result rows, the cells of a suite and their labels, the Hopkins
+155 categories, the git helper.
 
 Like bench/types.py, it imports nothing else of the project and nothing heavy, so that
-`reports` can read results without importing the harness, a method or a dataset.
+`reports` can read results (and rerun a suite's cells) without importing the harness, a
+method or a dataset.
 """
 from __future__ import annotations
 
+import itertools
+import re
 import subprocess
 from pathlib import Path
+from typing import TYPE_CHECKING
 
+from bench.types import InputError
+
+if TYPE_CHECKING:
+    from omegaconf import DictConfig
+
+
+# --------------------------------------------------------------------------- result rows
 #: What a results row's identity is made of: rows that differ here are never counted as
 #: each other (bench/records.py writes them, reports/results.py tells them apart).
 IDENTITY = ("config_digest", "version", "commit")
 
+_UNSAFE = re.compile(r"[^A-Za-z0-9._,=+@\[\]-]")
+
+
+def file_name(label: str, suffix: str) -> str:
+    """`label` + `suffix` as one file name inside its folder: every character outside
+    letters, digits and ._,=+@[]- (path separators above all) becomes '_'."""
+    name = _UNSAFE.sub("_", label)
+    if name.strip(".") == "":
+        raise InputError(f"{label!r} cannot be a file name")
+    return name + suffix
+
+
+# --------------------------------------------------------------------------- suites
+def label(group: str, choice: str, overrides: list[str]) -> str:
+    """`para[f=300]`: the config name plus the parameters overridden for that group."""
+    prefix = group + "."
+    params = [o.lstrip("+~")[len(prefix):] for o in overrides if o.lstrip("+~").startswith(prefix)]
+    return f"{choice}[{','.join(params)}]" if params else choice
+
+
+def suite_cells(suite: DictConfig) -> list[tuple[list[str], int, bool]]:
+    """(overrides, trials, recorded) for every cell of a suite's blocks (cross products of
+    methods x datasets x swept values)."""
+    cells = []
+    for block in suite.blocks:
+        sweep = dict(block.get("sweep") or {})
+        keys = list(sweep)
+        for m, d, *values in itertools.product(block.methods, block.datasets,
+                                               *(sweep[k] for k in keys)):
+            overrides = [f"method={m}", f"dataset={d}"] + [f"{k}={v}" for k, v in
+                                                           zip(keys, values)]
+            overrides += list(block.get("overrides") or [])
+            cells.append((overrides, int(block.get("trials") or suite.trials),
+                          bool(block.get("recorded", False))))
+    return cells
+
+
+def cell_labels(overrides: list[str]) -> tuple[str, str]:
+    """(method label, dataset label) of a suite cell's overrides (see suite_cells)."""
+    return (label("method", overrides[0].split("=", 1)[1], overrides),
+            label("dataset", overrides[1].split("=", 1)[1], overrides))
+
+
+# --------------------------------------------------------------------------- data
 #: Hopkins 155's categories, in the order of its tables (the data's README.txt); a row's
 #: category travels in its `run_params` (datasets/hopkins.py gives it, reports/realdata.py
 #: reads it).
 CATEGORIES = ("checkerboard", "traffic", "articulated")
 
 
+# --------------------------------------------------------------------------- source tree
 def git_output(*args: str) -> bytes | None:
     """What `git ARGS` prints in the harness's source tree, or None when git fails."""
     try:

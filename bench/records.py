@@ -22,12 +22,11 @@ import io
 import json
 import math
 import os
-import re
 from dataclasses import dataclass, field
 from importlib import metadata
 from pathlib import Path
 
-from bench.kernel import IDENTITY, git_output
+from bench.kernel import IDENTITY, file_name, git_output
 from bench.types import RESULT_COLUMNS, SCHEMA_VERSION, ConfigError, InputError
 
 EXTRA_COLUMNS = ("points_total", "ml_ratio", "completion_px", "ref_seconds", "method_params",
@@ -133,18 +132,6 @@ class Record:
                 v = repr(v)
             out[k] = v
         return out
-
-
-_UNSAFE = re.compile(r"[^A-Za-z0-9._,=+@\[\]-]")
-
-
-def file_name(label: str, suffix: str) -> str:
-    """`label` + `suffix` as one file name inside its folder: every character outside
-    letters, digits and ._,=+@[]- (path separators above all) becomes '_'."""
-    name = _UNSAFE.sub("_", label)
-    if name.strip(".") == "":
-        raise InputError(f"{label!r} cannot be a file name")
-    return name + suffix
 
 
 def scalar_info(info: dict) -> dict:

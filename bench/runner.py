@@ -22,7 +22,8 @@ from omegaconf.errors import MissingMandatoryValue
 from tqdm import tqdm
 
 from bench import guard, scoring
-from bench.records import (Record, ResultsFile, file_name, identity, one_line, scalar_info,
+from bench.kernel import file_name
+from bench.records import (Record, ResultsFile, identity, one_line, scalar_info,
                            sequence_digest)
 from bench.types import (MIN_POINTS, ConfigError, HarnessError, InputError, Method,
                          Reconstruction, Sequence, unmet_camera, unmet_needs)

@@ -1,7 +1,7 @@
 """After a suite's cells ran: its report, its paper figures, its regression check, its history.
 
 A suite config (bench/conf/suite/*.yaml) has `name`, `trials`, `blocks` (cross products of
-methods x datasets x swept values, see bench.app.suite_cells) and optionally
+methods x datasets x swept values, see bench.kernel.suite_cells) and optionally
 `paper` (kanatani2007 | christy1996: the paper's tables and figure), `baseline` (a file
 name under reports/baselines/: compare with it, write regression.csv and regression.md,
 exit 1 on a regression), `update_baseline` (write the baseline from this run instead),
@@ -28,13 +28,6 @@ from bench.types import InputError
 log = logging.getLogger(__name__)
 
 
-def baseline_path(name: str) -> Path:
-    from reports.regression import BASELINES
-
-    path = Path(name)
-    return path if path.is_absolute() or path.parent != Path(".") else BASELINES / path
-
-
 def thresholds(suite: DictConfig) -> dict:
     """The regression check's thresholds from the suite config (InputError if one is not a
     number >= 0): checked before the cells run, so that a typo does not cost a run."""
@@ -56,6 +49,7 @@ def finish_suite(suite: DictConfig, df: pd.DataFrame, out_dir: Path,
     from reports import regression
     from reports.history import provenance, record_run, write_page
     from reports.papers import write_paper
+    from reports.regression import baseline_path
     from reports.report import build
 
     if suite.get("paper"):

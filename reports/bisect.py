@@ -144,8 +144,8 @@ def _same(a: pd.DataFrame, b: pd.DataFrame) -> bool:
 def plan(folder: Path, store: Path | None = None, repo: Path | None = None) -> Plan:
     """Everything a bisection of run folder `folder` needs, or InputError saying what is
     missing (no moved cell, no history, no good run, not a git checkout, a dirty run)."""
-    from bench.app import cell_labels, suite_cells
-    from bench.suite import baseline_path
+    from bench.kernel import cell_labels, suite_cells
+    from reports.regression import baseline_path
     from omegaconf import OmegaConf
 
     folder = Path(folder)
@@ -342,7 +342,7 @@ def write(p: Plan, repo: Path, kept: Path) -> dict[str, str]:
     """The culprits into regression.csv, regression.md, the history store and its page,
     the forensics (folder `kept`) beside them, and report.html. Returns {cell name:
     "commit subject"}."""
-    from bench.suite import baseline_path
+    from reports.regression import baseline_path
     from reports.report import build
 
     named = {(c.method, c.dataset): p.commits[c.culprit] for c in p.cells}

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from bench.records import file_name
+from bench.kernel import file_name
 from reports.results import load_results
 
 FOLDER = "forensics"

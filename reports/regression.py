@@ -76,6 +76,12 @@ ROUNDING = 1e-9
 DIGITS = 10
 
 
+def baseline_path(name: str) -> Path:
+    """`suite.baseline`: a bare file name is one of BASELINES, a path is itself."""
+    path = Path(name)
+    return path if path.is_absolute() or path.parent != Path(".") else BASELINES / path
+
+
 def trial_table(results: pd.DataFrame) -> pd.DataFrame:
     """Per-trial accuracy rows (BASELINE_COLUMNS) of a results table: the cell's error
     metric (results.metric_for, per dataset), empty unless the trial was scored."""

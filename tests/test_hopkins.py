@@ -184,7 +184,7 @@ def test_leaderboard_puts_colmap_first_and_divides_by_it():
 
 
 def test_suites_cover_every_group_and_recorded_sequence():
-    from bench.app import suite_cells
+    from bench.kernel import suite_cells
 
     suites = CONF.parent / "suite"
     cells = suite_cells(OmegaConf.load(suites / "hopkins155.yaml"))

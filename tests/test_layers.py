@@ -44,6 +44,6 @@ def test_reports_import_only_the_kernel_of_the_harness(path):
 
 
 @pytest.mark.parametrize("name", sorted(KERNEL))
-def test_the_kernel_imports_nothing_of_the_project(name):
+def test_the_kernel_imports_nothing_else_of_the_project(name):
     path = ROOT / (name.replace(".", "/") + ".py")
-    assert project_imports(path) == set()
+    assert project_imports(path) <= KERNEL - {name}
