@@ -1,8 +1,9 @@
-"""What the harness and the reports both need, besides the types of bench/types.py: the
-identity and file names of result rows, the cells of a suite and their labels, the Hopkins
-155 categories, the git helper.
+"""What the harness and the reports both need besides the types (bench/types.py) and the
+scores (bench/scoring.py), the kernel's other two modules: the identity and file names of
+result rows, the cells of a suite and their labels, the Hopkins 155 categories, the git
+helper.
 
-Like bench/types.py, it imports nothing else of the project and nothing heavy, so that
+Like them, it imports nothing else of the project and nothing heavy, so that
 `reports` can read results (and rerun a suite's cells) without importing the harness, a
 method or a dataset.
 """

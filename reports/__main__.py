@@ -9,6 +9,7 @@
         [--add RESULTS ...]
     python -m reports docs RUN_FOLDER [--page docs/papers.md]
     python -m reports bisect RUN_FOLDER [--history FILE] [--repo DIR]
+    python -m reports leaderboard RESULTS [--out DIR]
 
 RESULTS is a results.csv, a run folder or a sweep folder. Exit status 0 on success,
 2 on bad input (one-line message), 1 on an internal error or a detected regression.
@@ -76,6 +77,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--add", type=Path, action="append", default=[],
                    help="record this results folder first (with its regression.csv)")
 
+    p = sub.add_parser("leaderboard", help="common-support leaderboard, profiles and ranks")
+    p.add_argument("results", type=Path)
+    p.add_argument("--out", type=Path, help="folder to write into (default: the results')")
+
     p = sub.add_parser("docs", help="put a paper suite's tables into a docs page")
     p.add_argument("folder", type=Path, help="the run folder of python -m bench suite=KIND")
     p.add_argument("--page", type=Path, default=Path("docs/papers.md"))
@@ -117,6 +122,10 @@ def run(args: argparse.Namespace) -> int:
         from reports.bisect import bisect_folder
 
         bisect_folder(args.folder, args.history, args.repo)
+        return 0
+    if args.command == "leaderboard":
+        from reports.leaderboard import write_leaderboard  # loads matplotlib
+        print(write_leaderboard(args.results, args.out)["md"].read_text())
         return 0
     results = load_results(args.results)
     if args.write_baseline:

@@ -1,6 +1,6 @@
 """The direction of imports (docs/architecture.md): the reports read results through the
-kernel (bench/types.py, bench/kernel.py) alone, and the kernel imports nothing else of the
-project. Read from the source with ast, so that a lazy import inside a function counts."""
+kernel (bench/types.py, bench/kernel.py, bench/scoring.py) alone, and the kernel imports
+nothing else of the project. Read from the source with ast, so that a lazy import inside a function counts."""
 import ast
 from pathlib import Path
 
@@ -8,7 +8,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("bench", "methods", "datasets", "reports")
-KERNEL = {"bench.types", "bench.kernel"}
+KERNEL = {"bench.types", "bench.kernel", "bench.scoring"}
 
 
 def project_imports(path: Path) -> set[str]:
