@@ -46,11 +46,17 @@ def label(group: str, choice: str, overrides: list[str]) -> str:
     return f"{choice}[{','.join(params)}]" if params else choice
 
 
-def suite_cells(suite: DictConfig) -> list[tuple[list[str], int, bool]]:
+def suite_cells(suite: DictConfig,
+                recorded: bool | None = None) -> list[tuple[list[str], int, bool]]:
     """(overrides, trials, recorded) for every cell of a suite's blocks (cross products of
-    methods x datasets x swept values)."""
+    methods x datasets x swept values); the recorded blocks only when `recorded` (default:
+    the suite's `recorded`, true unless set)."""
+    if recorded is None:
+        recorded = bool(suite.get("recorded", True))
     cells = []
     for block in suite.blocks:
+        if block.get("recorded", False) and not recorded:
+            continue
         sweep = dict(block.get("sweep") or {})
         keys = list(sweep)
         for m, d, *values in itertools.product(block.methods, block.datasets,

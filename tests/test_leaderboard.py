@@ -13,7 +13,7 @@ import pytest
 from scipy.linalg import orthogonal_procrustes
 
 from bench.conformance import model_sequence
-from bench.records import file_name
+from bench.kernel import file_name
 from bench.runner import run_trial, save_reconstruction
 from bench.scoring import score
 from bench.types import Reconstruction, Sequence, Truth
