@@ -122,7 +122,7 @@ def finish_sweep(config: DictConfig, failed: list[str]) -> int:
     if any(sweep_dir.glob("*/results.csv")):
         from reports.report import combine  # pandas and matplotlib: only when needed
 
-        report = combine(sweep_dir)
+        report = combine(sweep_dir, report=not (config.get("suite") or {}).get("map"))
         if config.get("suite") is not None:  # a sharded suite: its report and regression check
             from bench.suite import finish_suite
             from reports.results import load_results

@@ -7,7 +7,8 @@ name under reports/baselines/: compare with it, write regression.csv and regress
 exit 1 on a regression), `update_baseline` (write the baseline from this run instead),
 `accuracy_relative`, `accuracy_floor`, `speed_threshold`, `speed_threshold_long`
 (reports.regression), `history`
-(a history store to record every run of the suite in, e.g. `${history}`);
+(a history store to record every run of the suite in, e.g. `${history}`), `map` (true:
+the suite is a map, reports.map);
 and `shards` / `shard` to split the cells over the jobs of a multirun
 (`-m suite=nightly suite.shards=4 suite.shard=0,1,2,3`): job i runs every 4th cell from
 cell i, and the multirun's end (bench.callbacks) finishes the suite on the combined table,
@@ -49,7 +50,13 @@ def finish_suite(suite: DictConfig, df: pd.DataFrame, out_dir: Path,
                  history: str | None = None) -> int:
     """Check the baseline (or rewrite it), record the run in the history store (`history`,
     else the suite's own `history`), write the report with the verdict first (and paper
-    outputs). Returns the exit status: 1 on a regression, else 0."""
+    outputs). Returns the exit status: 1 on a regression, else 0. A map suite (`map: true`)
+    writes its map instead (reports.map: map.csv, map.html), not the report of every cell."""
+    if suite.get("map"):
+        from reports.map import write_map
+
+        print(f"map: {write_map(df, out_dir)['html']}")
+        return 0
     from reports import regression
     from reports.history import provenance, record_run, write_page
     from reports.papers import write_paper

@@ -71,13 +71,13 @@ class _Synthetic:
         M = integer(gen, "frames", self.frames, MIN_FRAMES)
         N = integer(gen, "points", self.points, MIN_POINTS)
         noise = number(gen, "noise", self.noise, 0.0, strict=False)
-        f = number(gen, "f", self.f, 0.0)
         radius = number(gen, "radius", self.radius, 0.0)
         size = _plain(self.image_size)
         if not isinstance(size, list) or len(size) != 2:
             raise ConfigError(f"{gen}: `image_size` must be [width, height] in pixels, "
                               f"got {self.image_size!r}")
         size = tuple(integer(gen, "image_size", v, 1) for v in size)
+        f = self.focal(size)
         if self.scene_seed is None:
             scene_rng = rng
         else:
@@ -87,6 +87,10 @@ class _Synthetic:
         meta = {"generator": gen, "params": self.params(), **extra}
         return render(gen, X, R, t, intrinsics(f, *size), size, noise, model, rng, meta,
                       self.hint)
+
+    def focal(self, size: tuple[int, int]) -> float:
+        """The focal length in px of an image of `size` (width, height)."""
+        return number(self.label, "f", self.f, 0.0)
 
     def poses(self, frames: int, X: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict]:
         """Poses R (M, 3, 3), t (M, 3) for the object X (N, 3), and extra meta."""
@@ -328,3 +332,110 @@ class Christy(_Synthetic):
                                  np.full(frames, z)])
         R = axis_rotation(axis, step * np.arange(frames))
         return R, t * diameter, {"diameter": diameter}
+
+
+@dataclass
+class Grid(_Synthetic):
+    """One point of the map's grid (suite=map): a motion family at a chosen perspective
+    strength, off-axis position, noise and share of missing entries.
+
+    - `depth_ratio`: the centroid's depth (its distance along the optical axis) over the
+      object's size (the ball's diameter, 2 * radius), at the closest frame: about 1 is
+      strong perspective (the nearest points at half the centroid's depth), large values
+      the weak-perspective limit;
+    - `f`: null keeps the object's image the same size at every depth_ratio (its radius
+      `image_radius` half-widths at the closest frame, so f = 2 * image_radius *
+      half-width * depth_ratio px): only the perspective strength changes, not the image
+      size against the noise; a number fixes the focal length instead;
+    - `offset`: the centroid's image, in units of the image half-width, at (offset, y)
+      from the principal point; y goes from -drift/2 to +drift/2 over the sequence
+      (approach and lateral), so the direction of the centroid's image turns by less the
+      farther off-axis it is (at offset 0 it passes through the principal point);
+    - `motion`: approach (the object comes from twice the closest depth to it on a straight
+      line while turning by `rotation`), lateral (at a fixed depth, moving along the image
+      y axis while turning), orbit (the camera circles the object, `arc` degrees at
+      `elevation`; the centroid's image stays at (offset, 0));
+    - `missing`: the share of entries (frame, point) missing, at most (frames - 3) / frames:
+      each track loses a run of frames at its start and/or its end (tracks that start late
+      or end early), every track seen in at least 3 frames; drawn from `rng` after the
+      noise, so the same trial differs between missing values only in what is dropped;
+    - `model`: the images' camera model, perspective or the exact orthographic, weak or
+      para images of the same scene (for tests: a model's own method is then exact).
+
+    Parameters (defaults): frames 11, points 50, noise 1.0 px, image_size [600, 600],
+    radius 1.0, scene_seed null, motion approach, depth_ratio 4.0, offset 0.3, drift 0.8,
+    missing 0.0, image_radius 0.2, f null, rotation [30, 40, 20] degrees, arc 60 degrees,
+    elevation 20 degrees, model perspective.
+    """
+
+    label: ClassVar[str] = "grid"
+    hint: ClassVar[str] = "increase `depth_ratio` or reduce `offset`, `drift` or `image_radius`"
+    MOTIONS: ClassVar[tuple[str, ...]] = ("approach", "lateral", "orbit")
+
+    f: float | None = None
+    motion: str = "approach"
+    depth_ratio: float = 4.0
+    offset: float = 0.3
+    drift: float = 0.8
+    missing: float = 0.0
+    image_radius: float = 0.2
+    rotation: Any = (30.0, 40.0, 20.0)
+    arc: float = 60.0
+    elevation: float = 20.0
+    model: str = "perspective"
+
+    def focal(self, size):
+        """The focal length in px (see the class docstring)."""
+        if self.f is not None:
+            return super().focal(size)
+        return (2.0 * number(self.label, "image_radius", self.image_radius, 0.0)
+                * size[0] / 2.0 * number(self.label, "depth_ratio", self.depth_ratio, 0.5))
+
+    def sequence(self, rng: np.random.Generator, model: str | None = None) -> Sequence:
+        seq = super().sequence(rng, model or self.model)
+        share = number(self.label, "missing", self.missing, 0.0, strict=False)
+        M, N = seq.frames, seq.points
+        if share > (M - 3) / M:
+            raise ConfigError(f"{self.label}: `missing` must be at most (frames - 3) / frames "
+                              f"= {(M - 3) / M:.3g} (every track seen in 3 frames), "
+                              f"got {share:g}")
+        if share > 0:
+            tracks = seq.tracks.copy()
+            tracks[~track_windows(rng, M, N, share)] = np.nan
+            seq = Sequence(seq.name, tracks, seq.K, truth=seq.truth, meta=seq.meta)
+        return seq
+
+    def poses(self, frames, X):
+        gen = self.label
+        if self.motion not in self.MOTIONS:
+            raise ConfigError(f"{gen}: `motion` must be one of {', '.join(self.MOTIONS)}, "
+                              f"got {self.motion!r}")
+        ratio = number(gen, "depth_ratio", self.depth_ratio, 0.5)
+        offset = number(gen, "offset", self.offset, 0.0, strict=False)
+        drift = number(gen, "drift", self.drift, 0.0, strict=False)
+        depth = 2.0 * self.radius * ratio
+        size = _plain(self.image_size)
+        per = size[0] / 2.0 / self.focal(size)  # camera x per image half-width, at depth 1
+        if self.motion == "orbit":
+            tilt = axis_rotation([1, 0, 0], number(gen, "elevation", self.elevation))
+            s = np.linspace(-0.5, 0.5, frames)
+            R = tilt @ axis_rotation([0, 1, 0], number(gen, "arc", self.arc) * s)
+            return R, np.tile([offset * per * depth, 0.0, depth], (frames, 1)), {}
+        far = 2.0 * depth if self.motion == "approach" else depth
+        start = np.array([offset * per * far, -drift / 2 * per * far, far])
+        end = np.array([offset * per * depth, drift / 2 * per * depth, depth])
+        R, t = line_motion(frames, start, end, vector(gen, "rotation", self.rotation, 3))
+        return R, t, {}
+
+
+def track_windows(rng: np.random.Generator, frames: int, points: int,
+                  share: float) -> np.ndarray:
+    """Observed mask (frames, points) with round(share * frames * points) entries missing:
+    the missing count spread evenly over the tracks (the remainder on random ones), each
+    track's split at random between a late start and an early end."""
+    total = round(share * frames * points)
+    lost = np.full(points, total // points)
+    lost[rng.permutation(points)[:total % points]] += 1
+    head = rng.integers(0, lost + 1)
+    m = np.arange(frames)[:, None]
+    return (m >= head) & (m < frames - (lost - head))

@@ -8,6 +8,7 @@
     python -m reports history [--history FILE] [--out FILE] [--baseline FILE]
         [--add RESULTS ...]
     python -m reports docs RUN_FOLDER [--page docs/papers.md]
+    python -m reports map FOLDER [--doc docs/map.md]
 
 RESULTS is a results.csv, a run folder or a sweep folder. Exit status 0 on success,
 2 on bad input (one-line message), 1 on an internal error or a detected regression.
@@ -78,6 +79,11 @@ def _parser() -> argparse.ArgumentParser:
     p = sub.add_parser("docs", help="put a paper suite's tables into a docs page")
     p.add_argument("folder", type=Path, help="the run folder of python -m bench suite=KIND")
     p.add_argument("--page", type=Path, default=Path("docs/papers.md"))
+
+    p = sub.add_parser("map", help="rebuild map.csv and map.html of a map run (suite=map)")
+    p.add_argument("folder", type=Path, help="the run or sweep folder of python -m bench "
+                   "suite=map")
+    p.add_argument("--doc", type=Path, help="also write this findings page (docs/map.md)")
     return parser
 
 
@@ -103,6 +109,11 @@ def run(args: argparse.Namespace) -> int:
         from reports.docs import include_tables  # loads matplotlib (reports.papers)
         for kind in include_tables(args.folder, args.page):
             print(f"{args.page}: {kind} table from {args.folder / (kind + '.md')}")
+        return 0
+    if args.command == "map":
+        from reports.map import build_map  # loads matplotlib
+        paths = build_map(args.folder, doc=args.doc)
+        print("\n".join(str(p) for p in paths.values()))
         return 0
     if args.command == "history":
         return show_history(args)

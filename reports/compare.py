@@ -88,13 +88,17 @@ def pairs(a_rows: pd.DataFrame, b_rows: pd.DataFrame, a: str, b: str, metric: st
     return joined.reset_index(drop=True)
 
 
+def paired_parts(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The paired differences a - b (n,) of extended reals as (c, f) parts (reports.stats):
+    a failure of one side only is +-1 in c, a failure of both sides 0."""
+    ca, fa = stats.parts(a)
+    cb, fb = stats.parts(b)
+    return ca - cb, fa - fb
+
+
 def _row(name: str, groups: list[pd.DataFrame], min_effect: float, resamples: int,
          seed: int) -> dict:
-    diffs = []
-    for g in groups:
-        ca, fa = stats.parts(g["a"].to_numpy())
-        cb, fb = stats.parts(g["b"].to_numpy())
-        diffs.append((ca - cb, fa - fb))  # a - b in parts: see the module docstring
+    diffs = [paired_parts(g["a"].to_numpy(), g["b"].to_numpy()) for g in groups]
     low, high = stats.mean_ci(diffs, 0.95, resamples, seed)
     c = np.concatenate([d[0] for d in diffs])
     f = np.concatenate([d[1] for d in diffs])

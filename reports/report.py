@@ -41,11 +41,12 @@ def build(path: str | Path, out: str | Path | None = None,
     return paths
 
 
-def combine(sweep_dir: str | Path) -> Path:
+def combine(sweep_dir: str | Path, report: bool = True) -> Path:
     """Combine the cells' results.csv below `sweep_dir` into `sweep_dir`/results.csv
-    (rows copied as text, cells in natural order) and build its report there.
+    (rows copied as text, cells in natural order) and build its report there (unless not
+    `report`: a map's cells have their own, reports.map).
 
-    Returns the path of the combined report.html.
+    Returns the path of the combined report.html (results.csv without the report).
     """
     sweep_dir = Path(sweep_dir)
     cells = cell_tables(sweep_dir)
@@ -54,4 +55,4 @@ def combine(sweep_dir: str | Path) -> Path:
     raw.to_csv(sweep_dir / RESULTS_FILE, index=False)
     log.info("combined %d results tables (%d rows) into %s", len(cells), len(raw),
              sweep_dir / RESULTS_FILE)
-    return build(sweep_dir)["html"]
+    return build(sweep_dir)["html"] if report else sweep_dir / RESULTS_FILE

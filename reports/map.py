@@ -1,0 +1,404 @@
+"""The map (suite=map): which method wins at every grid point, and by how much.
+
+A grid point is one dataset of the results (the `grid` generator at one choice of
+motion, depth_ratio, offset, noise and missing, read from its dataset_params). At each,
+every method ran on the same seeded trials, and so did COLMAP's bound (colmap with
+mode=bound: bundle adjustment from the truth, the maximum-likelihood ceiling). Per grid
+point and method (map.csv, COLUMNS):
+
+- mean, ci_low, ci_high: the mean shape_rms_mirror over the trials and its bootstrap 95%
+  interval, a failed trial counting as an infinite error (reports.stats);
+- ml_ratio: the mean over the trials of the method's shape_rms_mirror over the bound's
+  shape_rms on the same trial (what `ml_bound=true` adds to each record; here the bound
+  runs once per trial, as its own cells, instead of once per method);
+- verdict: `best` for the method with the lowest mean (fewest failures first, then the
+  lowest mean), exactly one per grid point where any method gave a shape; every other
+  method by the paired bootstrap of its difference to the best on the shared trials
+  (reports.compare) against the minimum effect e = RELATIVE x the best's mean + FLOOR:
+  `equivalent` (the interval within +-e), `worse` (above +e), `inconclusive` (neither);
+  `failed` when no trial of the method gave a shape.
+
+The pictures (map.html): the winner maps (the best method per grid point over two axes,
+small multiples over the others; lighter and hatched where another method is
+equivalent, the letters naming them), and heat maps of each method's ml_ratio and
+failure rate.
+"""
+from __future__ import annotations
+
+import base64
+import io
+import itertools
+import json
+import logging
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from matplotlib.figure import Figure
+
+from bench.types import InputError
+from reports import stats
+from reports.compare import paired_parts, verdict
+from reports.results import load_results
+
+log = logging.getLogger(__name__)
+
+AXES = ("motion", "depth_ratio", "offset", "noise", "missing")
+COLUMNS = [*AXES, "method", "trials", "failed", "mean", "ci_low", "ci_high", "diff",
+           "diff_low", "diff_high", "min_effect", "ml_ratio", "verdict"]
+METRIC = "shape_rms_mirror"
+RELATIVE = 0.05
+FLOOR = 0.0002
+MAP_FILE = "map.csv"
+HTML_FILE = "map.html"
+#: The winner maps' axis pairs (x, y); the other axes become the small multiples.
+PAIRS = (("depth_ratio", "offset"), ("depth_ratio", "noise"), ("depth_ratio", "missing"))
+#: One letter per method in the winner maps (others: their first letter).
+LETTERS = {"orthographic": "O", "weak": "W", "para": "P", "symmetric": "S",
+           "affine_iterative": "I", "colmap": "C"}
+COLORS = ("tab:gray", "tab:orange", "tab:green", "tab:purple", "tab:blue", "tab:red",
+          "tab:brown", "tab:pink", "tab:olive", "tab:cyan")
+
+
+def _params(df: pd.DataFrame, column: str) -> list[dict]:
+    """The parsed JSON of `column` per row (parsed once per distinct text)."""
+    parsed = {text: json.loads(text) if text else {} for text in df[column].unique()}
+    return [parsed[text] for text in df[column]]
+
+
+def bound_rows(df: pd.DataFrame) -> pd.Series:
+    """The rows of COLMAP's bound (a colmap method with mode=bound)."""
+    return pd.Series([p.get("mode") == "bound" and m.split("[", 1)[0] == "colmap"
+                      for p, m in zip(_params(df, "method_params"), df["method"])],
+                     index=df.index, dtype=bool)
+
+
+def grid_points(df: pd.DataFrame) -> pd.DataFrame:
+    """One row per dataset of the results: the dataset label and its grid axes."""
+    first = df.drop_duplicates("dataset")
+    params = _params(first, "dataset_params")
+    lacking = [a for a in AXES if any(a not in p for p in params)]
+    if lacking:
+        raise InputError(f"the results have datasets without {', '.join(lacking)}: not a map "
+                         "run (python -m bench suite=map)")
+    return pd.DataFrame([{"dataset": d, **{a: p[a] for a in AXES}}
+                         for d, p in zip(first["dataset"], params)])
+
+
+def _values(rows: pd.DataFrame, metric: str) -> pd.DataFrame:
+    """dataset, method, trial, seed, value (inf when failed) of the non-skipped rows that
+    have a score or failed."""
+    rows = rows[rows["status"] != "skipped"]
+    value = np.where(rows["status"] == "failed", np.inf, rows[metric].to_numpy(np.float64))
+    out = rows[["dataset", "method", "trial", "seed"]].assign(value=value)
+    out = out[~np.isnan(out["value"])]
+    dup = out.duplicated(["dataset", "method", "trial", "seed"])
+    if dup.any():
+        r = out[dup].iloc[0]
+        raise InputError(f"{r['method']} on {r['dataset']} has trial {r['trial']:g} twice; "
+                         "a map is made of one run")
+    return out
+
+
+def _point(wide: pd.DataFrame, bound: np.ndarray, methods: list[str], rel: float,
+           floor: float, resamples: int, seed: int) -> list[dict]:
+    """The rows of one grid point: wide (trials, methods) values (NaN: no trial), bound
+    (trials,) the bound's errors (NaN where it has none)."""
+    rows = []
+    for m in methods:
+        x = wide[m].to_numpy()
+        x = x[~np.isnan(x)]
+        low, high = stats.mean_ci([stats.parts(x)], 0.95, resamples, seed)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = wide[m].to_numpy() / bound
+        ratio = ratio[np.isfinite(ratio)]
+        rows.append({"method": m, "trials": len(x), "failed": int(np.isinf(x).sum()),
+                     "mean": stats.mean(x), "ci_low": low, "ci_high": high,
+                     "ml_ratio": float(ratio.mean()) if ratio.size else np.nan,
+                     "verdict": "failed" if not np.isfinite(x).any() else None})
+    ran = [r for r in rows if r["verdict"] is None]
+    if not ran:
+        return rows
+    def rank(r: dict) -> tuple:
+        c, f = stats.parts(wide[r["method"]].dropna().to_numpy())
+        return c.mean(), f.mean()
+    best = min(ran, key=rank)  # the first of equals: the methods' order
+    best["verdict"] = "best"
+    b = wide[best["method"]].to_numpy()
+    e = rel * float(np.mean(b[np.isfinite(b)])) + floor
+    for r in rows:
+        r["min_effect"] = e
+        if r["verdict"] is not None:
+            continue
+        a = wide[r["method"]].to_numpy()
+        shared = ~np.isnan(a) & ~np.isnan(b)
+        c, f = paired_parts(a[shared], b[shared])
+        r["diff_low"], r["diff_high"] = stats.mean_ci([(c, f)], 0.95, resamples, seed)
+        r["diff"] = float(stats.limit(c.sum(), f.mean()))
+        v = verdict(r["diff_low"], r["diff_high"], e)
+        r["verdict"] = v if v in ("equivalent", "worse") else "inconclusive"
+    return rows
+
+
+def map_table(df: pd.DataFrame, rel: float = RELATIVE, floor: float = FLOOR,
+              resamples: int = stats.RESAMPLES, seed: int = stats.SEED) -> pd.DataFrame:
+    """The verdict table (COLUMNS) of a map run's results: one row per grid point and
+    method (the bound's rows are only the ml_ratio's denominator)."""
+    if not (rel >= 0 and floor >= 0):
+        raise InputError(f"minimum effect: relative {rel}, floor {floor}; give numbers >= 0")
+    points = grid_points(df)
+    is_bound = bound_rows(df)
+    if not is_bound.any():
+        raise InputError("the results have no rows of COLMAP's bound (colmap, mode=bound), "
+                         "which ml_ratio divides by; run python -m bench suite=map")
+    values = _values(df[~is_bound], METRIC)
+    bound = _values(df[is_bound], "shape_rms").drop(columns="method")
+    bound = bound.set_index(["dataset", "trial", "seed"])["value"]
+    bound = bound.where(np.isfinite(bound))  # a failed bound: no ratio
+    methods = list(dict.fromkeys(values["method"]))
+    wide = values.pivot(index=["dataset", "trial", "seed"], columns="method", values="value")
+    wide = wide.reindex(columns=methods)
+    out = []
+    for point in points.itertuples(index=False):
+        if point.dataset not in wide.index:
+            continue
+        w = wide.loc[point.dataset]
+        b = bound.reindex(pd.MultiIndex.from_arrays(
+            [[point.dataset] * len(w), w.index.get_level_values(0),
+             w.index.get_level_values(1)])).to_numpy()
+        axes = {a: getattr(point, a) for a in AXES}
+        out += [{**axes, **r} for r in _point(w, b, methods, rel, floor, resamples, seed)]
+    return pd.DataFrame(out, columns=COLUMNS).sort_values(list(AXES), kind="stable",
+                                                          ignore_index=True)
+
+
+# --------------------------------------------------------------------------- pictures
+def _letter(method: str) -> str:
+    base = method.split("[", 1)[0]
+    return LETTERS.get(base, base[:1].upper())
+
+
+def _levels(table: pd.DataFrame, axis: str) -> list:
+    values = table[axis].unique().tolist()
+    return values if axis == "motion" else sorted(values)
+
+
+def _panels(table: pd.DataFrame, x: str, y: str) -> tuple[str | None, list, list[str], list]:
+    """The small multiples of a picture over axes x, y: (the column axis, its levels, the
+    row axes, the rows' level tuples); only axes with more than one value multiply."""
+    others = [a for a in AXES if a not in (x, y) and table[a].nunique() > 1]
+    col = others[0] if others else None
+    cols = _levels(table, col) if col else [None]
+    row_axes = others[1:]
+    rows = list(itertools.product(*(_levels(table, a) for a in row_axes))) or [()]
+    return col, cols, row_axes, rows
+
+
+def _select(table: pd.DataFrame, col: str | None, c, row_axes: list[str], r: tuple):
+    mask = np.ones(len(table), bool) if col is None else (table[col] == c).to_numpy()
+    for a, v in zip(row_axes, r):
+        mask = mask & (table[a] == v).to_numpy()
+    return table[mask]
+
+
+def _title(col, c, row_axes, r) -> str:
+    parts = ([] if col is None else [f"{col}={c}"]) + [f"{a}={v}" for a, v in zip(row_axes, r)]
+    return ", ".join(parts)
+
+
+def _png(fig: Figure) -> bytes:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=80)
+    return buf.getvalue()
+
+
+def winner_figure(table: pd.DataFrame, x: str, y: str) -> bytes:
+    """The winner map over axes x (columns of each panel) and y (rows), PNG bytes."""
+    methods = list(dict.fromkeys(table["method"]))
+    color = {m: COLORS[i % len(COLORS)] for i, m in enumerate(methods)}
+    col, cols, row_axes, rows = _panels(table, x, y)
+    xs, ys = _levels(table, x), _levels(table, y)
+    w, h = 0.45 * len(xs) + 0.9, 0.32 * len(ys) + 0.7
+    fig = Figure(figsize=(w * len(cols) + 0.5, h * len(rows) + 1.2), layout="constrained")
+    axes = np.atleast_2d(fig.subplots(len(rows), len(cols), squeeze=False))
+    for (i, r), (j, c) in itertools.product(enumerate(rows), enumerate(cols)):
+        ax = axes[i, j]
+        part = _select(table, col, c, row_axes, r)
+        for (xi, xv), (yi, yv) in itertools.product(enumerate(xs), enumerate(ys)):
+            cell = part[(part[x] == xv) & (part[y] == yv)]
+            best = cell[cell["verdict"] == "best"]
+            if best.empty:
+                ax.add_patch(_box(xi, yi, "white", hatch="xx"))
+                continue
+            m = best["method"].iloc[0]
+            equal = cell[cell["verdict"] == "equivalent"]["method"].tolist()
+            ax.add_patch(_box(xi, yi, color[m], alpha=0.45 if equal else 1.0,
+                              hatch="//" if equal else None))
+            ax.text(xi, yi, _letter(m) + "".join(_letter(e).lower() for e in equal),
+                    ha="center", va="center", fontsize=6.5)
+        ax.set_xlim(-0.5, len(xs) - 0.5)
+        ax.set_ylim(-0.5, len(ys) - 0.5)
+        ax.set_xticks(range(len(xs)), [f"{v:g}" for v in xs], fontsize=6, rotation=90)
+        ax.set_yticks(range(len(ys)), [f"{v:g}" if not isinstance(v, str) else v
+                                       for v in ys], fontsize=6)
+        ax.set_title(_title(col, c, row_axes, r), fontsize=7)
+        if i == len(rows) - 1:
+            ax.set_xlabel(x, fontsize=7)
+        if j == 0:
+            ax.set_ylabel(y, fontsize=7)
+    handles = [_box(0, 0, color[m]) for m in methods]
+    fig.legend(handles, [f"{_letter(m)} {m}" for m in methods], loc="outside upper center",
+               ncols=min(len(methods), 6), fontsize=8,
+               title="best method; lighter and hatched: others equivalent (lower-case "
+                     "letters); crossed: every method failed", title_fontsize=8)
+    return _png(fig)
+
+
+def _box(x, y, color, alpha=1.0, hatch=None):
+    from matplotlib.patches import Rectangle
+
+    return Rectangle((x - 0.5, y - 0.5), 1, 1, facecolor=color, alpha=alpha, hatch=hatch,
+                     edgecolor="white", linewidth=0.5)
+
+
+def heat_figure(table: pd.DataFrame, column: str, x: str = "depth_ratio",
+                y: str = "noise") -> bytes:
+    """Each method's `column` (ml_ratio: geometric mean; failure rate: mean) over axes x
+    and y, a panel per method (columns) and motion (rows), pooled over the other axes."""
+    methods = list(dict.fromkeys(table["method"]))
+    motions = _levels(table, "motion")
+    xs, ys = _levels(table, x), _levels(table, y)
+    ratio = column == "ml_ratio"
+    fig = Figure(figsize=(2.3 * len(methods) + 1.2, 1.9 * len(motions) + 0.8),
+                 layout="constrained")
+    axes = fig.subplots(len(motions), len(methods), squeeze=False)
+    image = None
+    for (i, motion), (j, m) in itertools.product(enumerate(motions), enumerate(methods)):
+        part = table[(table["motion"] == motion) & (table["method"] == m)]
+        grid = np.full((len(ys), len(xs)), np.nan)
+        for (xi, xv), (yi, yv) in itertools.product(enumerate(xs), enumerate(ys)):
+            cell = part[(part[x] == xv) & (part[y] == yv)]
+            if ratio:
+                v = cell["ml_ratio"].to_numpy()
+                v = v[np.isfinite(v) & (v > 0)]
+                grid[yi, xi] = np.exp(np.log(v).mean()) if v.size else np.nan
+            elif cell["trials"].sum():
+                grid[yi, xi] = cell["failed"].sum() / cell["trials"].sum()
+        ax = axes[i, j]
+        if ratio:
+            from matplotlib.colors import LogNorm
+
+            image = ax.imshow(grid, origin="lower", cmap="viridis", aspect="auto",
+                              norm=LogNorm(1.0, 10.0))
+        else:
+            image = ax.imshow(grid, origin="lower", cmap="Reds", vmin=0, vmax=1, aspect="auto")
+        for (yi, xi), v in np.ndenumerate(grid):
+            if np.isfinite(v):
+                ax.text(xi, yi, f"{v:.2g}" if ratio else f"{v:.0%}", ha="center", va="center",
+                        fontsize=5.5, color="white" if (ratio and v < 3) or (not ratio and v > 0.5)
+                        else "black")
+        ax.set_xticks(range(len(xs)), [f"{v:g}" for v in xs], fontsize=6, rotation=90)
+        ax.set_yticks(range(len(ys)), [f"{v:g}" for v in ys], fontsize=6)
+        ax.set_title(f"{m}, {motion}", fontsize=7)
+        if i == len(motions) - 1:
+            ax.set_xlabel(x, fontsize=7)
+        if j == 0:
+            ax.set_ylabel(y, fontsize=7)
+    label = ("ml_ratio: error over the ML bound's (geometric mean over the other axes)"
+             if ratio else "failure rate (over the other axes)")
+    fig.colorbar(image, ax=axes, shrink=0.6, label=label)
+    return _png(fig)
+
+
+# --------------------------------------------------------------------------- findings
+def wins(table: pd.DataFrame) -> pd.DataFrame:
+    """Per method: grid points where it is best, best or equivalent, worse, inconclusive,
+    failed, and its median ml_ratio; as counts over the grid points."""
+    counts = pd.crosstab(table["method"], table["verdict"]).reindex(
+        columns=["best", "equivalent", "worse", "inconclusive", "failed"], fill_value=0)
+    out = pd.DataFrame({"method": counts.index, "best": counts["best"].to_numpy(),
+                        "best_or_equivalent": (counts["best"] + counts["equivalent"]).to_numpy(),
+                        "worse": counts["worse"].to_numpy(),
+                        "inconclusive": counts["inconclusive"].to_numpy(),
+                        "failed": counts["failed"].to_numpy()})
+    ratio = table.groupby("method")["ml_ratio"]
+    out["ml_ratio_median"] = ratio.median().reindex(out["method"]).to_numpy()
+    out["ml_ratio_p90"] = ratio.quantile(0.9).reindex(out["method"]).to_numpy()
+    order = list(dict.fromkeys(table["method"]))
+    return out.set_index("method").reindex(order).reset_index()
+
+
+def wins_by(table: pd.DataFrame, axis: str) -> pd.DataFrame:
+    """Grid points won (best) per method and value of `axis`."""
+    best = table[table["verdict"] == "best"]
+    counts = pd.crosstab(best[axis], best["method"]).reindex(
+        columns=list(dict.fromkeys(table["method"])), fill_value=0)
+    counts = counts.reindex(_levels(table, axis), fill_value=0)
+    return counts.reset_index()
+
+
+# --------------------------------------------------------------------------- the page
+def _html(table: pd.DataFrame, figures: list[tuple[str, bytes]], rel: float, floor: float,
+          title: str) -> str:
+    from html import escape
+
+    points = table.drop_duplicates(list(AXES)).shape[0]
+    trials = int(table["trials"].max()) if len(table) else 0
+    parts = [f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'><title>"
+             f"{escape(title)}</title><style>body{{font-family:sans-serif;margin:2em;"
+             "max-width:95em}table{border-collapse:collapse;font-size:.9em;margin:.5em 0 1.5em}"
+             "th,td{border:1px solid #ccc;padding:.2em .6em;text-align:right}"
+             "th{background:#f0f0f0}img{max-width:100%}.note{color:#555}</style></head><body>",
+             f"<h1>{escape(title)}</h1>",
+             f"<p class='note'>{points} grid points, up to {trials} paired trials each; "
+             f"shape_rms_mirror, lower is better; verdicts against the best by paired "
+             f"bootstrap with a minimum effect of {rel:g} x the best's mean + {floor:g} "
+             f"(see map.csv, one row per grid point and method).</p>",
+             "<h2>Where each method wins</h2>",
+             wins(table).to_html(index=False, border=0, float_format=lambda v: f"{v:.3g}")]
+    for name, png in figures:
+        data = base64.b64encode(png).decode("ascii")
+        parts.append(f"<h2>{escape(name)}</h2><figure><img alt='{escape(name)}' "
+                     f"src='data:image/png;base64,{data}'></figure>")
+    return "\n".join(parts + ["</body></html>\n"])
+
+
+def figures(table: pd.DataFrame) -> list[tuple[str, bytes]]:
+    """(title, PNG) of every picture of the map."""
+    out = [(f"Winner map: {x} x {y}", winner_figure(table, x, y)) for x, y in PAIRS
+           if table[x].nunique() > 1 or table[y].nunique() > 1]
+    out.append(("ml_ratio: each method's error over the ML bound's", heat_figure(table,
+                                                                               "ml_ratio")))
+    out.append(("Failure rate", heat_figure(table, "failed")))
+    return out
+
+
+def write_map(df: pd.DataFrame, folder: str | Path, rel: float = RELATIVE,
+              floor: float = FLOOR, doc: str | Path | None = None) -> dict[str, Path]:
+    """map.csv and map.html of a map run's results into `folder` (and the findings page
+    `doc`); everything is computed before the first file is written."""
+    folder = Path(folder)
+    table = map_table(df, rel, floor)
+    texts = {folder / MAP_FILE: table.to_csv(index=False),
+             folder / HTML_FILE: _html(table, figures(table), rel, floor,
+                                       f"Which camera model wins where: {folder.resolve().name}")}
+    if doc is not None:
+        from reports.findings import page
+
+        texts[Path(doc)] = page(df, table, folder, rel, floor)
+    for path, text in texts.items():
+        tmp = path.with_name(path.name + ".tmp")
+        tmp.write_text(text, encoding="utf-8")
+        tmp.replace(path)
+    return {"csv": folder / MAP_FILE, "html": folder / HTML_FILE,
+            **({} if doc is None else {"doc": Path(doc)})}
+
+
+def build_map(path: str | Path, doc: str | Path | None = None) -> dict[str, Path]:
+    """map.csv and map.html (and the page `doc`) rebuilt from the results of a run or
+    sweep folder."""
+    path = Path(path)
+    folder = path if path.is_dir() else path.parent
+    return write_map(load_results(path), folder, doc=doc)
+
+
