@@ -40,12 +40,24 @@ def compose_method(name: str) -> DictConfig:
     return compose(config_name="config", overrides=[f"method={name}"]).method
 
 
+def block_sweep(suite: DictConfig, block: DictConfig) -> dict:
+    """A block's swept values: its `sweep`, or with `grid: true` the grid that `suite.grid`
+    names among `suite.grids` (ConfigError naming the valid ones)."""
+    if not block.get("grid"):
+        return dict(block.get("sweep") or {})
+    grids = suite.get("grids") or {}
+    if suite.get("grid") not in grids:
+        raise ConfigError(f"suite.grid={suite.get('grid')!r} is not valid; valid: "
+                          f"{', '.join(grids)}")
+    return dict(grids[suite.grid])
+
+
 def suite_cells(suite: DictConfig) -> list[tuple[list[str], int, bool]]:
     """(overrides, trials, recorded) for every cell of a suite's blocks (cross products of
     methods x datasets x swept values)."""
     cells = []
     for block in suite.blocks:
-        sweep = dict(block.get("sweep") or {})
+        sweep = block_sweep(suite, block)
         keys = list(sweep)
         for m, d, *values in itertools.product(block.methods, block.datasets,
                                                *(sweep[k] for k in keys)):

@@ -8,7 +8,8 @@ exit 1 on a regression), `update_baseline` (write the baseline from this run ins
 `accuracy_relative`, `accuracy_floor`, `speed_threshold`, `speed_threshold_long`
 (reports.regression), `history`
 (a history store to record every run of the suite in, e.g. `${history}`), `map` (true:
-the suite is a map, reports.map);
+the suite is a map, reports.map), `grids` and `grid` (a block with `grid: true` sweeps
+the grid that `grid` names among `grids`);
 and `shards` / `shard` to split the cells over the jobs of a multirun
 (`-m suite=nightly suite.shards=4 suite.shard=0,1,2,3`): job i runs every 4th cell from
 cell i, and the multirun's end (bench.callbacks) finishes the suite on the combined table,

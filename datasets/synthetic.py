@@ -432,10 +432,12 @@ def track_windows(rng: np.random.Generator, frames: int, points: int,
                   share: float) -> np.ndarray:
     """Observed mask (frames, points) with round(share * frames * points) entries missing:
     the missing count spread evenly over the tracks (the remainder on random ones), each
-    track's split at random between a late start and an early end."""
+    track's split between a late start and an early end stratified over the tracks in a
+    random order, so that the first and last frames, seen by the fewest, see about
+    points / (missing per track + 1) each (a completion needs 4 in every frame)."""
     total = round(share * frames * points)
     lost = np.full(points, total // points)
     lost[rng.permutation(points)[:total % points]] += 1
-    head = rng.integers(0, lost + 1)
+    head = ((rng.permutation(points) + 0.5) / points * (lost + 1)).astype(int)
     m = np.arange(frames)[:, None]
     return (m >= head) & (m < frames - (lost - head))

@@ -56,8 +56,8 @@ PAIRS = (("depth_ratio", "offset"), ("depth_ratio", "noise"), ("depth_ratio", "m
 #: One letter per method in the winner maps (others: their first letter).
 LETTERS = {"orthographic": "O", "weak": "W", "para": "P", "symmetric": "S",
            "affine_iterative": "I", "colmap": "C"}
-COLORS = ("tab:gray", "tab:orange", "tab:green", "tab:purple", "tab:blue", "tab:red",
-          "tab:brown", "tab:pink", "tab:olive", "tab:cyan")
+COLORS = ("tab:brown", "tab:orange", "tab:green", "tab:purple", "tab:blue", "tab:red",
+          "tab:pink", "tab:olive", "tab:cyan", "tab:gray")
 
 
 def _params(df: pd.DataFrame, column: str) -> list[dict]:
@@ -100,44 +100,69 @@ def _values(rows: pd.DataFrame, metric: str) -> pd.DataFrame:
     return out
 
 
-def _point(wide: pd.DataFrame, bound: np.ndarray, methods: list[str], rel: float,
-           floor: float, resamples: int, seed: int) -> list[dict]:
+def paired(a: np.ndarray, b: np.ndarray, min_effect: float, resamples: int = stats.RESAMPLES,
+           seed: int = stats.SEED) -> dict:
+    """The paired difference a - b over the trials both have (NaN: no trial): its mean,
+    bootstrap 95% interval and verdict (reports.compare: better, worse, equivalent,
+    inconclusive) against `min_effect`."""
+    shared = ~np.isnan(a) & ~np.isnan(b)
+    c, f = paired_parts(a[shared], b[shared])
+    low, high = stats.mean_ci([(c, f)], 0.95, resamples, seed)
+    return {"diff": float(stats.limit(c.sum(), f.mean())) if shared.any() else np.nan,
+            "diff_low": low, "diff_high": high, "verdict": verdict(low, high, min_effect)}
+
+
+def min_effect(best: np.ndarray, rel: float, floor: float) -> float:
+    """The minimum effect against a method's errors (rel x their finite mean + floor)."""
+    return rel * float(np.mean(best[np.isfinite(best)])) + floor
+
+
+def _point(wide: pd.DataFrame, bound: np.ndarray, rel: float, floor: float, resamples: int,
+           seed: int) -> list[dict]:
     """The rows of one grid point: wide (trials, methods) values (NaN: no trial), bound
     (trials,) the bound's errors (NaN where it has none)."""
     rows = []
-    for m in methods:
+    for m in wide.columns:
         x = wide[m].to_numpy()
         x = x[~np.isnan(x)]
         low, high = stats.mean_ci([stats.parts(x)], 0.95, resamples, seed)
         with np.errstate(divide="ignore", invalid="ignore"):
             ratio = wide[m].to_numpy() / bound
         ratio = ratio[np.isfinite(ratio)]
-        rows.append({"method": m, "trials": len(x), "failed": int(np.isinf(x).sum()),
+        c, f = stats.parts(x)
+        rows.append({"method": m, "trials": len(x), "failed": int(c.sum()),
                      "mean": stats.mean(x), "ci_low": low, "ci_high": high,
                      "ml_ratio": float(ratio.mean()) if ratio.size else np.nan,
-                     "verdict": "failed" if not np.isfinite(x).any() else None})
+                     "rank": (c.mean(), f.mean()) if len(x) else None,
+                     "verdict": None if np.isfinite(x).any() else "failed"})
     ran = [r for r in rows if r["verdict"] is None]
-    if not ran:
-        return rows
-    def rank(r: dict) -> tuple:
-        c, f = stats.parts(wide[r["method"]].dropna().to_numpy())
-        return c.mean(), f.mean()
-    best = min(ran, key=rank)  # the first of equals: the methods' order
-    best["verdict"] = "best"
-    b = wide[best["method"]].to_numpy()
-    e = rel * float(np.mean(b[np.isfinite(b)])) + floor
-    for r in rows:
-        r["min_effect"] = e
-        if r["verdict"] is not None:
-            continue
-        a = wide[r["method"]].to_numpy()
-        shared = ~np.isnan(a) & ~np.isnan(b)
-        c, f = paired_parts(a[shared], b[shared])
-        r["diff_low"], r["diff_high"] = stats.mean_ci([(c, f)], 0.95, resamples, seed)
-        r["diff"] = float(stats.limit(c.sum(), f.mean()))
-        v = verdict(r["diff_low"], r["diff_high"], e)
-        r["verdict"] = v if v in ("equivalent", "worse") else "inconclusive"
+    if ran:
+        best = min(ran, key=lambda r: r["rank"])  # the first of equals: the methods' order
+        best["verdict"] = "best"
+        b = wide[best["method"]].to_numpy()
+        e = min_effect(b, rel, floor)
+        for r in rows:
+            r["min_effect"] = e
+            if r["verdict"] is None:
+                r.update(paired(wide[r["method"]].to_numpy(), b, e, resamples, seed))
+                if r["verdict"] not in ("equivalent", "worse"):
+                    r["verdict"] = "inconclusive"  # (better than the best cannot be)
     return rows
+
+
+def point_values(df: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame, pd.Series]:
+    """(the grid points, the methods' values wide: index (dataset, trial, seed), a column
+    per method, inf for a failed trial, the bound's shape_rms per (dataset, trial, seed))."""
+    points = grid_points(df)
+    is_bound = bound_rows(df)
+    if not is_bound.any():
+        raise InputError("the results have no rows of COLMAP's bound (colmap, mode=bound), "
+                         "which ml_ratio divides by; run python -m bench suite=map")
+    values = _values(df[~is_bound], METRIC)
+    bound = _values(df[is_bound], "shape_rms").set_index(["dataset", "trial", "seed"])["value"]
+    wide = values.pivot(index=["dataset", "trial", "seed"], columns="method", values="value")
+    wide = wide.reindex(columns=list(dict.fromkeys(values["method"])))
+    return points, wide, bound.where(np.isfinite(bound))  # a failed bound: no ratio
 
 
 def map_table(df: pd.DataFrame, rel: float = RELATIVE, floor: float = FLOOR,
@@ -146,28 +171,15 @@ def map_table(df: pd.DataFrame, rel: float = RELATIVE, floor: float = FLOOR,
     method (the bound's rows are only the ml_ratio's denominator)."""
     if not (rel >= 0 and floor >= 0):
         raise InputError(f"minimum effect: relative {rel}, floor {floor}; give numbers >= 0")
-    points = grid_points(df)
-    is_bound = bound_rows(df)
-    if not is_bound.any():
-        raise InputError("the results have no rows of COLMAP's bound (colmap, mode=bound), "
-                         "which ml_ratio divides by; run python -m bench suite=map")
-    values = _values(df[~is_bound], METRIC)
-    bound = _values(df[is_bound], "shape_rms").drop(columns="method")
-    bound = bound.set_index(["dataset", "trial", "seed"])["value"]
-    bound = bound.where(np.isfinite(bound))  # a failed bound: no ratio
-    methods = list(dict.fromkeys(values["method"]))
-    wide = values.pivot(index=["dataset", "trial", "seed"], columns="method", values="value")
-    wide = wide.reindex(columns=methods)
+    points, wide, bound = point_values(df)
     out = []
     for point in points.itertuples(index=False):
         if point.dataset not in wide.index:
             continue
         w = wide.loc[point.dataset]
-        b = bound.reindex(pd.MultiIndex.from_arrays(
-            [[point.dataset] * len(w), w.index.get_level_values(0),
-             w.index.get_level_values(1)])).to_numpy()
+        b = bound.reindex([(point.dataset, t, s) for t, s in w.index]).to_numpy()
         axes = {a: getattr(point, a) for a in AXES}
-        out += [{**axes, **r} for r in _point(w, b, methods, rel, floor, resamples, seed)]
+        out += [{**axes, **r} for r in _point(w, b, rel, floor, resamples, seed)]
     return pd.DataFrame(out, columns=COLUMNS).sort_values(list(AXES), kind="stable",
                                                           ignore_index=True)
 
@@ -208,7 +220,7 @@ def _title(col, c, row_axes, r) -> str:
 
 def _png(fig: Figure) -> bytes:
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=80)
+    fig.savefig(buf, format="png", dpi=100)
     return buf.getvalue()
 
 
@@ -218,8 +230,9 @@ def winner_figure(table: pd.DataFrame, x: str, y: str) -> bytes:
     color = {m: COLORS[i % len(COLORS)] for i, m in enumerate(methods)}
     col, cols, row_axes, rows = _panels(table, x, y)
     xs, ys = _levels(table, x), _levels(table, y)
-    w, h = 0.45 * len(xs) + 0.9, 0.32 * len(ys) + 0.7
-    fig = Figure(figsize=(w * len(cols) + 0.5, h * len(rows) + 1.2), layout="constrained")
+    w, h = 0.45 * len(xs) + 0.9, 0.3 * len(ys) + 0.8
+    fig = Figure(figsize=(max(w * len(cols) + 0.5, 7.0), h * len(rows) + 1.3),
+                 layout="constrained")
     axes = np.atleast_2d(fig.subplots(len(rows), len(cols), squeeze=False))
     for (i, r), (j, c) in itertools.product(enumerate(rows), enumerate(cols)):
         ax = axes[i, j]
@@ -235,7 +248,7 @@ def winner_figure(table: pd.DataFrame, x: str, y: str) -> bytes:
             ax.add_patch(_box(xi, yi, color[m], alpha=0.45 if equal else 1.0,
                               hatch="//" if equal else None))
             ax.text(xi, yi, _letter(m) + "".join(_letter(e).lower() for e in equal),
-                    ha="center", va="center", fontsize=6.5)
+                    ha="center", va="center", fontsize=7)
         ax.set_xlim(-0.5, len(xs) - 0.5)
         ax.set_ylim(-0.5, len(ys) - 0.5)
         ax.set_xticks(range(len(xs)), [f"{v:g}" for v in xs], fontsize=6, rotation=90)
@@ -248,9 +261,10 @@ def winner_figure(table: pd.DataFrame, x: str, y: str) -> bytes:
             ax.set_ylabel(y, fontsize=7)
     handles = [_box(0, 0, color[m]) for m in methods]
     fig.legend(handles, [f"{_letter(m)} {m}" for m in methods], loc="outside upper center",
-               ncols=min(len(methods), 6), fontsize=8,
-               title="best method; lighter and hatched: others equivalent (lower-case "
-                     "letters); crossed: every method failed", title_fontsize=8)
+               ncols=min(len(methods), 3), fontsize=8,
+               title="the best method (its letter); lighter and hatched: others equivalent\n"
+                     "(their lower-case letters); crossed: every method failed",
+               title_fontsize=8)
     return _png(fig)
 
 
@@ -304,8 +318,7 @@ def heat_figure(table: pd.DataFrame, column: str, x: str = "depth_ratio",
             ax.set_xlabel(x, fontsize=7)
         if j == 0:
             ax.set_ylabel(y, fontsize=7)
-    label = ("ml_ratio: error over the ML bound's (geometric mean over the other axes)"
-             if ratio else "failure rate (over the other axes)")
+    label = "ml_ratio (geometric mean)" if ratio else "failure rate"
     fig.colorbar(image, ax=axes, shrink=0.6, label=label)
     return _png(fig)
 
@@ -385,7 +398,7 @@ def write_map(df: pd.DataFrame, folder: str | Path, rel: float = RELATIVE,
     if doc is not None:
         from reports.findings import page
 
-        texts[Path(doc)] = page(df, table, folder, rel, floor)
+        texts[Path(doc)] = page(df, table, rel, floor)
     for path, text in texts.items():
         tmp = path.with_name(path.name + ".tmp")
         tmp.write_text(text, encoding="utf-8")

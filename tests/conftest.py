@@ -25,3 +25,21 @@ def data_root() -> str:
     except ConfigError as exc:
         pytest.skip(f"{exc} (these tests need every dataset: python -m datasets fetch all)")
     return str(resolve_root())
+
+
+#: The small map grid as the tests run it (tests/test_map.py, tests/test_slurm.py).
+SMALL_MAP = ["suite=map", "suite.grid=small", "suite.trials=4"]
+
+
+@pytest.fixture(scope="session")
+def small_map(tmp_path_factory):
+    """The run folder of the small map grid, run once, unsharded."""
+    import subprocess
+    import sys
+
+    out = tmp_path_factory.mktemp("small-map")
+    r = subprocess.run([sys.executable, "-m", "bench", *SMALL_MAP, "progress=false",
+                        f"out_root={out}", f"hydra.run.dir={out / 'run'}"],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    return out / "run"

@@ -1,0 +1,187 @@
+"""The map (suite=map): the grid generator, the verdicts on a hand-made table, and the
+physics of the small grid through the command line."""
+import itertools
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from omegaconf import OmegaConf
+
+from bench import scoring
+from bench.runner import prepare
+from bench.types import ConfigError
+from datasets.synthetic import Grid
+from methods.orthographic import Orthographic
+from methods.para import Para
+from methods.weak import Weak
+from reports.map import COLUMNS, map_table
+
+ROOT = Path(__file__).resolve().parents[1]
+SUITE = OmegaConf.load(ROOT / "bench" / "conf" / "suite" / "map.yaml")
+AXES = ("motion", "depth_ratio", "offset", "noise", "missing")
+
+
+def points(grid: str) -> list[dict]:
+    values = {k.split(".", 1)[1]: list(v) for k, v in SUITE.grids[grid].items()}
+    return [dict(zip(values, p)) for p in itertools.product(*values.values())]
+
+
+# --------------------------------------------------------------------------- generator
+def corners() -> list[dict]:
+    """The default grid's extremes in every axis but the noise."""
+    grid = {k.split(".", 1)[1]: list(v) for k, v in SUITE.grids.default.items()}
+    return [dict(motion=m, depth_ratio=d, offset=o, missing=x) for m, d, o, x in
+            itertools.product(grid["motion"], grid["depth_ratio"][::len(grid["depth_ratio"]) - 1],
+                              grid["offset"][::len(grid["offset"]) - 1],
+                              grid["missing"][::len(grid["missing"]) - 1])]
+
+
+@pytest.mark.parametrize(("model", "method"), [("orthographic", Orthographic()),
+                                               ("weak", Weak()), ("para", Para())])
+def test_a_models_own_method_is_exact_on_its_images_at_every_grid_point(model, method):
+    for k, point in enumerate(points("small") + corners()):
+        params = {**point, "noise": 0.0, "model": model}
+        seq = Grid(**params).sequence(np.random.default_rng(k))
+        prep = prepare(seq, method, "complete")  # as the map: completion where missing
+        error = scoring.score(prep.scored, method.reconstruct(prep.given))["shape_rms_mirror"]
+        assert error < 1e-8, (params, error)
+
+
+def test_the_grid_parameters_mean_what_they_say():
+    # depth_ratio 3 of a ball of radius 1: the closest centroid depth 6 (approach: from 12);
+    # f = 2 * 0.2 * 300 * 3 = 360 px; the centroid's image at (0.25, -+0.4) half-widths
+    g = Grid(motion="approach", depth_ratio=3.0, offset=0.25, noise=0.0)
+    seq = g.sequence(np.random.default_rng(0))
+    t = seq.truth.t
+    assert t[-1, 2] == pytest.approx(6.0) and t[0, 2] == pytest.approx(12.0)
+    assert seq.K[0, 0] == pytest.approx(360.0)
+    centre = seq.K[0, 0] * t[:, :2] / t[:, 2:]  # the centroid's image from the principal point
+    assert centre[0] == pytest.approx([75.0, -120.0]) and centre[-1] == pytest.approx([75.0, 120.0])
+    lateral = Grid(motion="lateral", depth_ratio=3.0).sequence(np.random.default_rng(0))
+    assert np.allclose(lateral.truth.t[:, 2], 6.0)
+    orbit = Grid(motion="orbit", depth_ratio=3.0, offset=0.5).sequence(np.random.default_rng(0))
+    assert np.allclose(orbit.K[0, 0] * orbit.truth.t[:, 0] / orbit.truth.t[:, 2], 150.0)
+    assert Grid(f=500.0).sequence(np.random.default_rng(0)).K[0, 0] == 500.0
+
+
+def test_missing_entries_are_the_share_asked_and_only_dropped():
+    full = Grid(missing=0.0).sequence(np.random.default_rng(3)).tracks
+    tracks = Grid(missing=0.3).sequence(np.random.default_rng(3)).tracks
+    seen = ~np.isnan(tracks[..., 0])
+    assert (~seen).sum() == round(0.3 * 11 * 50)  # 165 entries
+    assert seen.sum(axis=0).min() >= 3
+    runs = np.diff(seen.astype(int), axis=0)
+    assert ((runs == 1).sum(axis=0) <= 1).all() and ((runs == -1).sum(axis=0) <= 1).all()
+    assert np.array_equal(tracks[seen], full[seen])  # the same trial, entries dropped
+
+
+@pytest.mark.parametrize(("params", "words"), [
+    (dict(motion="spiral"), ("motion", "approach, lateral, orbit")),
+    (dict(depth_ratio=0.5), ("depth_ratio", "> 0.5")),
+    (dict(missing=0.8), ("missing", "0.727")),
+    (dict(offset=-0.1), ("offset", ">= 0")),
+    (dict(offset=0.9, depth_ratio=1.25), ("leaves the 600x600 image", "depth_ratio")),
+    (dict(model="affine"), ("camera model", "para")),
+])
+def test_bad_grid_parameters_are_config_errors_naming_them(params, words):
+    with pytest.raises(ConfigError) as err:
+        Grid(**params).sequence(np.random.default_rng(0))
+    assert all(w in str(err.value) for w in words), str(err.value)
+
+
+# --------------------------------------------------------------------------- verdicts
+def results(errors: dict, bound: float = 0.5, point: dict | None = None) -> pd.DataFrame:
+    """A results table of one grid point: errors {method: [per trial; inf = failed]}."""
+    point = point or dict(motion="approach", depth_ratio=2.0, offset=0.1, noise=1.0,
+                          missing=0.0)
+    params = OmegaConf.to_container(OmegaConf.create(point))
+    label = f"grid[{point['motion']},{point['depth_ratio']}]"
+    rows = []
+    for method, values in [*errors.items(), ("colmap[mode=bound]", [bound] * 6)]:
+        for k, v in enumerate(values):
+            rows.append({"method": method, "dataset": label, "trial": k, "seed": 0,
+                         "status": "failed" if np.isinf(v) else "ok",
+                         "shape_rms_mirror": np.nan if np.isinf(v) else v,
+                         "shape_rms": np.nan if np.isinf(v) else v,
+                         "method_params": '{"mode": "bound"}' if method.startswith("colmap")
+                         else "{}", "dataset_params": pd.Series(params).to_json()})
+    return pd.DataFrame(rows)
+
+
+A = np.array([1.0, 1.1, 0.9, 1.0, 1.05, 0.95])
+
+
+def test_verdicts_on_a_hand_made_table():
+    df = results({
+        "a": A,
+        "b": A + [0.01, -0.01, 0.0, 0.01, -0.01, 0.0],   # within 0.05 x 1.0 + 0.0002
+        "c": A + [0.5, 0.52, 0.48, 0.5, 0.5, 0.5],        # above it on every resample
+        "d": A + [0.4, -0.3, 0.4, -0.3, 0.4, -0.3],       # resampled means -0.18 .. 0.28
+        "e": [np.inf] * 6,                                 # no shape
+        "f": [np.inf, *(A[1:] - 0.5)],                     # lower errors, one failure
+    })
+    table = map_table(df).set_index("method")
+    assert list(table.columns) == [c for c in COLUMNS if c != "method"]
+    assert table["verdict"].to_dict() == {"a": "best", "b": "equivalent", "c": "worse",
+                                          "d": "inconclusive", "e": "failed",
+                                          "f": "inconclusive"}
+    assert table.loc["a", "min_effect"] == pytest.approx(0.05 * 1.0 + 0.0002)
+    assert table.loc["a", "ml_ratio"] == pytest.approx(2.0)   # mean of A / 0.5
+    assert table.loc["c", "ml_ratio"] == pytest.approx(3.0)   # mean of (A + 0.5) / 0.5
+    assert table.loc["c", "mean"] == pytest.approx(1.5)
+    assert table.loc["c", "diff"] == pytest.approx(0.5)
+    assert table.loc["e", "failed"] == 6 and table.loc["f", "failed"] == 1
+    assert table.loc["f", "diff_high"] == np.inf and table.loc["f", "diff_low"] == -0.5
+    assert (table["trials"] == 6).all()
+
+
+def test_no_best_where_every_method_failed_and_ties_go_to_the_first():
+    failed = results({"a": [np.inf] * 6, "b": [np.inf] * 6})
+    assert set(map_table(failed)["verdict"]) == {"failed"}
+    tie = map_table(results({"a": A, "b": A.copy()}))
+    assert tie["verdict"].tolist() == ["best", "equivalent"]
+    assert tie.loc[1, ["diff", "diff_low", "diff_high"]].tolist() == [0.0, 0.0, 0.0]
+
+
+# --------------------------------------------------------------------------- the suite
+@pytest.mark.slow
+def test_the_small_map_shows_the_physics(small_map):
+    table = pd.read_csv(small_map / "map.csv")
+    assert (small_map / "map.html").stat().st_size > 10_000
+    assert {"motion", "depth_ratio", "offset", "noise", "missing", "method", "trials", "failed",
+            "mean", "ci_low", "ci_high", "ml_ratio", "verdict"} <= set(table.columns)
+    assert len(table) == len(points("small")) * 5
+    assert (table.groupby(list(AXES))["verdict"].apply(lambda v: (v == "best").sum()) == 1).all()
+    strongest = table[(table["motion"] == "approach")
+                      & (table["depth_ratio"] == table["depth_ratio"].min())]
+    verdicts = strongest.groupby("method")["verdict"].apply(set)
+    assert verdicts["orthographic"] == {"worse"}
+    assert verdicts["affine_iterative"] <= {"best", "equivalent"}
+    # symmetric refuses orbit (the centroid's image stays put): no shape there
+    assert set(table[(table["motion"] == "orbit") & (table["method"] == "symmetric")
+                     & (table["missing"] == 0)]["verdict"]) == {"failed"}
+
+
+@pytest.mark.slow
+def test_the_map_rebuilds_from_its_results_and_its_ml_ratio_is_the_runners(small_map,
+                                                                           tmp_path):
+    before = (small_map / "map.csv").read_bytes()
+    r = subprocess.run([sys.executable, "-m", "reports", "map", str(small_map)],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert (small_map / "map.csv").read_bytes() == before
+    point = ["dataset.motion=approach", "dataset.depth_ratio=1.25", "dataset.offset=0.1",
+             "dataset.noise=0.5", "dataset.missing=0.25"]
+    r = subprocess.run([sys.executable, "-m", "bench", "method=weak", "dataset=grid", *point,
+                        "missing=complete", "ml_bound=true", "trials=4", "progress=false",
+                        f"out_root={tmp_path}", f"hydra.run.dir={tmp_path / 'run'}"],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-3000:]
+    runner = pd.read_csv(tmp_path / "run" / "results.csv")["ml_ratio"].mean()
+    table = pd.read_csv(small_map / "map.csv")
+    row = table[(table["method"] == "weak") & (table["motion"] == "approach")
+                & (table["depth_ratio"] == 1.25) & (table["missing"] == 0.25)]
+    assert row["ml_ratio"].item() == pytest.approx(runner, rel=1e-9)
