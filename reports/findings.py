@@ -3,8 +3,12 @@ bound, and the two papers' claims held against the map (python -m reports map FO
 --doc docs/map.md). Every number on the page comes from the run's results."""
 from __future__ import annotations
 
+import textwrap
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
+from omegaconf import OmegaConf
 
 from reports import map as grid_map
 from reports.tables import markdown_table
@@ -112,9 +116,29 @@ def _wins_text(table: pd.DataFrame) -> str:
     return "\n".join(lines)
 
 
-def page(df: pd.DataFrame, table: pd.DataFrame, rel: float, floor: float) -> str:
-    """The text of docs/map.md from a map run's results `df` and its map table."""
+def run_grid(folder: Path) -> str:
+    """The grid (suite.grid) of the map run in `folder` (a run, or a sweep's first job),
+    from its config.yaml; "default" when there is none."""
+    for config in [folder / "config.yaml", *sorted(folder.glob("*/config.yaml"))]:
+        if config.is_file():
+            return str(OmegaConf.load(config).get("suite", {}).get("grid", "default"))
+    return "default"
+
+
+def _wrapped(text: str) -> str:
+    """Prose paragraphs wrapped at 90 columns; code blocks, tables and comments kept."""
+    if text.startswith(("```", "|", "<!--", "#")) or "\n|" in text or "\n- " in text:
+        return text
+    return textwrap.fill(text, 90, break_on_hyphens=False) + ("\n" if text.endswith("\n")
+                                                            else "")
+
+
+def page(df: pd.DataFrame, table: pd.DataFrame, rel: float, floor: float,
+         grid: str = "default") -> str:
+    """The text of docs/map.md from a map run's results `df` and its map table, a run of
+    the grid named `grid`."""
     command = COMMAND
+    run = RUN if grid == "default" else RUN.replace("suite=map", f"suite=map suite.grid={grid}")
     points = table.drop_duplicates(list(grid_map.AXES))
     trials = int(table["trials"].max())
     axes = "\n".join(f"- `{a}`: {_values(grid_map._levels(points, a))}" for a in grid_map.AXES)
@@ -147,14 +171,17 @@ def page(df: pd.DataFrame, table: pd.DataFrame, rel: float, floor: float) -> str
         "of its difference to the best against a minimum effect of "
         f"{rel:g} x the best's mean + {floor:g}, or `failed` when it gave no shape "
         "(`reports/map.py`).\n",
-        "This page is generated from the default grid's run by the second of these commands "
-        "(the first is the map sharded over two local processes; on a Slurm cluster use "
-        "`hydra/launcher=submitit_slurm`, see [clusters](clusters.md); `resume=true` "
-        "continues an interrupted map):\n",
-        f"```\n{RUN}\n{command}\n```\n",
+        f"This page is generated from a run of the `{grid}` grid by the second of these "
+        "commands (the first is the map sharded over two local processes; on a Slurm "
+        "cluster use `hydra/launcher=submitit_slurm`, see [clusters](clusters.md); "
+        "`resume=true` continues an interrupted map). The grids are in "
+        "`bench/conf/suite/map.yaml`: `default` (1008 points), `medium` (168) and "
+        "`small` (8).\n",
+        f"```\n{run}\n{command}\n```\n",
         f"The grid: {len(points)} grid points, {trials} paired trials each, 11 frames of "
         f"50 points, a 600 x 600 image; the methods' own time (`seconds`) summed to "
-        f"{seconds:.0f} s.\n\n{axes}\n",
+        f"{seconds:.0f} s.\n",
+        f"{axes}\n",
         "`depth_ratio` is the centroid's closest depth over the object's diameter (about 1: "
         "strong perspective; 80: the weak-perspective limit); the focal length grows with "
         "it so that the object's image keeps its size (a radius of 0.2 image half-widths), "
@@ -224,7 +251,7 @@ def page(df: pd.DataFrame, table: pd.DataFrame, rel: float, floor: float) -> str
         "heat maps of each method's `ml_ratio` and failure rate. `python -m reports map "
         "FOLDER` rebuilds both from the results of a run or sweep folder.\n",
     ]
-    return "\n".join(sections)
+    return "\n".join(_wrapped(text) for text in sections)
 
 
 def _iterations(rows: pd.DataFrame) -> pd.DataFrame:

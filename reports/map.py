@@ -396,9 +396,9 @@ def write_map(df: pd.DataFrame, folder: str | Path, rel: float = RELATIVE,
              folder / HTML_FILE: _html(table, figures(table), rel, floor,
                                        f"Which camera model wins where: {folder.resolve().name}")}
     if doc is not None:
-        from reports.findings import page
+        from reports.findings import page, run_grid
 
-        texts[Path(doc)] = page(df, table, rel, floor)
+        texts[Path(doc)] = page(df, table, rel, floor, run_grid(folder))
     for path, text in texts.items():
         tmp = path.with_name(path.name + ".tmp")
         tmp.write_text(text, encoding="utf-8")

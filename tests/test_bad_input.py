@@ -222,6 +222,9 @@ CASES = {
     "config-unknown-method": config("method=nosuch", where=("nosuch", "weak")),
     "config-unknown-dataset": config("dataset=nosuch", where=("nosuch", "approach")),
     "config-file-without-path": config("dataset=file", where=("path",)),
+    "config-grid-motion": config("dataset=grid", "dataset.motion=spiral",
+                                 where=("motion", "approach, lateral, orbit")),
+    "config-map-grid": config("suite=map", "suite.grid=big", where=("big", "small")),
 }
 
 

@@ -1,7 +1,7 @@
 """Sweeps on a real Slurm cluster through hydra-submitit-launcher (`ci/slurm-cluster.sh
 start` runs a single-node one with accounting): the sharded nightly gives the basic
-launcher's results; a cancelled job and a missing shard give the incomplete status (3), and
-a resume completes the table (on a small suite: a cancelled job's sweep waits for the others). Skipped where no cluster answers, except under CI=true."""
+launcher's results, the small map sharded gives the unsharded map.csv; a cancelled job and a
+missing shard give the incomplete status (3), and a resume completes the table (on a small suite: a cancelled job's sweep waits for the others). Skipped where no cluster answers, except under CI=true."""
 import os
 import shutil
 import subprocess
@@ -10,6 +10,7 @@ import time
 
 import pandas as pd
 import pytest
+from conftest import SMALL_MAP
 from test_sweeps import bench, combined, resume_words, sharded_suite, table
 
 pytestmark = pytest.mark.slow
@@ -64,6 +65,15 @@ def test_the_sharded_nightly_on_slurm_gives_the_basic_launchers_results(referenc
         assert (sweep / name).is_file(), name
     assert len(list(sweep.glob(".submitit/*_3/*_result.pkl"))) == 1  # it ran on Slurm
     pd.testing.assert_frame_equal(combined(tmp_path), reference)
+
+
+def test_the_small_map_sharded_on_slurm_gives_the_unsharded_map(slurm, small_map, tmp_path):
+    r = bench(tmp_path, "-m", *SMALL_MAP, "suite.shards=3", "suite.shard=range(3)", *SLURM)
+    assert r.returncode == 0, r.stderr[-3000:]
+    (sweep,) = (tmp_path / "out" / "sweeps").iterdir()
+    assert len(list(sweep.glob(".submitit/*_2/*_result.pkl"))) == 1  # it ran on Slurm
+    assert (sweep / "map.html").is_file() and not (sweep / "report.html").exists()
+    assert (sweep / "map.csv").read_text() == (small_map / "map.csv").read_text()
 
 
 def running_task(name: str, task: int, within: float = 60.0) -> str:
