@@ -204,6 +204,35 @@ class ResultsFile:
 
     def __init__(self, path: Path):
         self.path = Path(path)
+        # (method, dataset) -> {identity: (a row of it, its trials)}: the file read once
+        self._cells: dict | None = None
+
+    def _index(self) -> dict:
+        """The file's trials per cell and identity, read on the first call and kept up to
+        date by append (so a suite of thousands of cells reads its file once, not once per
+        cell). A trailing partial line (a run killed inside a write) is cut off first."""
+        if self._cells is not None:
+            return self._cells
+        self._cells = {}
+        if not self.path.exists():
+            return self._cells
+        data = self.path.read_bytes()
+        end = data.rfind(b"\n") + 1
+        if end < len(data):
+            with open(self.path, "r+b") as fh:
+                fh.truncate(end)
+        rows = csv.DictReader(io.StringIO(data[:end].decode()))
+        if rows.fieldnames and tuple(rows.fieldnames) != COLUMNS:
+            self._cells = None
+            raise ConfigError(f"{self.path}: its columns are not those of results schema "
+                              f"{SCHEMA_VERSION}, so this run cannot add to it; {FRESH}")
+        for r in rows:
+            self._add(r)
+        return self._cells
+
+    def _add(self, row: dict) -> None:
+        cell = self._cells.setdefault((row["method"], row["dataset"]), {})
+        cell.setdefault(tuple(row[k] for k in IDENTITY), (row, set()))[1].add(int(row["trial"]))
 
     def done(self, like: Record, resume: bool = True) -> set[int]:
         """The trials of like's cell (method, dataset) already written with like's identity
@@ -212,34 +241,23 @@ class ResultsFile:
         Raises ConfigError, naming what differs, when the cell has rows of another identity:
         they are not this run's, and counting them would pass them off as its result; and,
         with resume=False, when the cell has rows at all (a second run appended to them
-        would count its trials twice). A trailing partial line (a run killed inside a
-        write) is cut off first."""
-        if not self.path.exists():
+        would count its trials twice)."""
+        cell = self._index().get((like.method, like.dataset), {})
+        if not cell:
             return set()
-        data = self.path.read_bytes()
-        end = data.rfind(b"\n") + 1
-        if end < len(data):
-            with open(self.path, "r+b") as fh:
-                fh.truncate(end)
-        rows = csv.DictReader(io.StringIO(data[:end].decode()))
-        if rows.fieldnames and tuple(rows.fieldnames) != COLUMNS:
-            raise ConfigError(f"{self.path}: its columns are not those of results schema "
-                              f"{SCHEMA_VERSION}, so this run cannot add to it; {FRESH}")
-        want, trials = like.row(), set()
-        for r in rows:
-            if r["method"] != like.method or r["dataset"] != like.dataset:
-                continue
-            if not resume:
-                raise ConfigError(f"{self.path}: already holds rows of {like.method} on "
-                                  f"{like.dataset}; add resume=true to continue that run (the "
-                                  f"same config and code), or {FRESH}")
-            if any(r[k] != want[k] for k in IDENTITY):
+        if not resume:
+            raise ConfigError(f"{self.path}: already holds rows of {like.method} on "
+                              f"{like.dataset}; add resume=true to continue that run (the "
+                              f"same config and code), or {FRESH}")
+        want = like.row()
+        key = tuple(want[k] for k in IDENTITY)
+        for other, (r, _) in cell.items():
+            if other != key:
                 raise ConfigError(f"{self.path}: resume=true, but its rows of {like.method} on "
                                   f"{like.dataset} were made with {differences(r, want)}; "
                                   f"resume continues only the same config and code: {FRESH}, or "
                                   "resume with that run's settings")
-            trials.add(int(r["trial"]))
-        return trials
+        return set(cell[key][1])
 
     def append(self, record: Record) -> None:
         row, buf = record.row(), io.StringIO()
@@ -255,6 +273,8 @@ class ResultsFile:
             os.write(fd, line)
         finally:
             os.close(fd)
+        if self._cells is not None:
+            self._add(row)
 
     def sync(self) -> None:
         """Flush the file to disk (once per cell: an fsync per row costs more than a trial)."""
