@@ -19,6 +19,8 @@ CLEAR = 0.8
 RUN = ("python -m bench -m suite=map suite.shards=2 'suite.shard=range(2)' "
        "hydra/launcher=joblib hydra.launcher.n_jobs=2 hydra.sweep.dir=outputs/map")
 COMMAND = "python -m reports map outputs/map --doc docs/map.md"
+#: A best mean error above this (RMS radii): no method recovered the shape.
+HOPELESS = 0.3
 
 
 def versus(df: pd.DataFrame, a: str, b: str, rel: float, floor: float) -> pd.DataFrame:
@@ -117,10 +119,17 @@ def _wins_text(table: pd.DataFrame) -> str:
                          f"at {len(fair)}).")
             continue
         motions = ", ".join(f"{m} {n}" for m, n in won["motion"].value_counts().items())
-        ranges = "; ".join(f"{a} {_values(sorted(won[a].unique()))}"
-                           for a in ("depth_ratio", "offset", "noise", "missing"))
+        modes = "; ".join(f"{a} {_values([v])} at {n}" for a in grid_map.AXES[1:]
+                          for v, n in won[a].value_counts().head(1).items())
         lines.append(f"- **{method}** is best at {len(won)} of {points} grid points "
-                     f"({motions}); there, {ranges}.")
+                     f"({motions}); most often at {modes}.")
+    hopeless = best[best["mean"] > HOPELESS]
+    if len(hopeless):
+        where = ", ".join(f"noise {n:g} with missing {m:g}: {k}" for (n, m), k in
+                          hopeless.groupby(["noise", "missing"]).size().items())
+        lines.append(f"\nAt {len(hopeless)} grid points even the best method's mean error is "
+                     f"above {HOPELESS:g} (units of the object's RMS radius; {where}): there "
+                     "no model recovers the shape, and which one is `best` says little.")
     return "\n".join(lines)
 
 
