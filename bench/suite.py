@@ -7,9 +7,11 @@ name under reports/baselines/: compare with it, write regression.csv and regress
 exit 1 on a regression), `update_baseline` (write the baseline from this run instead),
 `accuracy_relative`, `accuracy_floor`, `speed_threshold`, `speed_threshold_long`
 (reports.regression), `history`
-(a history store to record every run of the suite in, e.g. `${history}`), `map` (true:
-the suite is a map, reports.map), `grids` and `grid` (a block with `grid: true` sweeps
-the grid that `grid` names among `grids`);
+(a history store to record every run of the suite in, e.g. `${history}`), `bisect` (true:
+on a regression, find the commit that caused it, reports.bisect), `leaderboard` (true: write
+the leaderboard, reports.leaderboard, which report.html then shows), `map` (true: the suite
+is a map, reports.map), `grids` and `grid` (a block with `grid: true` sweeps the grid that
+`grid` names among `grids`);
 and `shards` / `shard` to split the cells over the jobs of a multirun
 (`-m suite=nightly suite.shards=4 suite.shard=0,1,2,3`): job i runs every 4th cell from
 cell i, and the multirun's end (bench.callbacks) finishes the suite on the combined table,
@@ -23,6 +25,8 @@ from pathlib import Path
 
 import pandas as pd
 from omegaconf import DictConfig
+
+from bench.types import InputError
 
 log = logging.getLogger(__name__)
 
@@ -67,6 +71,10 @@ def finish_suite(suite: DictConfig, df: pd.DataFrame, out_dir: Path,
         for path in write_paper(suite.paper, df, out_dir).values():
             log.info("wrote %s", path)
         print((out_dir / f"{suite.paper}.md").read_text())
+    if suite.get("leaderboard"):
+        from reports.leaderboard import write_leaderboard
+
+        print(write_leaderboard(out_dir, df=df)["md"].read_text())
     verdict, label = None, None
     meta = provenance(df)
     path = baseline_path(suite.baseline) if suite.get("baseline") else None
@@ -94,4 +102,11 @@ def finish_suite(suite: DictConfig, df: pd.DataFrame, out_dir: Path,
         print(f"history: {page}")
     link = None if page is None else os.path.relpath(page.resolve(), out_dir.resolve())
     print(f"report: {build(out_dir, history=link)['html']}")
+    if suite.get("bisect") and store and verdict is not None and verdict.regressed:
+        from reports.bisect import bisect_folder
+
+        try:  # the culprit, into the report; the nightly's verdict stands either way
+            bisect_folder(out_dir, store)
+        except InputError as exc:
+            print(f"bisect: error: {exc}")
     return 1 if verdict is not None and verdict.regressed else 0
