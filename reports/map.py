@@ -29,7 +29,6 @@ import base64
 import io
 import itertools
 import json
-import logging
 from pathlib import Path
 
 import numpy as np
@@ -40,8 +39,6 @@ from bench.types import InputError
 from reports import stats
 from reports.compare import paired_parts, verdict
 from reports.results import load_results
-
-log = logging.getLogger(__name__)
 
 AXES = ("motion", "depth_ratio", "offset", "noise", "missing")
 COLUMNS = [*AXES, "method", "trials", "failed", "mean", "ci_low", "ci_high", "diff",
