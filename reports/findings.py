@@ -193,7 +193,11 @@ def page(df: pd.DataFrame, table: pd.DataFrame, rel: float, floor: float,
         "cluster use `hydra/launcher=submitit_slurm`, see [clusters](clusters.md); "
         "`resume=true` continues an interrupted map). The grids are in "
         "`bench/conf/suite/map.yaml`: `default` (1008 points), `medium` (168) and "
-        "`small` (8).\n",
+        "`small` (8)."
+        + ("" if grid == "default" else
+           " The default grid did not fit the time available on the loaded 2-core machine "
+           "that made this page; for it, run the first command without "
+           f"`suite.grid={grid}`.") + "\n",
         f"```\n{run}\n{command}\n```\n",
         f"The grid: {len(points)} grid points, {trials} paired trials each, 11 frames of "
         f"50 points, a 600 x 600 image; the methods' own time (`seconds`) summed to "
