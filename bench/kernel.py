@@ -15,7 +15,7 @@ import subprocess
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from bench.types import InputError
+from bench.types import ConfigError, InputError
 
 if TYPE_CHECKING:
     from omegaconf import DictConfig
@@ -46,6 +46,18 @@ def label(group: str, choice: str, overrides: list[str]) -> str:
     return f"{choice}[{','.join(params)}]" if params else choice
 
 
+def block_sweep(suite: DictConfig, block: DictConfig) -> dict:
+    """A block's swept values: its `sweep`, or with `grid: true` the grid that `suite.grid`
+    names among `suite.grids` (ConfigError naming the valid ones)."""
+    if not block.get("grid"):
+        return dict(block.get("sweep") or {})
+    grids = suite.get("grids") or {}
+    if suite.get("grid") not in grids:
+        raise ConfigError(f"suite.grid={suite.get('grid')!r} is not valid; valid: "
+                          f"{', '.join(grids)}")
+    return dict(grids[suite.grid])
+
+
 def suite_cells(suite: DictConfig,
                 recorded: bool | None = None) -> list[tuple[list[str], int, bool]]:
     """(overrides, trials, recorded) for every cell of a suite's blocks (cross products of
@@ -57,7 +69,7 @@ def suite_cells(suite: DictConfig,
     for block in suite.blocks:
         if block.get("recorded", False) and not recorded:
             continue
-        sweep = dict(block.get("sweep") or {})
+        sweep = block_sweep(suite, block)
         keys = list(sweep)
         for m, d, *values in itertools.product(block.methods, block.datasets,
                                                *(sweep[k] for k in keys)):

@@ -8,6 +8,7 @@
     python -m reports history [--history FILE] [--out FILE] [--baseline FILE]
         [--add RESULTS ...]
     python -m reports docs RUN_FOLDER [--page docs/papers.md]
+    python -m reports map FOLDER [--doc docs/map.md]
     python -m reports bisect RUN_FOLDER [--history FILE] [--repo DIR]
     python -m reports leaderboard RESULTS [--out DIR]
 
@@ -89,6 +90,11 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("folder", type=Path, help="the run folder of python -m bench suite=KIND")
     p.add_argument("--page", type=Path, default=Path("docs/papers.md"))
 
+    p = sub.add_parser("map", help="rebuild map.csv and map.html of a map run (suite=map)")
+    p.add_argument("folder", type=Path, help="the run or sweep folder of python -m bench "
+                   "suite=map")
+    p.add_argument("--doc", type=Path, help="also write this findings page (docs/map.md)")
+
     p = sub.add_parser("bisect", help="find the commit that moved a nightly's cells")
     p.add_argument("folder", type=Path, help="the run folder of a checked nightly")
     p.add_argument("--history", type=Path, help="the history store (default: the run's)")
@@ -119,6 +125,11 @@ def run(args: argparse.Namespace) -> int:
         from reports.docs import include_tables  # loads matplotlib (reports.papers)
         for kind in include_tables(args.folder, args.page):
             print(f"{args.page}: {kind} table from {args.folder / (kind + '.md')}")
+        return 0
+    if args.command == "map":
+        from reports.map import build_map  # loads matplotlib
+        paths = build_map(args.folder, doc=args.doc)
+        print("\n".join(str(p) for p in paths.values()))
         return 0
     if args.command == "history":
         return show_history(args)
