@@ -12,7 +12,9 @@ generated cells only), `allow_missing` (cells that may be absent: a method, a da
 of the suite in, e.g. `${history}`: on a machine other than the baseline's, speed is
 judged against the suite's recent runs there), `bisect` (true: on a regression, find
 the commit that caused it, reports.bisect), `leaderboard` (true: write the leaderboard,
-reports.leaderboard, which report.html then shows);
+reports.leaderboard, which report.html then shows), `map` (true: the suite is a map,
+reports.map), `grids` and `grid` (a block with `grid: true` sweeps the grid that `grid`
+names among `grids`);
 and `shards` / `shard` to split the cells over the jobs of a multirun
 (`-m suite=nightly suite.shards=4 suite.shard=0,1,2,3`): job i runs every 4th cell from
 cell i, and the multirun's end (bench.callbacks) finishes the suite on the combined table,
@@ -129,7 +131,14 @@ def finish_suite(suite: DictConfig, df: pd.DataFrame, out_dir: Path,
     """Check the baseline (or rewrite it), record the run in the history store (`history`,
     else the suite's own `history`), write the report with the verdict first (and paper
     outputs). Returns the exit status: 1 when the check failed (a regression, or a
-    baseline cell that did not run or could not be paired), else 0."""
+    baseline cell that did not run or could not be paired), else 0. A map suite (`map:
+    true`) writes its map instead (reports.map: map.csv, map.html), not the report of
+    every cell."""
+    if suite.get("map"):
+        from reports.map import write_map
+
+        print(f"map: {write_map(df, out_dir)['html']}")
+        return 0
     from reports import regression
     from reports.history import provenance, record_run, write_page
     from reports.papers import write_paper
