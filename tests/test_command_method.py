@@ -3,7 +3,6 @@ images, and every way it can go wrong a `failed` row while the run goes on; the 
 of docs/comparing.md built and run as documented."""
 from __future__ import annotations
 
-import os
 import re
 import shutil
 import subprocess
@@ -22,19 +21,13 @@ from bench.scoring import align_rms
 from bench.types import ConfigError, InputError
 from datasets.seqfile import load_sequence
 from methods.orthographic import Orthographic
+from needs import missing
 from procs import is_running
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "tomasi_kanade_c"
 PAGE = ROOT / "docs" / "comparing.md"
 TEMPLATE = dict(method="command", dataset="orthographic", trial=0, seed=0)
-
-
-def missing(reason: str) -> None:
-    """Skip, or fail under CI=true, where the build tools are installed."""
-    if os.environ.get("CI") == "true":
-        pytest.fail(f"CI=true, but {reason}", pytrace=False)
-    pytest.skip(reason)
 
 
 @pytest.fixture(scope="module")
