@@ -6,7 +6,6 @@ incomplete (bench.callbacks).
 """
 from __future__ import annotations
 
-import itertools
 import logging
 import sys
 from pathlib import Path
@@ -21,6 +20,7 @@ from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 
 from bench import reportproc
+from bench.kernel import cell_labels, label, suite_cells
 from bench.records import ResultsFile
 from bench.runner import run_cell
 from bench.types import ConfigError, HarnessError
@@ -29,13 +29,6 @@ if TYPE_CHECKING:
     import pandas as pd
 
 log = logging.getLogger(__name__)
-
-
-def label(group: str, choice: str, overrides: list[str]) -> str:
-    """`para[f=300]`: the config name plus the parameters overridden for that group."""
-    prefix = group + "."
-    params = [o.lstrip("+~")[len(prefix):] for o in overrides if o.lstrip("+~").startswith(prefix)]
-    return f"{choice}[{','.join(params)}]" if params else choice
 
 
 def compose_method(name: str) -> DictConfig:
@@ -112,28 +105,6 @@ class CellConfigs:
         return compose_method(name) if found is None else OmegaConf.create(found)
 
 
-def suite_cells(suite: DictConfig, recorded: bool | None = None) -> list[tuple[list[str], int, bool]]:
-    """(overrides, trials, recorded) for every cell of a suite's blocks (cross products of
-    methods x datasets x swept values); the recorded blocks only when `recorded` (default:
-    the suite's `recorded`, true unless set)."""
-    if recorded is None:
-        recorded = bool(suite.get("recorded", True))
-    cells = []
-    for block in suite.blocks:
-        if block.get("recorded", False) and not recorded:
-            continue
-        sweep = dict(block.get("sweep") or {})
-        keys = list(sweep)
-        for m, d, *values in itertools.product(block.methods, block.datasets,
-                                               *(sweep[k] for k in keys)):
-            overrides = [f"method={m}", f"dataset={d}"] + [f"{k}={v}" for k, v in
-                                                           zip(keys, values)]
-            overrides += list(block.get("overrides") or [])
-            cells.append((overrides, int(block.get("trials") or suite.trials),
-                          bool(block.get("recorded", False))))
-    return cells
-
-
 def shard_cells(cells: list, shards, shard) -> list:
     """The cells that job `shard` of a suite split over `shards` jobs runs: every
     shards-th cell from cell `shard` (all of them when `shard` is None).
@@ -153,12 +124,6 @@ def shard_cells(cells: list, shards, shard) -> list:
         raise ConfigError(f"suite.shard={shard!r} is not valid; valid: an integer from 0 to "
                           f"{shards - 1} (suite.shards={shards})")
     return cells[shard::shards]
-
-
-def cell_labels(overrides: list[str]) -> tuple[str, str]:
-    """(method label, dataset label) of a suite cell's overrides (see suite_cells)."""
-    return (label("method", overrides[0].split("=", 1)[1], overrides),
-            label("dataset", overrides[1].split("=", 1)[1], overrides))
 
 
 def write_outputs(out_dir: Path, full: bool = True) -> pd.DataFrame:

@@ -338,6 +338,7 @@ def main(argv: list[str] | None = None) -> int:
     the arguments holding `=` are together one method, as `python -m bench` composes it)
     and print one line per check. Exit 0 when nothing failed, 1 when a check failed, 2 on
     bad arguments."""
+    import argparse
     import importlib
     import sys
     from pathlib import Path
@@ -345,11 +346,21 @@ def main(argv: list[str] | None = None) -> int:
     from hydra.utils import instantiate
     from omegaconf import OmegaConf
 
-    args = sys.argv[1:] if argv is None else argv
-    if not args:
-        print("usage: python -m bench.conformance CONFIG.yaml|package.module.Class|OVERRIDE ...",
-              file=sys.stderr)
-        return 2
+    parser = argparse.ArgumentParser(
+        prog="python -m bench.conformance",
+        description="Run the conformance kit on methods and print one line per check "
+                    f"({', '.join(c.name for c in CHECKS)}): passed, failed, skipped, xfailed "
+                    "(listed in the class's expected_failures) or xpassed (listed, but it "
+                    "passed). Exit status 0 when nothing failed or xpassed, 1 otherwise, 2 on "
+                    "a bad argument.",
+        epilog="The method's module must be importable: run from its folder with PYTHONPATH=. "
+               "(see docs/comparing.md).")
+    parser.add_argument("methods", nargs="+", metavar="CONFIG.yaml|package.module.Class|OVERRIDE",
+                        help="a method YAML whose _target_ names the class (its keys are the "
+                             "constructor's parameters), a class, built with its defaults, or "
+                             "overrides as for python -m bench (method=command "
+                             "method.command=...): the arguments holding '=' are one method")
+    args = parser.parse_args(sys.argv[1:] if argv is None else argv).methods
     overrides = [a for a in args if "=" in a]
     args = [a for a in args if "=" not in a] + ([" ".join(overrides)] if overrides else [])
     failed = False

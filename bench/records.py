@@ -1,4 +1,4 @@
-"""Result records and the results.csv they are appended to (DESIGN.md "Results").
+"""Result records and the results.csv they are appended to (docs/results.md).
 
 One row per (method, dataset, trial), long form, one schema (bench.types.SCHEMA_VERSION).
 Rows are appended as trials finish, each as one write(2) of a whole line: once it returns
@@ -22,19 +22,16 @@ import io
 import json
 import math
 import os
-import re
-import subprocess
 from dataclasses import dataclass, field
 from importlib import metadata
 from pathlib import Path
 
+from bench.kernel import IDENTITY, file_name, git_output
 from bench.types import RESULT_COLUMNS, SCHEMA_VERSION, ConfigError, InputError
 
 EXTRA_COLUMNS = ("points_total", "ml_ratio", "completion_px", "ref_seconds", "method_params",
                  "dataset_params", "info", "config_digest", "run_params", "version", "commit",
                  "schema")
-#: What a row's identity is made of: rows that differ here are never counted as each other.
-IDENTITY = ("config_digest", "version", "commit")
 #: Dataset parameters that say where the data is or how much memory it may take, not what it
 #: is (its digest in run_params covers that): they do not enter the config digest.
 NOT_IDENTITY = frozenset({"root", "max_bytes"})
@@ -49,16 +46,6 @@ def package_version() -> str:
         return metadata.version("affine-bench")
     except metadata.PackageNotFoundError:
         return "unknown"
-
-
-def git_output(*args: str) -> bytes | None:
-    """What `git ARGS` prints in the harness's source tree, or None when git fails."""
-    try:
-        out = subprocess.run(["git", *args], cwd=Path(__file__).parent, capture_output=True,
-                             timeout=5)
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return out.stdout if out.returncode == 0 else None
 
 
 @functools.cache
@@ -151,18 +138,6 @@ class Record:
         return out
 
 
-_UNSAFE = re.compile(r"[^A-Za-z0-9._,=+@\[\]-]")
-
-
-def file_name(label: str, suffix: str) -> str:
-    """`label` + `suffix` as one file name inside its folder: every character outside
-    letters, digits and ._,=+@[]- (path separators above all) becomes '_'."""
-    name = _UNSAFE.sub("_", label)
-    if name.strip(".") == "":
-        raise InputError(f"{label!r} cannot be a file name")
-    return name + suffix
-
-
 def scalar_info(info: dict) -> dict:
     """The scalar entries of a method's info (lists and arrays stay out of the CSV)."""
     return {k: v for k, v in info.items() if isinstance(v, (bool, int, float, str))}
@@ -208,37 +183,35 @@ class ResultsFile:
 
     def __init__(self, path: Path):
         self.path = Path(path)
-        self._read = 0  # bytes of the file read into _cells
-        self._cells: dict[tuple[str, str], list[dict]] = {}
+        # (method, dataset) -> {identity: (a row of it, its trials)}: the file read once
+        self._cells: dict | None = None
 
-    def _rows_of(self, method: str, dataset: str) -> list[dict]:
-        """The rows of one cell, reading only what the file gained since the last call (a
-        suite asks once per cell: reading it all each time grows with the square of its
-        rows). A trailing partial line (a run killed inside a write) is cut off first."""
-        size = self.path.stat().st_size if self.path.exists() else 0
-        if size < self._read:  # the file was replaced: read it again
-            self._read, self._cells = 0, {}
-        if size > self._read:
-            with open(self.path, "rb") as fh:
-                fh.seek(self._read)
-                data = fh.read()
-            end = data.rfind(b"\n") + 1
-            if end < len(data):
-                with open(self.path, "r+b") as fh:
-                    fh.truncate(self._read + end)
-            rows = csv.reader(io.StringIO(data[:end].decode()))
-            if self._read == 0:
-                header = next(rows, None)
-                if header is not None and tuple(header) != COLUMNS:
-                    raise ConfigError(f"{self.path}: its columns are not those of results "
-                                      f"schema {SCHEMA_VERSION}, so this run cannot add to it; "
-                                      f"{FRESH}")
-            for values in rows:
-                if values:
-                    row = dict(zip(COLUMNS, values))
-                    self._cells.setdefault((row["method"], row["dataset"]), []).append(row)
-            self._read += end
-        return self._cells.get((method, dataset), [])
+    def _index(self) -> dict:
+        """The file's trials per cell and identity, read on the first call and kept up to
+        date by append (so a suite of thousands of cells reads its file once, not once per
+        cell). A trailing partial line (a run killed inside a write) is cut off first."""
+        if self._cells is not None:
+            return self._cells
+        self._cells = {}
+        if not self.path.exists():
+            return self._cells
+        data = self.path.read_bytes()
+        end = data.rfind(b"\n") + 1
+        if end < len(data):
+            with open(self.path, "r+b") as fh:
+                fh.truncate(end)
+        rows = csv.DictReader(io.StringIO(data[:end].decode()))
+        if rows.fieldnames and tuple(rows.fieldnames) != COLUMNS:
+            self._cells = None
+            raise ConfigError(f"{self.path}: its columns are not those of results schema "
+                              f"{SCHEMA_VERSION}, so this run cannot add to it; {FRESH}")
+        for r in rows:
+            self._add(r)
+        return self._cells
+
+    def _add(self, row: dict) -> None:
+        cell = self._cells.setdefault((row["method"], row["dataset"]), {})
+        cell.setdefault(tuple(row[k] for k in IDENTITY), (row, set()))[1].add(int(row["trial"]))
 
     def done(self, like: Record, resume: bool = True) -> set[int]:
         """The trials of like's cell (method, dataset) already written with like's identity
@@ -248,19 +221,22 @@ class ResultsFile:
         they are not this run's, and counting them would pass them off as its result; and,
         with resume=False, when the cell has rows at all (a second run appended to them
         would count its trials twice)."""
-        want, trials = like.row(), set()
-        for r in self._rows_of(like.method, like.dataset):
-            if not resume:
-                raise ConfigError(f"{self.path}: already holds rows of {like.method} on "
-                                  f"{like.dataset}; add resume=true to continue that run (the "
-                                  f"same config and code), or {FRESH}")
-            if any(r[k] != want[k] for k in IDENTITY):
+        cell = self._index().get((like.method, like.dataset), {})
+        if not cell:
+            return set()
+        if not resume:
+            raise ConfigError(f"{self.path}: already holds rows of {like.method} on "
+                              f"{like.dataset}; add resume=true to continue that run (the "
+                              f"same config and code), or {FRESH}")
+        want = like.row()
+        key = tuple(want[k] for k in IDENTITY)
+        for other, (r, _) in cell.items():
+            if other != key:
                 raise ConfigError(f"{self.path}: resume=true, but its rows of {like.method} on "
                                   f"{like.dataset} were made with {differences(r, want)}; "
                                   f"resume continues only the same config and code: {FRESH}, or "
                                   "resume with that run's settings")
-            trials.add(int(r["trial"]))
-        return trials
+        return set(cell[key][1])
 
     def append(self, record: Record) -> None:
         row, buf = record.row(), io.StringIO()
@@ -276,6 +252,8 @@ class ResultsFile:
             os.write(fd, line)
         finally:
             os.close(fd)
+        if self._cells is not None:
+            self._add(row)
 
     def sync(self) -> None:
         """Flush the file to disk (once per cell: an fsync per row costs more than a trial)."""

@@ -24,7 +24,8 @@ from omegaconf.errors import MissingMandatoryValue
 from tqdm import tqdm
 
 from bench import guard, scoring
-from bench.records import (Record, ResultsFile, file_name, identity, one_line, scalar_info,
+from bench.kernel import file_name
+from bench.records import (Record, ResultsFile, identity, one_line, scalar_info,
                            sequence_digest)
 from bench.types import (MIN_POINTS, ConfigError, HarnessError, InputError, Method,
                          Reconstruction, Sequence, unmet_camera, unmet_needs)
@@ -171,7 +172,8 @@ class Prepared:
 
 
 def prepare(sequence: Sequence, method: Method, missing: str) -> Prepared:
-    """Check the method's needs and adapt incomplete tracks (DESIGN.md "method contract")."""
+    """Check the method's needs and adapt incomplete tracks (docs/comparing.md, "The
+    method contract")."""
     reason = unmet_camera(method, sequence)
     if reason:
         return Prepared(None, None, reason)
@@ -353,6 +355,8 @@ def run_cell(cfg: DictConfig, method_label: str, dataset_label: str, results: Re
                   "ml_bound": bool(cfg.ml_bound), "timeout": timeout,
                   # generated data follows from the config; other data is digested
                   "data": None if stochastic else sequence_digest(first)}
+    if "category" in first.meta:  # e.g. Hopkins 155's: the reports group by it
+        run_params["category"] = first.meta["category"]
     template.update(identity(template["method_params"], template["dataset_params"], seed,
                              run_params))
     done = results.done(Record(**template, trial=0), resume=bool(cfg.resume))

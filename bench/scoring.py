@@ -1,4 +1,4 @@
-"""Scores of a reconstruction against the truth (DESIGN.md "Scoring").
+"""Scores of a reconstruction against the truth (docs/results.md, "Scoring").
 
 The shape score is the similarity-aligned RMS error of Kanatani, Sugaya and Ackermann
 (2007), Sect. 6: move both shapes' centroids to the origin, scale each so that the RMS
@@ -11,6 +11,9 @@ proper rotations only; allowing D = I as well gives the better of the shape and 
 Pixel scores are RMS over observed *coordinates* (x and y entries counted separately, as in
 the matrix-factorization literature), so Gaussian noise of sigma px per coordinate gives
 scores near sigma.
+
+Part of the kernel (docs/architecture.md): it imports only bench.types, so that the reports
+(the leaderboard's re-scoring of saved reconstructions) score as the runner does.
 """
 from __future__ import annotations
 

@@ -1,7 +1,7 @@
 """After a suite's cells ran: its report, its paper figures, its regression check, its history.
 
 A suite config (bench/conf/suite/*.yaml) has `name`, `trials`, `blocks` (cross products of
-methods x datasets x swept values, see bench.app.suite_cells) and optionally
+methods x datasets x swept values, see bench.kernel.suite_cells) and optionally
 `paper` (kanatani2007 | christy1996: the paper's tables and figure), `baseline` (a file
 name under reports/baselines/: compare with it, write regression.csv and regression.md,
 exit 1 on a regression), `update_baseline` (write the baseline from this run instead),
@@ -12,7 +12,9 @@ generated cells only), `allow_missing` (cells that may be absent: a method, a da
 of the suite in, e.g. `${history}`: on a machine other than the baseline's, speed is
 judged against the suite's recent runs there), `bisect` (true: on a regression, find
 the commit that caused it, reports.bisect), `leaderboard` (true: write the leaderboard,
-reports.leaderboard, which report.html then shows);
+reports.leaderboard, which report.html then shows), `map` (true: the suite is a map,
+reports.map), `grids` and `grid` (a block with `grid: true` sweeps the grid that `grid`
+names among `grids`);
 and `shards` / `shard` to split the cells over the jobs of a multirun
 (`-m suite=nightly suite.shards=4 suite.shard=0,1,2,3`): job i runs every 4th cell from
 cell i, and the multirun's end (bench.callbacks) finishes the suite on the combined table,
@@ -35,13 +37,6 @@ log = logging.getLogger(__name__)
 NOT_RUN = "not-run.csv"
 
 
-def baseline_path(name: str) -> Path:
-    from reports.regression import BASELINES
-
-    path = Path(name)
-    return path if path.is_absolute() or path.parent != Path(".") else BASELINES / path
-
-
 def thresholds(suite: DictConfig) -> dict:
     """The regression check's thresholds from the suite config (InputError if one is not a
     number >= 0): checked before the cells run, so that a typo does not cost a run."""
@@ -57,8 +52,8 @@ def thresholds(suite: DictConfig) -> dict:
 
 def suite_labels(suite: DictConfig, recorded: bool | None = None) -> dict:
     """The suite's cells (method label, dataset label) -> True for a recorded cell
-    (see bench.app.suite_cells)."""
-    from bench.app import cell_labels, suite_cells
+    (see bench.kernel.suite_cells)."""
+    from bench.kernel import cell_labels, suite_cells
 
     return {cell_labels(o): rec for o, _, rec in suite_cells(suite, recorded)}
 
@@ -129,10 +124,18 @@ def finish_suite(suite: DictConfig, df: pd.DataFrame, out_dir: Path,
     """Check the baseline (or rewrite it), record the run in the history store (`history`,
     else the suite's own `history`), write the report with the verdict first (and paper
     outputs). Returns the exit status: 1 when the check failed (a regression, or a
-    baseline cell that did not run or could not be paired), else 0."""
+    baseline cell that did not run or could not be paired), else 0. A map suite (`map:
+    true`) writes its map instead (reports.map: map.csv, map.html), not the report of
+    every cell."""
+    if suite.get("map"):
+        from reports.map import write_map
+
+        print(f"map: {write_map(df, out_dir)['html']}")
+        return 0
     from reports import regression
     from reports.history import provenance, record_run, write_page
     from reports.papers import write_paper
+    from reports.regression import baseline_path
     from reports.report import build
 
     if suite.get("paper"):

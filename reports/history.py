@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from bench.records import git_output
+from bench.kernel import git_output
 from bench.types import InputError
 from reports import regression
 from reports.regression import (ALL_DATASETS, TIME_RATIO, VERDICT_COLUMNS, Baseline,

@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from bench.records import file_name
+from bench.kernel import file_name
 from bench.scoring import align_rms, pixel_rms
 from bench.types import DegenerateError
 from reports import stats

@@ -7,7 +7,8 @@ from hydra.errors import ConfigCompositionException, MissingConfigException
 from omegaconf import OmegaConf
 
 import bench.__main__  # noqa: F401 - registers the run_name resolver, as the command does
-from bench.app import CellConfigs, suite_cells
+from bench.app import CellConfigs
+from bench.kernel import suite_cells
 from bench.records import identity
 from bench.runner import params_of
 

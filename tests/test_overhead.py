@@ -1,5 +1,5 @@
 """What keeps a suite's own cost small: the reference timing's length (on a fake clock),
-objects built once per config, results.csv read incrementally, the report's plots."""
+objects and recorded sequences kept per config, the report's plots."""
 import json
 
 import numpy as np
@@ -7,7 +7,6 @@ import pytest
 from omegaconf import OmegaConf
 
 from bench import runner
-from bench.records import Record, ResultsFile
 from bench.types import ConfigError, Sequence
 from reports.plots import swept_parameters, write_plots
 from reports.testing import Cell, synthetic_results
@@ -43,33 +42,6 @@ def test_a_suite_builds_each_config_once(tmp_path):
         with pytest.raises(ConfigError):
             runner.build_once(bad, "dataset 'x'", built)
     assert len(built) == 2
-
-
-def record(method, trial, **kw):
-    return Record(method=method, dataset="d", trial=trial, seed=0, **kw)
-
-
-def test_done_reads_what_was_appended_since_and_cuts_a_partial_line(tmp_path):
-    results = ResultsFile(tmp_path / "results.csv")
-    assert results.done(record("a", 0)) == set()
-    results.append(record("a", 0))
-    results.append(record("b", 0))
-    assert results.done(record("a", 0)) == {0}
-    results.append(record("a", 1))
-    other = ResultsFile(results.path)  # a second reader of the same file sees the same
-    with open(results.path, "ab") as fh:
-        fh.write(b"a,d,2,0,ok")  # a row killed inside its write
-    assert results.done(record("a", 0)) == {0, 1} == other.done(record("a", 0))
-    assert results.path.read_bytes().endswith(b"\n")
-    with pytest.raises(ConfigError, match="already holds rows of b on d"):
-        results.done(record("b", 0), resume=False)
-    with pytest.raises(ConfigError, match=r"seed 0 \(this run: 3\)"):
-        results.done(Record(method="a", dataset="d", trial=0, seed=3, config_digest="x"))
-    results.path.write_text("")  # replaced by an empty file: read again from the start
-    assert results.done(record("a", 0)) == set()
-    results.path.write_text("method,dataset\n")
-    with pytest.raises(ConfigError, match="its columns are not those of results schema"):
-        ResultsFile(results.path).done(record("a", 0))
 
 
 def test_sweep_plots_are_for_parameters_swept_within_a_config(tmp_path):
