@@ -6,7 +6,6 @@ of the trial that moved most) and the history store and page. Then: the errors i
 with, and what it leaves behind when interrupted (nothing)."""
 import json
 import math
-import os
 import sqlite3
 import subprocess
 import sys
@@ -14,7 +13,7 @@ import sys
 import numpy as np
 import pandas as pd
 import pytest
-from test_nightly import STRETCH, copy_project, git
+from test_nightly import STRETCH, git, mini_project, run_mini
 
 from bench.types import InputError
 from reports import bisect, forensics, history, regression
@@ -44,21 +43,13 @@ def run(tmp_path_factory):
     """The good nightly (the baseline), five commits, tonight's nightly, then the bisect
     command on tonight's run folder."""
     tmp = tmp_path_factory.mktemp("bisect")
-    repo, out = tmp / "repo", tmp / "out"
-    repo.mkdir()
-    copy_project(repo)
-    (repo / "bench" / "conf" / "suite" / "mini.yaml").write_text(
-        MINI.format(baseline=tmp / "baseline.csv"))
-    git(repo, "add", "-A")
-    git(repo, "commit", "-q", "-m", "mini suite")
-    env = dict(os.environ, PYTHONPATH=str(repo))
+    out = tmp / "out"
+    repo, env = mini_project(tmp, MINI.format(baseline=tmp / "baseline.csv"))
 
     def nightly(*extra):
-        r = subprocess.run([sys.executable, "-m", "bench", "suite=mini", "progress=false",
-                            f"out_root={out}", *extra], cwd=tmp, env=env,
-                           capture_output=True, text=True, timeout=600)
+        r, folder = run_mini(env, tmp, out, *extra)
         assert r.returncode in (0, 1), r.stderr[-3000:]
-        return sorted((out / "runs").iterdir())[-1]
+        return folder
 
     nightly("suite.update_baseline=true")
     commits = []

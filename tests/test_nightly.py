@@ -88,24 +88,37 @@ def copy_project(dest: Path) -> None:
     git(dest, "commit", "-q", "-m", "unchanged")
 
 
-def test_nightly_catches_injected_changes_and_remembers_them(tmp_path):
-    repo, out = tmp_path / "repo", tmp_path / "out"
+def mini_project(tmp: Path, suite: str) -> tuple[Path, dict]:
+    """A copy of the project in tmp/repo with `suite` as its suite `mini`, committed, and
+    the environment that runs that copy."""
+    repo = tmp / "repo"
     repo.mkdir()
     copy_project(repo)
-    (repo / "bench" / "conf" / "suite" / "mini.yaml").write_text(
-        SUITE.format(name="mini", trials=20, baseline=tmp_path / "baseline.csv",
-                     methods="orthographic, weak, para", datasets=", ".join(DATASETS)))
+    (repo / "bench" / "conf" / "suite" / "mini.yaml").write_text(suite)
     git(repo, "add", "-A")
     git(repo, "commit", "-q", "-m", "mini suite")
-    env = dict(os.environ, PYTHONPATH=str(repo))
+    return repo, dict(os.environ, PYTHONPATH=str(repo))
+
+
+def run_mini(env: dict, cwd: Path, out: Path, *extra: str):
+    """`python -m bench suite=mini` of the copy that `env` runs: the finished process and
+    the newest run folder under `out`."""
+    r = subprocess.run([sys.executable, "-m", "bench", "suite=mini", "progress=false",
+                        f"out_root={out}", *extra], cwd=cwd, env=env,
+                       capture_output=True, text=True, timeout=600)
+    return r, sorted((out / "runs").iterdir())[-1]
+
+
+def test_nightly_catches_injected_changes_and_remembers_them(tmp_path):
+    out = tmp_path / "out"
+    repo, env = mini_project(tmp_path, SUITE.format(
+        name="mini", trials=20, baseline=tmp_path / "baseline.csv",
+        methods="orthographic, weak, para", datasets=", ".join(DATASETS)))
 
     def nightly(*extra):
-        r = subprocess.run([sys.executable, "-m", "bench", "suite=mini", "progress=false",
-                            f"out_root={out}", *extra], cwd=tmp_path, env=env,
-                           capture_output=True, text=True, timeout=600)
-        runs = sorted((out / "runs").iterdir())
-        table = runs[-1] / "regression.csv"
-        return r, pd.read_csv(table) if table.exists() else None, runs[-1]
+        r, folder = run_mini(env, tmp_path, out, *extra)
+        table = folder / "regression.csv"
+        return r, pd.read_csv(table) if table.exists() else None, folder
 
     r, _, _ = nightly("suite.update_baseline=true")
     assert r.returncode == 0, r.stderr[-3000:]
