@@ -20,6 +20,7 @@ from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 
 from bench import reportproc
+from bench.cache import SuiteCache
 from bench.kernel import cell_labels, label, suite_cells
 from bench.records import ResultsFile
 from bench.runner import run_cell
@@ -105,25 +106,40 @@ class CellConfigs:
         return compose_method(name) if found is None else OmegaConf.create(found)
 
 
-def shard_cells(cells: list, shards, shard) -> list:
-    """The cells that job `shard` of a suite split over `shards` jobs runs: every
-    shards-th cell from cell `shard` (all of them when `shard` is None).
+def data_groups(cells: list) -> list[list]:
+    """A suite's cells in groups that share their data: the same overrides but the method's
+    (`method=...`, `method.*`), so the same seeded sequences. Groups in the order they first
+    appear, each group's cells in the suite's order."""
+    groups: dict[tuple, list] = {}
+    for cell in cells:
+        key = tuple(o for o in cell[0] if o.lstrip("+~").split("=", 1)[0].split(".")[0]
+                    != "method")
+        groups.setdefault(key, []).append(cell)
+    return list(groups.values())
 
-    Raises ConfigError unless `shards` is an integer from 1 to len(cells) and `shard`
-    None or an integer in [0, shards).
+
+def shard_cells(cells: list, shards, shard) -> list[list]:
+    """The groups of cells (data_groups) that job `shard` of a suite split over `shards`
+    jobs runs: every shards-th group from group `shard` (all of them when `shard` is None).
+    A group stays in one job, which makes its sequences and their completion once.
+
+    Raises ConfigError unless `shards` is an integer from 1 to the number of groups and
+    `shard` None or an integer in [0, shards).
     """
     def whole(x) -> bool:
         return isinstance(x, int) and not isinstance(x, bool)
 
-    if not whole(shards) or not 1 <= shards <= len(cells):
+    groups = data_groups(cells)
+    if not whole(shards) or not 1 <= shards <= len(groups):
         raise ConfigError(f"suite.shards={shards!r} is not valid; valid: an integer from 1 "
-                          f"to {len(cells)} (the suite's cells)")
+                          f"to {len(groups)} (the suite's datasets: a shard runs every method "
+                          "of a dataset)")
     if shard is None:
-        return cells
+        return groups
     if not whole(shard) or not 0 <= shard < shards:
         raise ConfigError(f"suite.shard={shard!r} is not valid; valid: an integer from 0 to "
                           f"{shards - 1} (suite.shards={shards})")
-    return cells[shard::shards]
+    return groups[shard::shards]
 
 
 def write_outputs(out_dir: Path, full: bool = True) -> pd.DataFrame:
@@ -178,15 +194,16 @@ def run_suite(cfg: DictConfig, out_dir: Path) -> int:
     base = [o for o in HydraConfig.get().overrides.task
             if o.split("=", 1)[0].lstrip("+~") not in ("suite", "method", "dataset")
             and not o.startswith("suite.")]
-    shard = suite.get("shard")  # one job of a sharded suite: every shards-th cell
-    cells = shard_cells(suite_cells(suite), suite.get("shards", 1), shard)
+    shard = suite.get("shard")  # one job of a sharded suite: every shards-th dataset
+    groups = shard_cells(suite_cells(suite), suite.get("shards", 1), shard)
+    cells = [cell for group in groups for cell in group]
     not_run = {}  # cell labels -> why it did not run
     empty = _no_recorded_data(cfg.get("data_root"))
     if empty and any(recorded for _, _, recorded in cells):
         if all(recorded for _, _, recorded in suite_cells(suite)):
             raise ConfigError(empty)
         log.warning("the recorded cells do not run: %s", empty)
-    configs, built = CellConfigs(base), {}
+    configs, cache = CellConfigs(base), SuiteCache()
     for i, (overrides, trials, recorded) in enumerate(cells, 1):
         m, d = cell_labels(overrides)
         if recorded and empty:
@@ -195,7 +212,7 @@ def run_suite(cfg: DictConfig, out_dir: Path) -> int:
         log.info("[%d/%d] %s on %s", i, len(cells), m, d)
         try:
             run_cell(configs(overrides + [f"trials={trials}"]), m, d, results, out_dir,
-                     configs.method, built)
+                     configs.method, cache)
         except ConfigError as exc:
             if not recorded:
                 raise

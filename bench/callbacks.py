@@ -105,7 +105,8 @@ def incomplete_message(config: DictConfig, sharding: tuple[int, list[int]] | Non
         lines.append(f"incomplete: shard{'s' if len(missing) > 1 else ''} "
                      f"{', '.join(map(str, missing))} of suite.shards={shards} did not finish")
         for shard in missing:
-            names = [" on ".join(cell_labels(o)) for o, _, _ in shard_cells(cells, shards, shard)]
+            names = [" on ".join(cell_labels(o)) for group in shard_cells(cells, shards, shard)
+                     for o, _, _ in group]
             lines.append(f"  shard {shard}: {', '.join(names)}")
     else:
         lines.append("incomplete: some jobs of the sweep did not finish")

@@ -275,6 +275,7 @@ def cell_overhead(repeats: int, folder: Path, trials: int = 5) -> dict:
 
     import bench.__main__  # noqa: F401 - the run_name resolver of the config
     from bench.app import CellConfigs
+    from bench.cache import SuiteCache
     from bench.runner import run_cell
 
     def cell(n: int, i: int) -> tuple[float, float]:
@@ -282,11 +283,11 @@ def cell_overhead(repeats: int, folder: Path, trials: int = 5) -> dict:
         cfg = configs(["method=orthographic", "dataset=approach", f"trials={n}",
                        f"dataset.noise={1 + (n * repeats + i) / 1000}", "progress=false"])
         run_cell(cfg, "orthographic", "approach", ResultsFile(folder / f"cell-{n}-{i}.csv"),
-                 folder, configs.method, built)
+                 folder, configs.method, cache)
         return time.perf_counter() - t0, time.process_time() - c0
 
     with initialize_config_module("bench.conf", version_base="1.3"):
-        configs, built = CellConfigs([]), {}
+        configs, cache = CellConfigs([]), SuiteCache()
         cell(1, -1)  # the first cell imports the method and dataset modules
         one, many, composed = [], [], []
         for i in range(repeats):

@@ -7,7 +7,6 @@ gives `skipped` records with the reason.
 """
 from __future__ import annotations
 
-import copy
 import json
 import logging
 import math
@@ -24,6 +23,7 @@ from omegaconf.errors import MissingMandatoryValue
 from tqdm import tqdm
 
 from bench import guard, scoring
+from bench.cache import SuiteCache
 from bench.kernel import file_name
 from bench.records import (Record, ResultsFile, identity, one_line, scalar_info,
                            sequence_digest)
@@ -70,28 +70,6 @@ def build_once(node: DictConfig, what: str, built: dict | None, *context):
     if key not in built:
         built[key] = build(node, what)
     return built[key]
-
-
-#: A suite keeps the sequences of datasets that are not stochastic up to this many bytes of
-#: tracks in all (Hopkins 155: 420 small sequences, each read by six cells).
-KEPT_BYTES = 64 << 20
-
-
-def first_sequence(dataset, seed: int, built: dict | None) -> Sequence:
-    """Trial 0's sequence of `dataset`. One that is not stochastic gives the same sequence to
-    every cell of a suite that uses it: with `built` (build_once's cache, which keeps the
-    dataset object) it is read once, kept while the kept tracks stay within KEPT_BYTES, and
-    each cell gets its own copy (a method may write into what it is given)."""
-    if built is None or getattr(dataset, "stochastic", True):
-        return dataset.sequence(trial_rng(seed, 0))
-    key = ("sequence", id(dataset), seed)
-    if key not in built:
-        sequence = dataset.sequence(trial_rng(seed, 0))
-        kept = built.get("kept bytes", 0) + sequence.tracks.nbytes
-        if kept > KEPT_BYTES:
-            return sequence
-        built[key], built["kept bytes"] = sequence, kept
-    return copy.deepcopy(built[key])
 
 
 def whole_number(cfg: DictConfig, key: str, minimum: int) -> int:
@@ -171,9 +149,10 @@ class Prepared:
     kept: np.ndarray | None = None  # the points of `scored` in the sequence (None: all)
 
 
-def prepare(sequence: Sequence, method: Method, missing: str) -> Prepared:
+def prepare(sequence: Sequence, method: Method, missing: str,
+            cache: SuiteCache | None = None) -> Prepared:
     """Check the method's needs and adapt incomplete tracks (docs/comparing.md, "The
-    method contract")."""
+    method contract"); with a suite's `cache`, equal tracks are completed once."""
     reason = unmet_camera(method, sequence)
     if reason:
         return Prepared(None, None, reason)
@@ -189,7 +168,8 @@ def prepare(sequence: Sequence, method: Method, missing: str) -> Prepared:
     if missing == "complete":
         from methods.completion import complete
 
-        done = complete(sequence.tracks)
+        done = complete(sequence.tracks) if cache is None else cache.complete(sequence.tracks,
+                                                                              complete)
         filled = Sequence(sequence.name, done.tracks, sequence.K, sequence.principal_point,
                           sequence.truth, dict(sequence.meta))
         return Prepared(filled, sequence, completion_px=done.rms_observed)
@@ -202,9 +182,11 @@ def finite_or_none(v):
 
 def run_trial(method: Method, sequence: Sequence, rec_template: dict, missing: str,
               bound: Method | None = None, timeout: float | None = None,
-              reference: bool = False) -> tuple[Record, Reconstruction | None]:
+              reference: bool = False,
+              cache: SuiteCache | None = None) -> tuple[Record, Reconstruction | None]:
     """Run and score one trial; every failure becomes a failed record. With `reference`,
-    ref_seconds is timed right after reconstruct returns (reference_seconds).
+    ref_seconds is timed right after reconstruct returns (reference_seconds); `cache`: a
+    suite's (prepare).
 
     With a timeout, reconstruct runs in a child process that is killed at the limit, unless
     the method runs an outside program and keeps the limit itself (`runs_program`). The
@@ -212,7 +194,7 @@ def run_trial(method: Method, sequence: Sequence, rec_template: dict, missing: s
     out of the complete block)."""
     record = Record(**rec_template, frames=sequence.frames, points_total=sequence.points)
     try:
-        prep = prepare(sequence, method, missing)
+        prep = prepare(sequence, method, missing, cache)
     except HarnessError as exc:
         record.status, record.error = "failed", one_line(exc)
         return record, None
@@ -322,9 +304,9 @@ def resolve_init(method: Method, compose_method, missing: str) -> Method:
 
 
 def run_cell(cfg: DictConfig, method_label: str, dataset_label: str, results: ResultsFile,
-             out_dir: Path, compose_method, built: dict | None = None) -> list[Record]:
-    """All trials of one cell, appended to `results` as they finish; `built`: the objects of
-    the suite's earlier cells (build_once).
+             out_dir: Path, compose_method, cache: SuiteCache | None = None) -> list[Record]:
+    """All trials of one cell, appended to `results` as they finish; `cache`: what the
+    suite's earlier cells built and, for the same dataset config, made (bench.cache).
 
     Raises HarnessError (exit status 2) when the method or dataset cannot be built or the
     first sequence is invalid: nothing is written then."""
@@ -332,6 +314,7 @@ def run_cell(cfg: DictConfig, method_label: str, dataset_label: str, results: Re
         raise ConfigError(f"missing={cfg.missing!r}; valid: {', '.join(MISSING_CHOICES)}")
     wanted, seed = whole_number(cfg, "trials", 1), whole_number(cfg, "seed", 0)
     timeout = guard.check_timeout(cfg.timeout)
+    built = None if cache is None else cache.objects
     dataset = build_once(cfg.dataset, f"dataset {dataset_label!r}", built)
     # resolve_init gives the method the cell's `missing`: one object per value of it
     method = resolve_init(build_once(cfg.method, f"method {method_label!r}", built,
@@ -349,7 +332,11 @@ def run_cell(cfg: DictConfig, method_label: str, dataset_label: str, results: Re
     subset = trial_subset(cfg, trials)
     template = dict(method=method_label, dataset=dataset_label, seed=seed,
                     method_params=params_of(cfg.method), dataset_params=params_of(cfg.dataset))
-    first = first_sequence(dataset, seed, built)  # bad data fails here, before any output
+    def sequence(k: int) -> Sequence:
+        make = partial(dataset.sequence, trial_rng(seed, k))
+        return make() if cache is None else cache.sequence(dataset, seed, k, make)
+
+    first = sequence(0)  # bad data fails here, before any output
     run_params = {"method._target_": cfg.method.get("_target_"),
                   "dataset._target_": cfg.dataset.get("_target_"), "missing": cfg.missing,
                   "ml_bound": bool(cfg.ml_bound), "timeout": timeout,
@@ -366,13 +353,13 @@ def run_cell(cfg: DictConfig, method_label: str, dataset_label: str, results: Re
                delay=2.0, disable=not cfg.progress, leave=False)
     for k in todo:
         try:
-            seq = first if k == 0 else dataset.sequence(trial_rng(seed, k))
+            seq = first if k == 0 else sequence(k)
         except HarnessError as exc:
             record, result = Record(**template, trial=k, status="failed",
                                     error=one_line(exc)), None
         else:
             record, result = run_trial(method, seq, dict(template, trial=k), cfg.missing,
-                                       bound, timeout, reference=True)
+                                       bound, timeout, reference=True, cache=cache)
             if cfg.save and result is not None:
                 folder = out_dir / "reconstructions"
                 folder.mkdir(exist_ok=True)

@@ -1,13 +1,22 @@
 """What keeps a suite's own cost small: the reference timing's length (on a fake clock),
-objects and recorded sequences kept per config, the report's plots."""
+objects kept per config, a dataset's trial data made once for its methods, the report's
+plots."""
 import json
 
 import numpy as np
 import pytest
 from omegaconf import OmegaConf
 
+import pandas as pd
+
+from bench import cache as cache_module
 from bench import runner
+from bench.app import compose_method, data_groups, shard_cells
+from bench.cache import SuiteCache
+from bench.records import ResultsFile
+from bench.runner import run_cell
 from bench.types import ConfigError, Sequence
+from methods.completion import Completion
 from reports.plots import swept_parameters, write_plots
 from reports.testing import Cell, synthetic_results
 
@@ -75,28 +84,89 @@ class Recorded:
     def __init__(self, points=50):
         self.reads, self.points = 0, points
 
-    def sequence(self, rng):
+    def sequence(self, rng=None):
         self.reads += 1
         return Sequence("r", np.zeros((4, self.points, 2)))
 
 
-def test_a_suite_reads_a_recorded_sequence_once_and_hands_out_copies(monkeypatch):
-    built, data = {}, Recorded()
-    a, b = (runner.first_sequence(data, 0, built) for _ in range(2))
+def test_a_suite_makes_a_trials_sequence_once_per_dataset_and_hands_out_copies(monkeypatch):
+    cache, data, other = SuiteCache(), Recorded(), Recorded()
+    a, b = (cache.sequence(data, 0, 0, data.sequence) for _ in range(2))
     assert data.reads == 1 and a is not b and a.tracks is not b.tracks
     a.tracks[0, 0, 0] = 7.0  # a method writing into its input does not reach the next cell
-    assert runner.first_sequence(data, 0, built).tracks[0, 0, 0] == 0.0
-    runner.first_sequence(data, 1, built)  # another seed: read again
-    assert data.reads == 2
-    runner.first_sequence(data, 0, None)  # no suite cache: read
+    assert cache.sequence(data, 0, 0, data.sequence).tracks[0, 0, 0] == 0.0
+    cache.sequence(data, 0, 1, data.sequence)  # another trial: made
+    cache.sequence(data, 1, 0, data.sequence)  # another seed: made
     assert data.reads == 3
-    monkeypatch.setattr(runner, "KEPT_BYTES", 2 * 4 * 50 * 2 * 8)  # room for two
-    big = Recorded()
-    for _ in range(2):
-        runner.first_sequence(big, 0, built)
-    assert big.reads == 2  # a third would not fit: read each time
-    generated = Recorded()
-    generated.stochastic = True
-    for _ in range(2):
-        runner.first_sequence(generated, 0, built)
-    assert generated.reads == 2
+    cache.sequence(other, 0, 0, other.sequence)  # another dataset: the first one's are gone
+    cache.sequence(data, 0, 0, data.sequence)
+    assert (data.reads, other.reads) == (4, 1)
+    monkeypatch.setattr(cache_module, "KEPT_BYTES", 2 * 4 * 50 * 2 * 8)  # room for two
+    big, small = SuiteCache(), Recorded()
+    for trial in (0, 1, 2, 2):
+        big.sequence(small, 0, trial, small.sequence)
+    assert small.reads == 4  # the third does not fit: made each time
+
+
+def test_equal_tracks_are_completed_once_and_each_cell_gets_its_own_filled_tracks():
+    cache, data = SuiteCache(), Recorded()
+    tracks = np.arange(4 * 50 * 2, dtype=float).reshape(4, 50, 2)
+    tracks[1, 3] = np.nan
+    made = []
+
+    def make(t):
+        made.append(t)
+        return Completion(np.nan_to_num(t), 0.5, 3, True, 1, np.array([0.5]))
+
+    cache.sequence(data, 0, 0, data.sequence)  # the dataset whose trial data are kept
+    first = cache.complete(tracks, make)
+    second = cache.complete(tracks.copy(), make)  # equal content, another array
+    assert len(made) == 1 and first.tracks is not second.tracks
+    first.tracks[0, 0, 0] = -1.0
+    assert cache.complete(tracks, make).tracks[0, 0, 0] == 0.0
+    changed = tracks.copy()
+    changed[2, 7, 1] += 1e-9  # any change of an entry: completed again
+    cache.complete(changed, make)
+    assert len(made) == 2
+    cache.sequence(Recorded(), 0, 0, Recorded().sequence)  # another dataset: forgotten
+    cache.complete(tracks, make)
+    assert len(made) == 3
+
+
+def test_a_grid_points_cells_form_one_group_across_blocks_and_shards_keep_groups_whole():
+    cells = [(["method=para", "dataset=grid", "dataset.noise=0.5", "missing=complete"], 8, False),
+             (["method=weak", "dataset=grid", "dataset.noise=0.5", "missing=complete"], 8, False),
+             (["method=para", "dataset=grid", "dataset.noise=2", "missing=complete"], 8, False),
+             (["method=colmap", "dataset=grid", "dataset.noise=0.5", "missing=complete",
+               "method.mode=bound"], 8, False)]
+    groups = data_groups(cells)
+    assert groups == [[cells[0], cells[1], cells[3]], [cells[2]]]
+    assert shard_cells(cells, 2, 0) == [groups[0]] and shard_cells(cells, 2, 1) == [groups[1]]
+    assert shard_cells(cells, 1, None) == groups
+    with pytest.raises(ConfigError, match="from 1 to 2 "):
+        shard_cells(cells, 3, 0)
+
+
+def test_a_cell_with_the_suites_cache_records_what_it_records_alone(tmp_path):
+    """The shared sequences and completions change no number: two cells on a grid point
+    with missing entries, run with one cache and each without one."""
+    from hydra import compose, initialize_config_module
+
+    import bench.__main__  # noqa: F401 - the config's resolvers
+
+    def rows(path):
+        return pd.read_csv(path).drop(columns=["seconds", "ref_seconds"])
+
+    cache = SuiteCache()
+    with initialize_config_module("bench.conf", version_base="1.3"):
+        for method in ("para", "symmetric"):
+            cfg = compose(config_name="config", overrides=[
+                f"method={method}", "dataset=grid", "dataset.missing=0.5", "trials=3",
+                "missing=complete", "progress=false"])
+            for name, shared in (("alone", None), ("shared", cache)):
+                run_cell(cfg, method, "grid", ResultsFile(tmp_path / f"{name}.csv"), tmp_path,
+                         compose_method, shared)
+    alone, shared = rows(tmp_path / "alone.csv"), rows(tmp_path / "shared.csv")
+    assert len(alone) == 6
+    pd.testing.assert_frame_equal(alone, shared)
+    assert (alone["completion_px"] > 0).all()  # the completion ran

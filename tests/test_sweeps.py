@@ -119,7 +119,10 @@ def sharded_suite(tmp_path):
 @pytest.mark.parametrize("shards, shard, message", [
     ("2", "range(3)", "suite.shard=2 is not valid; valid: an integer from 0 to 1 (suite.shards=2)"),
     ("2", "-1", "suite.shard=-1 is not valid; valid: an integer from 0 to 1 (suite.shards=2)"),
-    ("0", "0,1", "suite.shards=0 is not valid; valid: an integer from 1 to 4 (the suite's cells)"),
+    ("0", "0,1", "suite.shards=0 is not valid; valid: an integer from 1 to 2 (the suite's "
+                 "datasets: a shard runs every method of a dataset)"),
+    ("3", "0,1", "suite.shards=3 is not valid; valid: an integer from 1 to 2 (the suite's "
+                 "datasets: a shard runs every method of a dataset)"),
 ])
 def test_a_bad_shard_setting_exits_2_with_one_line_before_any_job(tmp_path, shards, shard,
                                                                   message):
