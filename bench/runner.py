@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 from hydra.errors import InstantiationException
-from hydra.utils import instantiate
+from hydra.utils import get_object, instantiate
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import MissingMandatoryValue
 from tqdm import tqdm
@@ -38,20 +38,49 @@ def trial_rng(seed: int, trial: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence([int(seed), int(trial)]))
 
 
-def build(node: DictConfig, what: str):
-    """Instantiate a method or dataset config; bad parameters become a ConfigError."""
+def build(node: DictConfig, what: str, params: dict | None = None):
+    """Instantiate a method or dataset config (`params`: the node resolved as a container,
+    when the caller has it); bad parameters become a ConfigError.
+
+    A config of a `_target_` and plain values is called directly with them, as Hydra's
+    instantiate (with _convert_="all") would call it, for a fraction of its cost; anything
+    else (a nested `_target_`, `_partial_`, a target that cannot be found) goes through
+    instantiate."""
     try:
-        return instantiate(node, _convert_="all")
+        if params is None:
+            params = OmegaConf.to_container(node, resolve=True, throw_on_missing=True)
+        target = _direct_target(params)
+        if target is None:
+            return instantiate(node, _convert_="all")
+        return target(**{k: v for k, v in params.items() if k != "_target_"})
     except MissingMandatoryValue as exc:  # a `???` parameter left unset, e.g. file's path
         key = exc.full_key or "?"
         raise ConfigError(f"{what}: `{key}` must be given, e.g. {key}=...") from None
+    except HarnessError:
+        raise
     except InstantiationException as exc:
         cause = exc.__cause__
         if isinstance(cause, HarnessError):
             raise cause from None
-        target = node.get("_target_", "?")
         detail = one_line(cause) if cause is not None else " ".join(str(exc).split())
-        raise ConfigError(f"{what} ({target}): {detail}") from None
+        raise ConfigError(f"{what} ({node.get('_target_', '?')}): {detail}") from None
+    except Exception as exc:  # noqa: BLE001 - the target's own error, as instantiate's
+        raise ConfigError(f"{what} ({node.get('_target_', '?')}): {one_line(exc)}") from None
+
+
+def _direct_target(params) -> type | None:
+    """The class or function that `params` names, when instantiate would only call it with
+    the other keys; None otherwise."""
+    if not isinstance(params, dict) or not isinstance(params.get("_target_"), str):
+        return None
+    if any(k.startswith("_") and k != "_target_" for k in params) or \
+            "_target_" in json.dumps([v for k, v in params.items() if k != "_target_"],
+                                     default=str):
+        return None
+    try:
+        return get_object(params["_target_"])
+    except Exception:  # noqa: BLE001 - instantiate says what is wrong with it
+        return None
 
 
 def build_once(node: DictConfig, what: str, built: dict | None, *context):
@@ -63,12 +92,12 @@ def build_once(node: DictConfig, what: str, built: dict | None, *context):
     if built is None:
         return build(node, what)
     try:
-        key = (what.split()[0], json.dumps(OmegaConf.to_container(node, resolve=True),
-                                           sort_keys=True, default=str), *context)
+        params = OmegaConf.to_container(node, resolve=True, throw_on_missing=True)
+        key = (what.split()[0], json.dumps(params, sort_keys=True, default=str), *context)
     except Exception:  # noqa: BLE001 - e.g. a `???` left unset: build says what
         return build(node, what)
     if key not in built:
-        built[key] = build(node, what)
+        built[key] = build(node, what, params)
     return built[key]
 
 

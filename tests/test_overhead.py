@@ -53,6 +53,22 @@ def test_a_suite_builds_each_config_once(tmp_path):
     assert len(built) == 2
 
 
+def test_a_plain_config_is_called_directly_and_builds_what_instantiate_builds():
+    from hydra.utils import instantiate
+
+    node = OmegaConf.create({"_target_": "datasets.synthetic.Approach", "noise": 2.0,
+                             "frames": 7})
+    assert vars(runner.build(node, "dataset 'x'")) == vars(instantiate(node, _convert_="all"))
+    nested = OmegaConf.create({"_target_": "builtins.dict",
+                               "inner": {"_target_": "builtins.list"}})
+    assert runner.build(nested, "x") == {"inner": []}  # instantiate's recursion
+    missing = OmegaConf.create({"_target_": "datasets.synthetic.Approach", "noise": "???"})
+    with pytest.raises(ConfigError, match="`noise` must be given"):
+        runner.build(missing, "dataset 'x'")
+    with pytest.raises(ConfigError, match=r"dataset 'x' \(datasets.nosuch.Thing\): "):
+        runner.build(OmegaConf.create({"_target_": "datasets.nosuch.Thing"}), "dataset 'x'")
+
+
 def test_sweep_plots_are_for_parameters_swept_within_a_config(tmp_path):
     cells = [Cell("para", f"christy[noise={s}]", dataset_params={"noise": s, "frames": 9})
              for s in (0.5, 1.0)]
