@@ -27,18 +27,22 @@ def versus(df: pd.DataFrame, a: str, b: str, rel: float, floor: float) -> pd.Dat
     """Per grid point: the axes and the verdict of method a against method b (the paired
     bootstrap of a - b against the minimum effect on b's errors, as in the map; `failed`
     when a gave no shape, `b failed` when b gave none)."""
-    points, wide, _ = grid_map.point_values(df)
-    rows = []
-    for point in points.itertuples(index=False):
-        w = wide.loc[point.dataset]
-        x, y = w[a].to_numpy(), w[b].to_numpy()
+    points, wide, bound = grid_map.point_values(df)
+    ja, jb = list(wide.columns).index(a), list(wide.columns).index(b)
+    rows, pending = [], []
+    for point, values, _ in grid_map.blocks(points, wide, bound):
+        x, y = values[:, ja], values[:, jb]
+        row = {k: getattr(point, k) for k in grid_map.AXES}
         if not np.isfinite(x).any():
-            v = "failed"
+            row["verdict"] = "failed"
         elif not np.isfinite(y).any():
-            v = "b failed"
+            row["verdict"] = "b failed"
         else:
-            v = grid_map.paired(x, y, grid_map.min_effect(y, rel, floor))["verdict"]
-        rows.append({**{k: getattr(point, k) for k in grid_map.AXES}, "verdict": v})
+            pending.append((row, grid_map.pair(x, y), grid_map.min_effect(y, rel, floor)))
+        rows.append(row)
+    found = grid_map.differences([d for _, d, _ in pending], [e for _, _, e in pending])
+    for (row, _, _), d in zip(pending, found):
+        row["verdict"] = d["verdict"]
     return pd.DataFrame(rows)
 
 

@@ -46,6 +46,8 @@ COLUMNS = [*AXES, "method", "trials", "failed", "mean", "ci_low", "ci_high", "di
 METRIC = "shape_rms_mirror"
 RELATIVE = 0.05
 FLOOR = 0.0002
+#: The bootstrap draws this many values at a time (samples x trials x resamples).
+CHUNK = 4_000_000
 MAP_FILE = "map.csv"
 HTML_FILE = "map.html"
 #: The winner maps' axis pairs (x, y); the other axes become the small multiples.
@@ -97,16 +99,41 @@ def _values(rows: pd.DataFrame, metric: str) -> pd.DataFrame:
     return out
 
 
-def paired(a: np.ndarray, b: np.ndarray, min_effect: float, resamples: int = stats.RESAMPLES,
-           seed: int = stats.SEED) -> dict:
-    """The paired difference a - b over the trials both have (NaN: no trial): its mean,
-    bootstrap 95% interval and verdict (reports.compare: better, worse, equivalent,
-    inconclusive) against `min_effect`."""
+def pair(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The paired differences a - b over the trials both have (NaN: no trial), as (c, f)
+    parts (reports.stats)."""
     shared = ~np.isnan(a) & ~np.isnan(b)
-    c, f = paired_parts(a[shared], b[shared])
-    low, high = stats.mean_ci([(c, f)], 0.95, resamples, seed)
-    return {"diff": float(stats.limit(c.sum(), f.mean())) if shared.any() else np.nan,
-            "diff_low": low, "diff_high": high, "verdict": verdict(low, high, min_effect)}
+    return paired_parts(a[shared], b[shared])
+
+
+def _intervals(samples: list[tuple[np.ndarray, np.ndarray]], resamples: int,
+               seed: int) -> list[tuple[float, float]]:
+    """The bootstrap 95% interval of the mean of each (c, f) sample, each as stats.mean_ci
+    of it alone; the samples of one length are drawn together, CHUNK values at a time."""
+    out = [(np.nan, np.nan)] * len(samples)
+    lengths = np.array([len(c) for c, _ in samples], dtype=int)
+    for n in np.unique(lengths[lengths > 0]):
+        ks = np.flatnonzero(lengths == n)
+        size = max(1, CHUNK // (n * resamples))
+        for chunk in (ks[i:i + size] for i in range(0, len(ks), size)):
+            c = np.stack([samples[k][0] for k in chunk])
+            f = np.stack([samples[k][1] for k in chunk])
+            low, high = stats.mean_ci([(c, f)], 0.95, resamples, seed)
+            for k, lo, hi in zip(chunk, low, high):
+                out[k] = (float(lo), float(hi))
+    return out
+
+
+def differences(pairs: list[tuple[np.ndarray, np.ndarray]], min_effects: list[float],
+                resamples: int = stats.RESAMPLES, seed: int = stats.SEED) -> list[dict]:
+    """Per paired difference a - b ((c, f) parts, from `pair`): its mean, bootstrap 95%
+    interval and verdict (reports.compare: better, worse, equivalent, inconclusive)
+    against its minimum effect."""
+    out = []
+    for (c, f), (low, high), e in zip(pairs, _intervals(pairs, resamples, seed), min_effects):
+        out.append({"diff": float(stats.limit(c.sum(), f.mean())) if len(c) else np.nan,
+                    "diff_low": low, "diff_high": high, "verdict": verdict(low, high, e)})
+    return out
 
 
 def min_effect(best: np.ndarray, rel: float, floor: float) -> float:
@@ -114,37 +141,35 @@ def min_effect(best: np.ndarray, rel: float, floor: float) -> float:
     return rel * float(np.mean(best[np.isfinite(best)])) + floor
 
 
-def _point(wide: pd.DataFrame, bound: np.ndarray, rel: float, floor: float, resamples: int,
-           seed: int) -> list[dict]:
-    """The rows of one grid point: wide (trials, methods) values (NaN: no trial), bound
-    (trials,) the bound's errors (NaN where it has none)."""
-    rows = []
-    for m in wide.columns:
-        x = wide[m].to_numpy()
-        x = x[~np.isnan(x)]
-        low, high = stats.mean_ci([stats.parts(x)], 0.95, resamples, seed)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ratio = wide[m].to_numpy() / bound
+def _point(values: np.ndarray, methods: list[str], bound: np.ndarray, rel: float,
+           floor: float) -> tuple[list[dict], list[tuple], list[tuple]]:
+    """One grid point, values (trials, methods) (NaN: no trial) and bound (trials,) the
+    bound's errors (NaN where it has none): its rows but for the bootstrap intervals, each
+    method's sample as (c, f) parts, and (row, (c, f) of its difference to the best) of
+    every other method that gave a shape."""
+    samples = [values[~np.isnan(v), j] for j, v in enumerate(values.T)]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratios = values / bound[:, None]
+    rows, parts = [], []
+    for m, x, ratio in zip(methods, samples, ratios.T):
         ratio = ratio[np.isfinite(ratio)]
         c, f = stats.parts(x)
+        parts.append((c, f))
         rows.append({"method": m, "trials": len(x), "failed": int(c.sum()),
-                     "mean": stats.mean(x), "ci_low": low, "ci_high": high,
+                     "mean": stats.mean(x),
                      "ml_ratio": float(ratio.mean()) if ratio.size else np.nan,
-                     "rank": (c.mean(), f.mean()) if len(x) else None,
                      "verdict": None if np.isfinite(x).any() else "failed"})
-    ran = [r for r in rows if r["verdict"] is None]
-    if ran:
-        best = min(ran, key=lambda r: r["rank"])  # the first of equals: the methods' order
-        best["verdict"] = "best"
-        b = wide[best["method"]].to_numpy()
-        e = min_effect(b, rel, floor)
-        for r in rows:
-            r["min_effect"] = e
-            if r["verdict"] is None:
-                r.update(paired(wide[r["method"]].to_numpy(), b, e, resamples, seed))
-                if r["verdict"] not in ("equivalent", "worse"):
-                    r["verdict"] = "inconclusive"  # (better than the best cannot be)
-    return rows
+    ran = [j for j, r in enumerate(rows) if r["verdict"] is None]
+    if not ran:
+        return rows, parts, []
+    # fewest failures first, then the lowest mean; the first of equals: the methods' order
+    best = min(ran, key=lambda j: (parts[j][0].mean(), parts[j][1].mean()))
+    rows[best]["verdict"] = "best"
+    e = min_effect(values[:, best], rel, floor)
+    for r in rows:
+        r["min_effect"] = e
+    return rows, parts, [(rows[j], pair(values[:, j], values[:, best])) for j in ran
+                         if j != best]
 
 
 def point_values(df: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame, pd.Series]:
@@ -162,6 +187,18 @@ def point_values(df: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame, pd.Serie
     return points, wide, bound.where(np.isfinite(bound))  # a failed bound: no ratio
 
 
+def blocks(points: pd.DataFrame, wide: pd.DataFrame, bound: pd.Series):
+    """Per grid point that has trials (point_values): the point (a row of `points`), its
+    values (trials, methods) and the bound's errors (trials,), the trials in wide's order."""
+    rows = wide.groupby(level="dataset", sort=False).indices
+    values = wide.to_numpy(np.float64)
+    bounds = bound.reindex(wide.index).to_numpy(np.float64)
+    for point in points.itertuples(index=False):
+        if point.dataset in rows:
+            k = rows[point.dataset]
+            yield point, values[k], bounds[k]
+
+
 def map_table(df: pd.DataFrame, rel: float = RELATIVE, floor: float = FLOOR,
               resamples: int = stats.RESAMPLES, seed: int = stats.SEED) -> pd.DataFrame:
     """The verdict table (COLUMNS) of a map run's results: one row per grid point and
@@ -169,16 +206,25 @@ def map_table(df: pd.DataFrame, rel: float = RELATIVE, floor: float = FLOOR,
     if not (rel >= 0 and floor >= 0):
         raise InputError(f"minimum effect: relative {rel}, floor {floor}; give numbers >= 0")
     points, wide, bound = point_values(df)
-    out = []
-    for point in points.itertuples(index=False):
-        if point.dataset not in wide.index:
-            continue
-        w = wide.loc[point.dataset]
-        b = bound.reindex([(point.dataset, t, s) for t, s in w.index]).to_numpy()
-        axes = {a: getattr(point, a) for a in AXES}
-        out += [{**axes, **r} for r in _point(w, b, rel, floor, resamples, seed)]
-    return pd.DataFrame(out, columns=COLUMNS).sort_values(list(AXES), kind="stable",
-                                                          ignore_index=True)
+    methods = list(wide.columns)
+    rows, samples, pending = [], [], []
+    for point, values, b in blocks(points, wide, bound):
+        own, parts, against = _point(values, methods, b, rel, floor)
+        for r in own:
+            r.update({a: getattr(point, a) for a in AXES})
+        rows += own
+        samples += parts
+        pending += against
+    for r, (low, high) in zip(rows, _intervals(samples, resamples, seed)):
+        r["ci_low"], r["ci_high"] = low, high
+    found = differences([d for _, d in pending], [r["min_effect"] for r, _ in pending],
+                        resamples, seed)
+    for (r, _), d in zip(pending, found):
+        r.update(d)
+        if r["verdict"] not in ("equivalent", "worse"):
+            r["verdict"] = "inconclusive"  # (better than the best cannot be)
+    return pd.DataFrame(rows, columns=COLUMNS).sort_values(list(AXES), kind="stable",
+                                                           ignore_index=True)
 
 
 # --------------------------------------------------------------------------- pictures

@@ -37,18 +37,20 @@ def mean(x: np.ndarray) -> float:
     return float(limit(c.sum(), f.mean()))
 
 
-def quantile(x: np.ndarray, q: float) -> float:
+def quantile(x: np.ndarray, q: float) -> float | np.ndarray:
     """The q-quantile (0..1) of extended reals x (n,), linear interpolation as numpy's
-    default ("linear", Hyndman-Fan type 7), taken to the limit next to an infinity."""
-    x = np.sort(np.asarray(x, dtype=np.float64))
-    if x.size == 0:
+    default ("linear", Hyndman-Fan type 7), taken to the limit next to an infinity; of
+    each row for x (k, n), as an array (k,)."""
+    x = np.asarray(x, dtype=np.float64)
+    if x.shape[-1] == 0:
         return np.nan
-    pos = q * (x.size - 1)
+    pos = q * (x.shape[-1] - 1)
     lo = int(np.floor(pos))
-    hi = min(lo + 1, x.size - 1)
+    hi = min(lo + 1, x.shape[-1] - 1)
     w = pos - lo
-    c, f = parts(x[[lo, hi]])
-    return float(limit((1 - w) * c[0] + w * c[1], (1 - w) * f[0] + w * f[1]))
+    c, f = parts(np.partition(x, [lo, hi], axis=-1)[..., [lo, hi]])  # the two order statistics
+    out = limit((1 - w) * c[..., 0] + w * c[..., 1], (1 - w) * f[..., 0] + w * f[..., 1])
+    return float(out) if out.ndim == 0 else out
 
 
 def bootstrap_mean(groups: list[tuple[np.ndarray, np.ndarray]],
@@ -58,28 +60,42 @@ def bootstrap_mean(groups: list[tuple[np.ndarray, np.ndarray]],
     groups: list of samples as (c, f) parts (see `parts`), each (n_g,); each group is
     resampled within itself (a stratified bootstrap, so that the share of each group
     stays fixed) and the mean is taken over all of them, in the limit L -> infinity.
-    The generator is seeded with `seed`.
+    The generator is seeded with `seed`. Parts (k, n_g) are k samples drawn alike (the
+    same resampled positions in each row): the distributions (k, resamples).
     """
     rng = np.random.default_rng(seed)
-    n = sum(len(c) for c, _ in groups)
+    n = sum(np.shape(c)[-1] for c, _ in groups)
     c_sum = np.zeros(resamples)
     f_sum = np.zeros(resamples)
     for c, f in groups:
-        idx = rng.integers(0, len(c), size=(resamples, len(c)))
-        c_sum += c[idx].sum(axis=1)
-        f_sum += f[idx].sum(axis=1)
+        idx = rng.integers(0, np.shape(c)[-1], size=(resamples, np.shape(c)[-1]))
+        c_sum = c_sum + _resampled_sums(c, idx)
+        f_sum = f_sum + _resampled_sums(f, idx)
     return limit(c_sum, f_sum / n)
 
 
+def _resampled_sums(x: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """x[..., idx] (..., resamples, n) summed over its last axis, a row of zeros as 0. The
+    sum is numpy's over the last axis of a 2-D array, pairwise in each row, which a sum
+    over the last of three axes is not: it would round differently from one sample."""
+    rows = np.reshape(x, (-1, np.shape(x)[-1]))
+    out = np.zeros((len(rows), len(idx)))
+    live = rows.any(axis=1)
+    taken = np.take(rows[live], idx, axis=-1)
+    out[live] = taken.reshape(-1, idx.shape[1]).sum(axis=1).reshape(taken.shape[:-1])
+    return out.reshape(np.shape(x)[:-1] + (len(idx),))
+
+
 def mean_ci(groups: list[tuple[np.ndarray, np.ndarray]], level: float = 0.95,
-            resamples: int = RESAMPLES, seed: int = SEED) -> tuple[float, float]:
+            resamples: int = RESAMPLES, seed: int = SEED) -> tuple:
     """Percentile bootstrap interval (low, high) of the mean of the pooled groups
-    ((c, f) parts as for bootstrap_mean).
+    ((c, f) parts as for bootstrap_mean; with parts (k, n_g), arrays (k,) of the k
+    samples' intervals, each equal to that of the sample alone).
 
     NaN, NaN for no data; a single value gives a zero-width interval.
     """
     groups = [(np.asarray(c, np.float64), np.asarray(f, np.float64))
-              for c, f in groups if len(c)]
+              for c, f in groups if np.shape(c)[-1]]
     if not groups:
         return np.nan, np.nan
     means = bootstrap_mean(groups, resamples, seed)
