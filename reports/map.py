@@ -38,6 +38,8 @@ from matplotlib.figure import Figure
 from bench.types import InputError
 from reports import stats
 from reports.compare import paired_parts, verdict
+from reports.multiples import Multiples
+from reports.plots import DPI, PNG
 from reports.results import load_results
 
 AXES = ("motion", "depth_ratio", "offset", "noise", "missing")
@@ -55,6 +57,8 @@ PAIRS = (("depth_ratio", "offset"), ("depth_ratio", "noise"), ("depth_ratio", "m
 #: One letter per method in the winner maps (others: their first letter).
 LETTERS = {"orthographic": "O", "weak": "W", "para": "P", "symmetric": "S",
            "affine_iterative": "I", "colmap": "C"}
+#: A winner map's cell where others are equivalent: the best's colour at this opacity.
+LIGHT = 0.45
 COLORS = ("tab:brown", "tab:orange", "tab:green", "tab:purple", "tab:blue", "tab:red",
           "tab:pink", "tab:olive", "tab:cyan", "tab:gray")
 
@@ -249,121 +253,127 @@ def _panels(table: pd.DataFrame, x: str, y: str) -> tuple[str | None, list, list
     return col, cols, row_axes, rows
 
 
-def _select(table: pd.DataFrame, col: str | None, c, row_axes: list[str], r: tuple):
-    mask = np.ones(len(table), bool) if col is None else (table[col] == c).to_numpy()
-    for a, v in zip(row_axes, r):
-        mask = mask & (table[a] == v).to_numpy()
-    return table[mask]
-
-
 def _title(col, c, row_axes, r) -> str:
     parts = ([] if col is None else [f"{col}={c}"]) + [f"{a}={v}" for a, v in zip(row_axes, r)]
     return ", ".join(parts)
 
 
+def _tick(value) -> str:
+    return value if isinstance(value, str) else f"{value:g}"
+
+
 def _png(fig: Figure) -> bytes:
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=100)
+    fig.savefig(buf, format="png", dpi=DPI, pil_kwargs=PNG)
     return buf.getvalue()
+
+
+def _winners(table: pd.DataFrame) -> tuple[dict, dict]:
+    """({grid point's axes (AXES order): its best method}, {...: the methods equivalent
+    to the best})."""
+    best, equal = {}, {}
+    keys = zip(*(table[a].tolist() for a in AXES))
+    for key, m, v in zip(keys, table["method"].tolist(), table["verdict"].tolist()):
+        if v == "best":
+            best[key] = m
+        elif v == "equivalent":
+            equal.setdefault(key, []).append(m)
+    return best, equal
 
 
 def winner_figure(table: pd.DataFrame, x: str, y: str) -> bytes:
     """The winner map over axes x (columns of each panel) and y (rows), PNG bytes."""
+    from matplotlib.colors import to_rgb
+    from matplotlib.patches import Patch
+
     methods = list(dict.fromkeys(table["method"]))
-    color = {m: COLORS[i % len(COLORS)] for i, m in enumerate(methods)}
+    color = {m: np.array(to_rgb(COLORS[i % len(COLORS)])) for i, m in enumerate(methods)}
+    best, equal = _winners(table)
     col, cols, row_axes, rows = _panels(table, x, y)
     xs, ys = _levels(table, x), _levels(table, y)
-    w, h = 0.45 * len(xs) + 0.9, 0.3 * len(ys) + 0.8
-    fig = Figure(figsize=(max(w * len(cols) + 0.5, 7.0), h * len(rows) + 1.3),
-                 layout="constrained")
-    axes = np.atleast_2d(fig.subplots(len(rows), len(cols), squeeze=False))
+    fixed = {a: table[a].iloc[0] for a in AXES}  # (an axis of one level)
+    grid = Multiples(len(rows), len(cols), len(xs), len(ys), (0.5, 0.32), (0.55, 0.6),
+                     (0.75, 0.2, 1.05, 0.75))
+    cells, crossed = [], []  # (centre, face, letters, others equivalent); centres
     for (i, r), (j, c) in itertools.product(enumerate(rows), enumerate(cols)):
-        ax = axes[i, j]
-        part = _select(table, col, c, row_axes, r)
+        x0, y0 = grid.origin(i, j)
+        point = {**fixed, **({} if col is None else {col: c}), **dict(zip(row_axes, r))}
         for (xi, xv), (yi, yv) in itertools.product(enumerate(xs), enumerate(ys)):
-            cell = part[(part[x] == xv) & (part[y] == yv)]
-            best = cell[cell["verdict"] == "best"]
-            if best.empty:
-                ax.add_patch(_box(xi, yi, "white", hatch="xx"))
+            key = tuple({**point, x: xv, y: yv}[a] for a in AXES)
+            if key not in best:
+                crossed.append((x0 + xi, y0 + yi))
                 continue
-            m = best["method"].iloc[0]
-            equal = cell[cell["verdict"] == "equivalent"]["method"].tolist()
-            ax.add_patch(_box(xi, yi, color[m], alpha=0.45 if equal else 1.0,
-                              hatch="//" if equal else None))
-            ax.text(xi, yi, _letter(m) + "".join(_letter(e).lower() for e in equal),
-                    ha="center", va="center", fontsize=7)
-        ax.set_xlim(-0.5, len(xs) - 0.5)
-        ax.set_ylim(-0.5, len(ys) - 0.5)
-        ax.set_xticks(range(len(xs)), [f"{v:g}" for v in xs], fontsize=6, rotation=90)
-        ax.set_yticks(range(len(ys)), [f"{v:g}" if not isinstance(v, str) else v
-                                       for v in ys], fontsize=6)
-        ax.set_title(_title(col, c, row_axes, r), fontsize=7)
-        if i == len(rows) - 1:
-            ax.set_xlabel(x, fontsize=7)
-        if j == 0:
-            ax.set_ylabel(y, fontsize=7)
-    handles = [_box(0, 0, color[m]) for m in methods]
-    fig.legend(handles, [f"{_letter(m)} {m}" for m in methods], loc="outside upper center",
-               ncols=min(len(methods), 3), fontsize=8,
-               title="the best method (its letter); lighter and hatched: others equivalent\n"
-                     "(their lower-case letters); crossed: every method failed",
-               title_fontsize=8)
-    return _png(fig)
+            m, equals = best[key], equal.get(key, [])
+            cells.append(((x0 + xi, y0 + yi),
+                          color[m] * LIGHT + (1 - LIGHT) if equals else color[m],
+                          _letter(m) + "".join(_letter(e).lower() for e in equals),
+                          bool(equals)))
+    centres = [cell[0] for cell in cells]
+    grid.cells(centres, facecolors=[cell[1] for cell in cells], edgecolors="white",
+               linewidths=0.5)
+    grid.cells([cell[0] for cell in cells if cell[3]], facecolors="none",
+               edgecolors="white", linewidths=0, hatch="//")
+    grid.cells(crossed, facecolors="white", edgecolors="0.5", linewidths=0, hatch="xx")
+    grid.labels(centres, [cell[2] for cell in cells], 7)
+    grid.frames([_title(col, c, row_axes, r) for r in rows for c in cols],
+                [_tick(v) for v in xs], [_tick(v) for v in ys], x, y)
+    grid.fig.legend([Patch(color=color[m]) for m in methods],
+                    [f"{_letter(m)} {m}" for m in methods], loc="upper center",
+                    ncols=min(len(methods), 3), fontsize=8,
+                    title="the best method (its letter); lighter and hatched: others "
+                          "equivalent\n(their lower-case letters); crossed: every method "
+                          "failed", title_fontsize=8)
+    return _png(grid.fig)
 
 
-def _box(x, y, color, alpha=1.0, hatch=None):
-    from matplotlib.patches import Rectangle
-
-    return Rectangle((x - 0.5, y - 0.5), 1, 1, facecolor=color, alpha=alpha, hatch=hatch,
-                     edgecolor="white", linewidth=0.5)
+def heat_values(table: pd.DataFrame, column: str, x: str, y: str) -> pd.Series:
+    """Each method's `column` per (method, motion, y, x), pooled over the other axes:
+    ml_ratio's geometric mean over its positive values, or the failure rate (failed
+    trials over trials)."""
+    keys = [table[k] for k in ("method", "motion", y, x)]
+    if column == "ml_ratio":
+        v = table["ml_ratio"]
+        return np.exp(np.log(v.where(np.isfinite(v) & (v > 0))).groupby(keys).mean())
+    sums = table[["failed", "trials"]].groupby(keys).sum()
+    return (sums["failed"] / sums["trials"]).where(sums["trials"] > 0)
 
 
 def heat_figure(table: pd.DataFrame, column: str, x: str = "depth_ratio",
                 y: str = "noise") -> bytes:
     """Each method's `column` (ml_ratio: geometric mean; failure rate: mean) over axes x
     and y, a panel per method (columns) and motion (rows), pooled over the other axes."""
+    from matplotlib.colors import LogNorm, Normalize
+
     methods = list(dict.fromkeys(table["method"]))
     motions = _levels(table, "motion")
     xs, ys = _levels(table, x), _levels(table, y)
     ratio = column == "ml_ratio"
-    fig = Figure(figsize=(2.3 * len(methods) + 1.2, 1.9 * len(motions) + 0.8),
-                 layout="constrained")
-    axes = fig.subplots(len(motions), len(methods), squeeze=False)
-    image = None
+    values = heat_values(table, column, x, y)
+    right = 1.3  # for the colour bar
+    grid = Multiples(len(motions), len(methods), len(xs), len(ys), (0.3, 0.36),
+                     (0.4, 0.45), (0.6, right, 0.3, 0.65))
+    centres, shown = [], []
     for (i, motion), (j, m) in itertools.product(enumerate(motions), enumerate(methods)):
-        part = table[(table["motion"] == motion) & (table["method"] == m)]
-        grid = np.full((len(ys), len(xs)), np.nan)
+        x0, y0 = grid.origin(i, j)
         for (xi, xv), (yi, yv) in itertools.product(enumerate(xs), enumerate(ys)):
-            cell = part[(part[x] == xv) & (part[y] == yv)]
-            if ratio:
-                v = cell["ml_ratio"].to_numpy()
-                v = v[np.isfinite(v) & (v > 0)]
-                grid[yi, xi] = np.exp(np.log(v).mean()) if v.size else np.nan
-            elif cell["trials"].sum():
-                grid[yi, xi] = cell["failed"].sum() / cell["trials"].sum()
-        ax = axes[i, j]
-        if ratio:
-            from matplotlib.colors import LogNorm
-
-            image = ax.imshow(grid, origin="lower", cmap="viridis", aspect="auto",
-                              norm=LogNorm(1.0, 10.0))
-        else:
-            image = ax.imshow(grid, origin="lower", cmap="Reds", vmin=0, vmax=1, aspect="auto")
-        for (yi, xi), v in np.ndenumerate(grid):
+            v = values.get((m, motion, yv, xv), np.nan)
             if np.isfinite(v):
-                ax.text(xi, yi, f"{v:.2g}" if ratio else f"{v:.0%}", ha="center", va="center",
-                        fontsize=5.5, color="white" if (ratio and v < 3) or (not ratio and v > 0.5)
-                        else "black")
-        ax.set_xticks(range(len(xs)), [f"{v:g}" for v in xs], fontsize=6, rotation=90)
-        ax.set_yticks(range(len(ys)), [f"{v:g}" for v in ys], fontsize=6)
-        ax.set_title(f"{m}, {motion}", fontsize=7)
-        if i == len(motions) - 1:
-            ax.set_xlabel(x, fontsize=7)
-        if j == 0:
-            ax.set_ylabel(y, fontsize=7)
-    label = "ml_ratio (geometric mean)" if ratio else "failure rate"
-    fig.colorbar(image, ax=axes, shrink=0.6, label=label)
-    return _png(fig)
+                centres.append((x0 + xi, y0 + yi))
+                shown.append(v)
+    shown = np.array(shown)
+    faces = grid.cells(centres, array=shown, cmap="viridis" if ratio else "Reds",
+                       norm=LogNorm(1.0, 10.0) if ratio else Normalize(0, 1),
+                       edgecolors="face", linewidths=0.3)
+    light = (shown < 3) if ratio else (shown > 0.5)  # on the dark end of the colour map
+    grid.labels(centres, [f"{v:.2g}" if ratio else f"{v:.0%}" for v in shown], 5.5,
+                colors=np.where(light, "white", "black").tolist())
+    grid.frames([f"{m}, {motion}" for motion in motions for m in methods],
+                [_tick(v) for v in xs], [_tick(v) for v in ys], x, y)
+    width, height = grid.fig.get_size_inches()
+    bar = grid.fig.add_axes((1 - (right - 0.35) / width, 0.2, 0.15 / width, 0.6))
+    grid.fig.colorbar(faces, cax=bar,
+                      label="ml_ratio (geometric mean)" if ratio else "failure rate")
+    return _png(grid.fig)
 
 
 # --------------------------------------------------------------------------- findings

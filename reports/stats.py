@@ -37,18 +37,21 @@ def mean(x: np.ndarray) -> float:
     return float(limit(c.sum(), f.mean()))
 
 
-def quantile(x: np.ndarray, q: float) -> float | np.ndarray:
+def quantile(x: np.ndarray, q: float) -> float:
     """The q-quantile (0..1) of extended reals x (n,), linear interpolation as numpy's
-    default ("linear", Hyndman-Fan type 7), taken to the limit next to an infinity; of
-    each row for x (k, n), as an array (k,)."""
-    x = np.asarray(x, dtype=np.float64)
+    default ("linear", Hyndman-Fan type 7), taken to the limit next to an infinity."""
+    return _sorted_quantile(np.sort(np.asarray(x, dtype=np.float64)), q)
+
+
+def _sorted_quantile(x: np.ndarray, q: float) -> float | np.ndarray:
+    """The quantile of x (n,) sorted, or of each row of x (k, n) sorted along its rows."""
     if x.shape[-1] == 0:
         return np.nan
     pos = q * (x.shape[-1] - 1)
     lo = int(np.floor(pos))
     hi = min(lo + 1, x.shape[-1] - 1)
     w = pos - lo
-    c, f = parts(np.partition(x, [lo, hi], axis=-1)[..., [lo, hi]])  # the two order statistics
+    c, f = parts(x[..., [lo, hi]])
     out = limit((1 - w) * c[..., 0] + w * c[..., 1], (1 - w) * f[..., 0] + w * f[..., 1])
     return float(out) if out.ndim == 0 else out
 
@@ -98,9 +101,9 @@ def mean_ci(groups: list[tuple[np.ndarray, np.ndarray]], level: float = 0.95,
               for c, f in groups if np.shape(c)[-1]]
     if not groups:
         return np.nan, np.nan
-    means = bootstrap_mean(groups, resamples, seed)
+    means = np.sort(bootstrap_mean(groups, resamples, seed), axis=-1)
     alpha = (1 - level) / 2
-    return quantile(means, alpha), quantile(means, 1 - alpha)
+    return _sorted_quantile(means, alpha), _sorted_quantile(means, 1 - alpha)
 
 
 def describe(x: np.ndarray, resamples: int = RESAMPLES, seed: int = SEED) -> dict:
