@@ -281,8 +281,8 @@ def _winners(table: pd.DataFrame) -> tuple[dict, dict]:
     return best, equal
 
 
-def winner_figure(table: pd.DataFrame, x: str, y: str) -> bytes:
-    """The winner map over axes x (columns of each panel) and y (rows), PNG bytes."""
+def winner_figure(table: pd.DataFrame, x: str, y: str) -> Multiples:
+    """The winner map over axes x (columns of each panel) and y (rows)."""
     from matplotlib.colors import to_rgb
     from matplotlib.patches import Patch
 
@@ -323,7 +323,7 @@ def winner_figure(table: pd.DataFrame, x: str, y: str) -> bytes:
                     title="the best method (its letter); lighter and hatched: others "
                           "equivalent\n(their lower-case letters); crossed: every method "
                           "failed", title_fontsize=8)
-    return _png(grid.fig)
+    return grid
 
 
 def heat_values(table: pd.DataFrame, column: str, x: str, y: str) -> pd.Series:
@@ -339,7 +339,7 @@ def heat_values(table: pd.DataFrame, column: str, x: str, y: str) -> pd.Series:
 
 
 def heat_figure(table: pd.DataFrame, column: str, x: str = "depth_ratio",
-                y: str = "noise") -> bytes:
+                y: str = "noise") -> Multiples:
     """Each method's `column` (ml_ratio: geometric mean; failure rate: mean) over axes x
     and y, a panel per method (columns) and motion (rows), pooled over the other axes."""
     from matplotlib.colors import LogNorm, Normalize
@@ -373,7 +373,7 @@ def heat_figure(table: pd.DataFrame, column: str, x: str = "depth_ratio",
     bar = grid.fig.add_axes((1 - (right - 0.35) / width, 0.2, 0.15 / width, 0.6))
     grid.fig.colorbar(faces, cax=bar,
                       label="ml_ratio (geometric mean)" if ratio else "failure rate")
-    return _png(grid.fig)
+    return grid
 
 
 # --------------------------------------------------------------------------- findings
@@ -431,11 +431,11 @@ def _html(table: pd.DataFrame, figures: list[tuple[str, bytes]], rel: float, flo
 
 def figures(table: pd.DataFrame) -> list[tuple[str, bytes]]:
     """(title, PNG) of every picture of the map."""
-    out = [(f"Winner map: {x} x {y}", winner_figure(table, x, y)) for x, y in PAIRS
+    out = [(f"Winner map: {x} x {y}", _png(winner_figure(table, x, y).fig)) for x, y in PAIRS
            if table[x].nunique() > 1 or table[y].nunique() > 1]
-    out.append(("ml_ratio: each method's error over the ML bound's", heat_figure(table,
-                                                                               "ml_ratio")))
-    out.append(("Failure rate", heat_figure(table, "failed")))
+    out.append(("ml_ratio: each method's error over the ML bound's",
+                _png(heat_figure(table, "ml_ratio").fig)))
+    out.append(("Failure rate", _png(heat_figure(table, "failed").fig)))
     return out
 
 

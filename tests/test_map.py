@@ -17,7 +17,8 @@ from datasets.synthetic import Grid
 from methods.orthographic import Orthographic
 from methods.para import Para
 from methods.weak import Weak
-from reports.map import COLUMNS, map_table
+from reports import stats
+from reports.map import COLUMNS, heat_figure, map_table, winner_figure
 
 ROOT = Path(__file__).resolve().parents[1]
 SUITE = OmegaConf.load(ROOT / "bench" / "conf" / "suite" / "map.yaml")
@@ -185,3 +186,102 @@ def test_the_map_rebuilds_from_its_results_and_its_ml_ratio_is_the_runners(small
     row = table[(table["method"] == "weak") & (table["motion"] == "approach")
                 & (table["depth_ratio"] == 1.25) & (table["missing"] == 0.25)]
     assert row["ml_ratio"].item() == pytest.approx(runner, rel=1e-9)
+
+
+# --------------------------------------------------------------------------- statistics
+@pytest.mark.parametrize("n", [5, 8, 20])
+def test_intervals_drawn_together_are_each_samples_own(n):
+    # the map draws the bootstrap of all its samples of one length at once; each row must
+    # get the interval of its sample alone, to the last bit (map.csv does not change)
+    rng = np.random.default_rng(n)
+    x = rng.lognormal(size=(7, n))
+    x[2, 1] = x[5, :2] = np.inf  # failed trials
+    low, high = stats.mean_ci([stats.parts(x)], 0.95, 500, 3)
+    for row, lo, hi in zip(x, low, high):
+        assert (lo, hi) == stats.mean_ci([stats.parts(row)], 0.95, 500, 3)
+    # and that interval is the percentile bootstrap: the same seeded draws, plain numpy
+    idx = np.random.default_rng(3).integers(0, n, size=(500, n))
+    means = x[0][idx].mean(axis=1)
+    assert (low[0], high[0]) == pytest.approx(tuple(np.quantile(means, [0.025, 0.975])),
+                                             abs=1e-12)
+    assert high[5] == np.inf and np.isfinite(low[2])
+
+
+# --------------------------------------------------------------------------- pictures
+PICTURE_METHODS = ["orthographic", "weak", "para"]
+PICTURE_GRID = [dict(motion=m, depth_ratio=d, offset=0.1, noise=n, missing=0.0)
+                for m in ("approach", "orbit") for d in (2.0, 20.0) for n in (0.5, 2.0)]
+
+
+def picture_table(best: dict, equivalent: dict) -> pd.DataFrame:
+    """A map table over PICTURE_GRID: best {point index: method} (absent: every method
+    failed), equivalent {point index: [methods]}; the others worse."""
+    rows = []
+    for k, point in enumerate(PICTURE_GRID):
+        for m in PICTURE_METHODS:
+            verdict = ("failed" if k not in best else "best" if best[k] == m else
+                       "equivalent" if m in equivalent.get(k, []) else "worse")
+            rows.append({**point, "method": m, "trials": 8, "failed": 0, "ml_ratio": 2.0,
+                         "verdict": verdict})
+    return pd.DataFrame(rows)
+
+
+def colours(grid):
+    """colour(i, j, x, y): the RGB (0..1) drawn at (x, y) in cells from the centre of cell
+    (0, 0) of panel (i, j)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    canvas = FigureCanvasAgg(grid.fig)
+    canvas.draw()
+    image = np.asarray(canvas.buffer_rgba())
+
+    def colour(i, j, x, y):
+        x0, y0 = grid.origin(i, j)
+        px, py = grid.ax.transData.transform((x0 + x, y0 + y))
+        return image[image.shape[0] - 1 - int(py), int(px), :3] / 255
+
+    return colour
+
+
+def test_the_winner_map_shows_every_grid_point_in_its_best_methods_colour():
+    from matplotlib.colors import to_rgb
+
+    best = {k: PICTURE_METHODS[k % 3] for k in range(len(PICTURE_GRID)) if k != 6}
+    table = picture_table(best, {3: ["para"]})
+    grid = winner_figure(table, "depth_ratio", "noise")
+    colour = colours(grid)
+    rgb = {m: np.array(to_rgb(c)) for m, c in zip(PICTURE_METHODS, ["tab:brown",
+                                                                    "tab:orange", "tab:green"])}
+    for k, point in enumerate(PICTURE_GRID):
+        # a panel per motion (the one axis left that varies); cells depth_ratio x noise
+        at = (0, ["approach", "orbit"].index(point["motion"]),
+              [2.0, 20.0].index(point["depth_ratio"]), [0.5, 2.0].index(point["noise"]))
+        corner = colour(*at[:2], at[2] - 0.3, at[3] - 0.3)  # off the letters
+        if k == 6:  # every method failed: no method's colour
+            assert not any(np.allclose(corner, c, atol=0.02) for c in rgb.values())
+        elif k == 3:  # lighter where another is equivalent (hatch lines cross some pixels)
+            lighter = 0.45 * rgb[best[k]] + 0.55
+            seen = [colour(*at[:2], at[2] + dx, at[3] + dy) for dx in (-0.3, 0.3)
+                    for dy in (-0.3, 0.3)]
+            assert any(np.allclose(s, lighter, atol=0.02) for s in seen), (k, seen)
+        else:
+            assert np.allclose(corner, rgb[best[k]], atol=0.02), (k, point, corner)
+    legend = [t.get_text() for t in grid.fig.legends[0].get_texts()]
+    assert legend == ["O orthographic", "W weak", "P para"]
+
+
+def test_the_heat_maps_pool_each_method_and_motion_over_the_other_axes():
+    from matplotlib import colormaps
+    from matplotlib.colors import LogNorm
+
+    table = picture_table({k: "weak" for k in range(len(PICTURE_GRID))}, {})
+    twice = pd.concat([table, table.assign(offset=0.5)], ignore_index=True)
+    # per method and cell the ratios 2 and 8 (geometric mean 4); failures 1 and 3 of 8
+    twice["ml_ratio"] = np.where(twice["offset"] == 0.5, 8.0, 2.0)
+    twice["failed"] = np.where(twice["offset"] == 0.5, 3, 1)
+    for column, expected in [("ml_ratio", colormaps["viridis"](LogNorm(1, 10)(4.0))[:3]),
+                             ("failed", colormaps["Reds"](0.25)[:3])]:
+        colour = colours(heat_figure(twice, column))
+        for i, j, x, y in itertools.product(range(2), range(3), range(2), range(2)):
+            assert np.allclose(colour(i, j, x - 0.35, y - 0.35), expected, atol=0.02), (
+                column, i, j, x, y)
