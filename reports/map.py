@@ -38,7 +38,7 @@ from matplotlib.figure import Figure
 from bench.types import InputError
 from reports import stats
 from reports.compare import paired_parts, verdict
-from reports.multiples import Multiples
+from reports.multiples import Multiples, cell_width
 from reports.plots import DPI, PNG
 from reports.results import load_results
 
@@ -292,8 +292,10 @@ def winner_figure(table: pd.DataFrame, x: str, y: str) -> Multiples:
     col, cols, row_axes, rows = _panels(table, x, y)
     xs, ys = _levels(table, x), _levels(table, y)
     fixed = {a: table[a].iloc[0] for a in AXES}  # (an axis of one level)
-    grid = Multiples(len(rows), len(cols), len(xs), len(ys), (0.5, 0.32), (0.55, 0.6),
-                     (0.75, 0.2, 1.05, 0.75))
+    titles = [_title(col, c, row_axes, r) for r in rows for c in cols]
+    grid = Multiples(len(rows), len(cols), len(xs), len(ys),
+                     (cell_width(0.5, len(xs), titles), 0.32), (0.55, 0.6),
+                     (0.75, 0.2, 1.05, 0.75), min_width=7.0)
     cells, crossed = [], []  # (centre, face, letters, others equivalent); centres
     for (i, r), (j, c) in itertools.product(enumerate(rows), enumerate(cols)):
         x0, y0 = grid.origin(i, j)
@@ -315,8 +317,7 @@ def winner_figure(table: pd.DataFrame, x: str, y: str) -> Multiples:
                edgecolors="white", linewidths=0, hatch="//")
     grid.cells(crossed, facecolors="white", edgecolors="0.5", linewidths=0, hatch="xx")
     grid.labels(centres, [cell[2] for cell in cells], 7)
-    grid.frames([_title(col, c, row_axes, r) for r in rows for c in cols],
-                [_tick(v) for v in xs], [_tick(v) for v in ys], x, y)
+    grid.frames(titles, [_tick(v) for v in xs], [_tick(v) for v in ys], x, y)
     grid.fig.legend([Patch(color=color[m]) for m in methods],
                     [f"{_letter(m)} {m}" for m in methods], loc="upper center",
                     ncols=min(len(methods), 3), fontsize=8,
@@ -350,7 +351,9 @@ def heat_figure(table: pd.DataFrame, column: str, x: str = "depth_ratio",
     ratio = column == "ml_ratio"
     values = heat_values(table, column, x, y)
     right = 1.3  # for the colour bar
-    grid = Multiples(len(motions), len(methods), len(xs), len(ys), (0.3, 0.36),
+    titles = [f"{m}, {motion}" for motion in motions for m in methods]
+    grid = Multiples(len(motions), len(methods), len(xs), len(ys),
+                     (cell_width(0.3, len(xs), titles), max(0.36, 1.45 / len(ys))),
                      (0.4, 0.45), (0.6, right, 0.3, 0.65))
     centres, shown = [], []
     for (i, motion), (j, m) in itertools.product(enumerate(motions), enumerate(methods)):
@@ -367,8 +370,7 @@ def heat_figure(table: pd.DataFrame, column: str, x: str = "depth_ratio",
     light = (shown < 3) if ratio else (shown > 0.5)  # on the dark end of the colour map
     grid.labels(centres, [f"{v:.2g}" if ratio else f"{v:.0%}" for v in shown], 5.5,
                 colors=np.where(light, "white", "black").tolist())
-    grid.frames([f"{m}, {motion}" for motion in motions for m in methods],
-                [_tick(v) for v in xs], [_tick(v) for v in ys], x, y)
+    grid.frames(titles, [_tick(v) for v in xs], [_tick(v) for v in ys], x, y)
     width, height = grid.fig.get_size_inches()
     bar = grid.fig.add_axes((1 - (right - 0.35) / width, 0.2, 0.15 / width, 0.6))
     grid.fig.colorbar(faces, cax=bar,

@@ -21,18 +21,26 @@ from matplotlib.transforms import Affine2D
 
 #: Points between a panel's edge and its tick labels, and between those and the axis name.
 PAD = 2.0
+#: Font sizes (points) of the panels' titles and tick labels.
+TITLE = 7
+TICK = 6
 
 
 class Multiples:
     """rows x cols panels of nx x ny cells of `cell` inches (w, h), `gap` inches apart
-    (w, h), inside fixed margins (left, right, top, bottom; inches)."""
+    (w, h), inside fixed margins (left, right, top, bottom; inches), the side margins
+    widened alike to make the figure `min_width` inches wide at least."""
 
     def __init__(self, rows: int, cols: int, nx: int, ny: int, cell: tuple[float, float],
-                 gap: tuple[float, float], margins: tuple[float, float, float, float]):
+                 gap: tuple[float, float], margins: tuple[float, float, float, float],
+                 min_width: float = 0.0):
         self.rows, self.cols, self.nx, self.ny = rows, cols, nx, ny
         self.gx, self.gy = gap[0] / cell[0], gap[1] / cell[1]  # in cells
         left, right, top, bottom = margins
-        width = left + right + cell[0] * (cols * nx + (cols - 1) * self.gx)
+        inner = cell[0] * (cols * nx + (cols - 1) * self.gx)
+        widen = max(0.0, min_width - inner - left - right) / 2
+        left, right = left + widen, right + widen
+        width = left + right + inner
         height = top + bottom + cell[1] * (rows * ny + (rows - 1) * self.gy)
         self.fig = Figure(figsize=(width, height))
         self.ax = self.fig.add_axes((left / width, bottom / height,
@@ -63,7 +71,8 @@ class Multiples:
         points = Affine2D().scale(1 / 72) + self.fig.dpi_scale_trans
         self.ax.add_collection(PathCollection(
             paths, offsets=np.asarray(at, dtype=float), offset_transform=self.ax.transData,
-            transform=points, facecolors=colors, edgecolors="none", clip_on=False),
+            transform=points, facecolors=colors, edgecolors="none", clip_on=False,
+            snap=False),  # (snapped to pixels, a stem like I's can vanish)
             autolim=False)
 
     def frames(self, titles: list[str], xs: list[str], ys: list[str], x: str, y: str) -> None:
@@ -74,22 +83,28 @@ class Multiples:
         self.ax.add_collection(PolyCollection(
             [[(x0 - 0.5, y0 - 0.5), (x0 + self.nx - 0.5, y0 - 0.5),
               (x0 + self.nx - 0.5, y0 + self.ny - 0.5), (x0 - 0.5, y0 + self.ny - 0.5)]
-             for x0, y0 in corners], facecolors="none", edgecolors="black", linewidths=0.8),
-            autolim=False)
+             for x0, y0 in corners], facecolors="none", edgecolors="black", linewidths=0.8,
+            clip_on=False), autolim=False)
         self.labels([(x0 + (self.nx - 1) / 2, y0 + self.ny - 0.5) for x0, y0 in corners],
-                    titles, 7, va="baseline", shift=(0, 3))
+                    titles, TITLE, va="baseline", shift=(0, 3))
         self.labels([(x0 + k, y0 - 0.5) for x0, y0 in corners for k in range(self.nx)],
-                    xs * len(corners), 6, ha="right", rotation=90, shift=(0, -PAD))
+                    xs * len(corners), TICK, ha="right", rotation=90, shift=(0, -PAD))
         self.labels([(x0 - 0.5, y0 + k) for x0, y0 in corners for k in range(self.ny)],
-                    ys * len(corners), 6, ha="right", shift=(-PAD, 0))
-        below = PAD * 2 + max(_width(t, 6) for t in xs)
-        aside = PAD * 2 + max(_width(t, 6) for t in ys)
+                    ys * len(corners), TICK, ha="right", shift=(-PAD, 0))
+        below = PAD * 2 + max(_width(t, TICK) for t in xs)
+        aside = PAD * 2 + max(_width(t, TICK) for t in ys)
         bottom = [self.origin(self.rows - 1, j) for j in range(self.cols)]
         self.labels([(x0 + (self.nx - 1) / 2, y0 - 0.5) for x0, y0 in bottom], [x] * len(bottom),
-                    7, va="top", shift=(0, -below))
+                    TITLE, va="top", shift=(0, -below))
         first = [self.origin(i, 0) for i in range(self.rows)]
         self.labels([(x0 - 0.5, y0 + (self.ny - 1) / 2) for x0, y0 in first], [y] * len(first),
-                    7, va="baseline", rotation=90, shift=(-aside, 0))
+                    TITLE, va="baseline", rotation=90, shift=(-aside, 0))
+
+
+def cell_width(width: float, nx: int, titles: list[str]) -> float:
+    """`width` inches, or wider so that a panel of nx cells is as wide as its longest
+    title."""
+    return max(width, (max(_width(t, TITLE) for t in titles) / 72 + 0.1) / nx)
 
 
 @lru_cache(maxsize=None)

@@ -257,6 +257,9 @@ def test_the_winner_map_shows_every_grid_point_in_its_best_methods_colour():
         at = (0, ["approach", "orbit"].index(point["motion"]),
               [2.0, 20.0].index(point["depth_ratio"]), [0.5, 2.0].index(point["noise"]))
         corner = colour(*at[:2], at[2] - 0.3, at[3] - 0.3)  # off the letters
+        centre = [colour(*at[:2], at[2] + dx, at[3] + dy) for dx in np.linspace(-0.1, 0.1, 9)
+                  for dy in np.linspace(-0.1, 0.1, 5)]
+        assert (k != 6) == (min(c.sum() for c in centre) < 0.5), (k, point)  # a letter
         if k == 6:  # every method failed: no method's colour
             assert not any(np.allclose(corner, c, atol=0.02) for c in rgb.values())
         elif k == 3:  # lighter where another is equivalent (hatch lines cross some pixels)
