@@ -70,10 +70,15 @@ def _params(df: pd.DataFrame, column: str) -> list[dict]:
 
 
 def bound_rows(df: pd.DataFrame) -> pd.Series:
-    """The rows of COLMAP's bound (a colmap method with mode=bound)."""
-    return pd.Series([p.get("mode") == "bound" and m.split("[", 1)[0] == "colmap"
-                      for p, m in zip(_params(df, "method_params"), df["method"])],
-                     index=df.index, dtype=bool)
+    """The rows of COLMAP's bound (a colmap method with mode=bound), judged once per
+    distinct method and method_params."""
+    first = df.drop_duplicates(["method", "method_params"])
+    out = pd.Series(False, index=df.index)
+    for m, text, p in zip(first["method"].tolist(), first["method_params"].tolist(),
+                          _params(first, "method_params")):
+        if p.get("mode") == "bound" and m.split("[", 1)[0] == "colmap":
+            out |= (df["method"] == m) & (df["method_params"] == text)
+    return out
 
 
 def grid_points(df: pd.DataFrame) -> pd.DataFrame:
