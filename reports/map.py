@@ -301,27 +301,25 @@ def winner_figure(table: pd.DataFrame, x: str, y: str) -> Multiples:
     grid = Multiples(len(rows), len(cols), len(xs), len(ys),
                      (cell_width(0.5, len(xs), titles), 0.32), (0.55, 0.6),
                      (0.75, 0.2, 1.05, 0.75), min_width=7.0)
-    cells, crossed = [], []  # (centre, face, letters, others equivalent); centres
+    centres, faces, letters, hatched, crossed = [], [], [], [], []
     for (i, r), (j, c) in itertools.product(enumerate(rows), enumerate(cols)):
         x0, y0 = grid.origin(i, j)
         point = {**fixed, **({} if col is None else {col: c}), **dict(zip(row_axes, r))}
         for (xi, xv), (yi, yv) in itertools.product(enumerate(xs), enumerate(ys)):
-            key = tuple({**point, x: xv, y: yv}[a] for a in AXES)
+            key, at = tuple({**point, x: xv, y: yv}[a] for a in AXES), (x0 + xi, y0 + yi)
             if key not in best:
-                crossed.append((x0 + xi, y0 + yi))
+                crossed.append(at)
                 continue
             m, equals = best[key], equal.get(key, [])
-            cells.append(((x0 + xi, y0 + yi),
-                          color[m] * LIGHT + (1 - LIGHT) if equals else color[m],
-                          _letter(m) + "".join(_letter(e).lower() for e in equals),
-                          bool(equals)))
-    centres = [cell[0] for cell in cells]
-    grid.cells(centres, facecolors=[cell[1] for cell in cells], edgecolors="white",
-               linewidths=0.5)
-    grid.cells([cell[0] for cell in cells if cell[3]], facecolors="none",
-               edgecolors="white", linewidths=0, hatch="//")
+            centres.append(at)
+            faces.append(color[m] * LIGHT + (1 - LIGHT) if equals else color[m])
+            letters.append(_letter(m) + "".join(_letter(e).lower() for e in equals))
+            if equals:
+                hatched.append(at)
+    grid.cells(centres, facecolors=faces, edgecolors="white", linewidths=0.5)
+    grid.cells(hatched, facecolors="none", edgecolors="white", linewidths=0, hatch="//")
     grid.cells(crossed, facecolors="white", edgecolors="0.5", linewidths=0, hatch="xx")
-    grid.labels(centres, [cell[2] for cell in cells], 7)
+    grid.labels(centres, letters, 7)
     grid.frames(titles, [_tick(v) for v in xs], [_tick(v) for v in ys], x, y)
     grid.fig.legend([Patch(color=color[m]) for m in methods],
                     [f"{_letter(m)} {m}" for m in methods], loc="upper center",
@@ -332,7 +330,7 @@ def winner_figure(table: pd.DataFrame, x: str, y: str) -> Multiples:
     return grid
 
 
-def heat_values(table: pd.DataFrame, column: str, x: str, y: str) -> pd.Series:
+def _heat_values(table: pd.DataFrame, column: str, x: str, y: str) -> pd.Series:
     """Each method's `column` per (method, motion, y, x), pooled over the other axes:
     ml_ratio's geometric mean over its positive values, or the failure rate (failed
     trials over trials)."""
@@ -354,7 +352,7 @@ def heat_figure(table: pd.DataFrame, column: str, x: str = "depth_ratio",
     motions = _levels(table, "motion")
     xs, ys = _levels(table, x), _levels(table, y)
     ratio = column == "ml_ratio"
-    values = heat_values(table, column, x, y)
+    values = _heat_values(table, column, x, y)
     right = 1.3  # for the colour bar
     titles = [f"{m}, {motion}" for motion in motions for m in methods]
     grid = Multiples(len(motions), len(methods), len(xs), len(ys),
