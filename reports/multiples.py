@@ -64,13 +64,18 @@ class Multiples:
                shift: tuple[float, float] = (0, 0), colors="black") -> None:
         """Texts (font size in points) anchored at `at` (cells), aligned ha (left, center,
         right) and va (baseline, center: of the capitals, top) before turning by
-        `rotation` degrees, then moved by `shift` points."""
-        if not texts:
+        `rotation` degrees, then moved by `shift` points; colors: one, or one per text.
+        Blank texts are left out (matplotlib has no outline of them)."""
+        drawn = [k for k, t in enumerate(texts) if t.strip()]
+        if not drawn:
             return
-        paths = [_outline(t, size, ha, va, rotation, shift) for t in texts]
+        if not isinstance(colors, str):
+            colors = [colors[k] for k in drawn]
+        paths = [_outline(texts[k], size, ha, va, rotation, shift) for k in drawn]
         points = Affine2D().scale(1 / 72) + self.fig.dpi_scale_trans
         self.ax.add_collection(PathCollection(
-            paths, offsets=np.asarray(at, dtype=float), offset_transform=self.ax.transData,
+            paths, offsets=np.asarray([at[k] for k in drawn], dtype=float),
+            offset_transform=self.ax.transData,
             transform=points, facecolors=colors, edgecolors="none", clip_on=False,
             snap=False),  # (snapped to pixels, a stem like I's can vanish)
             autolim=False)
@@ -78,8 +83,7 @@ class Multiples:
     def frames(self, titles: list[str], xs: list[str], ys: list[str], x: str, y: str) -> None:
         """Each panel's frame, title (titles: row by row) and tick labels (the levels xs,
         ys), and the axis names x, y along the bottom row and the first column."""
-        panels = [(i, j) for i in range(self.rows) for j in range(self.cols)]
-        corners = [self.origin(i, j) for i, j in panels]
+        corners = [self.origin(i, j) for i in range(self.rows) for j in range(self.cols)]
         self.ax.add_collection(PolyCollection(
             [[(x0 - 0.5, y0 - 0.5), (x0 + self.nx - 0.5, y0 - 0.5),
               (x0 + self.nx - 0.5, y0 + self.ny - 0.5), (x0 - 0.5, y0 + self.ny - 0.5)]
@@ -92,7 +96,7 @@ class Multiples:
         self.labels([(x0 - 0.5, y0 + k) for x0, y0 in corners for k in range(self.ny)],
                     ys * len(corners), TICK, ha="right", shift=(-PAD, 0))
         below = PAD * 2 + max(_width(t, TICK) for t in xs)
-        aside = PAD * 2 + max(_width(t, TICK) for t in ys)
+        aside = PAD * 3 + max(_width(t, TICK) for t in ys)  # (and a descender)
         bottom = [self.origin(self.rows - 1, j) for j in range(self.cols)]
         self.labels([(x0 + (self.nx - 1) / 2, y0 - 0.5) for x0, y0 in bottom], [x] * len(bottom),
                     TITLE, va="top", shift=(0, -below))
@@ -107,13 +111,13 @@ def cell_width(width: float, nx: int, titles: list[str]) -> float:
     return max(width, (max(_width(t, TITLE) for t in titles) / 72 + 0.1) / nx)
 
 
-@lru_cache(maxsize=None)
+@lru_cache(maxsize=4096)
 def _glyphs(text: str, size: float) -> tuple[Path, float, float]:
-    """The outline of `text` at `size` points and its left and right ends: of its
-    control points (Path.get_extents solves every curve for its extrema, 1 ms a text)."""
+    """The outline of `text` at `size` points and its left and right ends, those of its
+    control points (Path.get_extents solves every curve for its extrema: 1 ms a text)."""
     path = TextPath((0, 0), text, size=size, prop=FontProperties())
-    x = path.vertices[path.codes != Path.CLOSEPOLY, 0] if path.codes is not None else [0.0]
-    return path, float(np.min(x, initial=0.0)), float(np.max(x, initial=0.0))
+    x = path.vertices[path.codes != Path.CLOSEPOLY, 0]
+    return path, float(x.min()), float(x.max())
 
 
 def _cap(size: float) -> float:
@@ -123,11 +127,13 @@ def _cap(size: float) -> float:
 
 
 def _width(text: str, size: float) -> float:
+    if not text.strip():
+        return 0.0
     _, x0, x1 = _glyphs(text, size)
     return x1 - x0
 
 
-@lru_cache(maxsize=None)
+@lru_cache(maxsize=4096)
 def _outline(text: str, size: float, ha: str, va: str, rotation: float,
              shift: tuple[float, float]) -> Path:
     """The glyph outline of `text` in points, aligned, turned and moved (see labels)."""

@@ -243,18 +243,22 @@ def colours(grid):
     return colour
 
 
-def test_the_winner_map_shows_every_grid_point_in_its_best_methods_colour():
+@pytest.mark.parametrize("motions", [("approach", "orbit"), ("orbit",)])
+def test_the_winner_map_shows_every_grid_point_in_its_best_methods_colour(motions):
     from matplotlib.colors import to_rgb
 
     best = {k: PICTURE_METHODS[k % 3] for k in range(len(PICTURE_GRID)) if k != 6}
     table = picture_table(best, {3: ["para"]})
+    table = table[table["motion"].isin(motions)]  # one motion: one panel, no title
     grid = winner_figure(table, "depth_ratio", "noise")
     colour = colours(grid)
     rgb = {m: np.array(to_rgb(c)) for m, c in zip(PICTURE_METHODS, ["tab:brown",
                                                                     "tab:orange", "tab:green"])}
     for k, point in enumerate(PICTURE_GRID):
+        if point["motion"] not in motions:
+            continue
         # a panel per motion (the one axis left that varies); cells depth_ratio x noise
-        at = (0, ["approach", "orbit"].index(point["motion"]),
+        at = (0, motions.index(point["motion"]),
               [2.0, 20.0].index(point["depth_ratio"]), [0.5, 2.0].index(point["noise"]))
         corner = colour(*at[:2], at[2] - 0.3, at[3] - 0.3)  # off the letters
         centre = [colour(*at[:2], at[2] + dx, at[3] + dy) for dx in np.linspace(-0.1, 0.1, 9)
