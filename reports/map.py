@@ -38,6 +38,8 @@ from matplotlib.figure import Figure
 from bench.types import InputError
 from reports import stats
 from reports.compare import paired_parts, verdict
+from reports.multiples import Multiples, cell_width
+from reports.plots import DPI, PNG
 from reports.results import load_results
 
 AXES = ("motion", "depth_ratio", "offset", "noise", "missing")
@@ -46,6 +48,8 @@ COLUMNS = [*AXES, "method", "trials", "failed", "mean", "ci_low", "ci_high", "di
 METRIC = "shape_rms_mirror"
 RELATIVE = 0.05
 FLOOR = 0.0002
+#: The bootstrap draws this many values at a time (samples x trials x resamples).
+CHUNK = 4_000_000
 MAP_FILE = "map.csv"
 HTML_FILE = "map.html"
 #: The winner maps' axis pairs (x, y); the other axes become the small multiples.
@@ -53,6 +57,8 @@ PAIRS = (("depth_ratio", "offset"), ("depth_ratio", "noise"), ("depth_ratio", "m
 #: One letter per method in the winner maps (others: their first letter).
 LETTERS = {"orthographic": "O", "weak": "W", "para": "P", "symmetric": "S",
            "affine_iterative": "I", "colmap": "C"}
+#: A winner map's cell where others are equivalent: the best's colour at this opacity.
+LIGHT = 0.45
 COLORS = ("tab:brown", "tab:orange", "tab:green", "tab:purple", "tab:blue", "tab:red",
           "tab:pink", "tab:olive", "tab:cyan", "tab:gray")
 
@@ -64,10 +70,15 @@ def _params(df: pd.DataFrame, column: str) -> list[dict]:
 
 
 def bound_rows(df: pd.DataFrame) -> pd.Series:
-    """The rows of COLMAP's bound (a colmap method with mode=bound)."""
-    return pd.Series([p.get("mode") == "bound" and m.split("[", 1)[0] == "colmap"
-                      for p, m in zip(_params(df, "method_params"), df["method"])],
-                     index=df.index, dtype=bool)
+    """The rows of COLMAP's bound (a colmap method with mode=bound), judged once per
+    distinct method and method_params."""
+    first = df.drop_duplicates(["method", "method_params"])
+    out = pd.Series(False, index=df.index)
+    for m, text, p in zip(first["method"].tolist(), first["method_params"].tolist(),
+                          _params(first, "method_params")):
+        if p.get("mode") == "bound" and m.split("[", 1)[0] == "colmap":
+            out |= (df["method"] == m) & (df["method_params"] == text)
+    return out
 
 
 def grid_points(df: pd.DataFrame) -> pd.DataFrame:
@@ -97,16 +108,41 @@ def _values(rows: pd.DataFrame, metric: str) -> pd.DataFrame:
     return out
 
 
-def paired(a: np.ndarray, b: np.ndarray, min_effect: float, resamples: int = stats.RESAMPLES,
-           seed: int = stats.SEED) -> dict:
-    """The paired difference a - b over the trials both have (NaN: no trial): its mean,
-    bootstrap 95% interval and verdict (reports.compare: better, worse, equivalent,
-    inconclusive) against `min_effect`."""
+def pair(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The paired differences a - b over the trials both have (NaN: no trial), as (c, f)
+    parts (reports.stats)."""
     shared = ~np.isnan(a) & ~np.isnan(b)
-    c, f = paired_parts(a[shared], b[shared])
-    low, high = stats.mean_ci([(c, f)], 0.95, resamples, seed)
-    return {"diff": float(stats.limit(c.sum(), f.mean())) if shared.any() else np.nan,
-            "diff_low": low, "diff_high": high, "verdict": verdict(low, high, min_effect)}
+    return paired_parts(a[shared], b[shared])
+
+
+def _intervals(samples: list[tuple[np.ndarray, np.ndarray]], resamples: int,
+               seed: int) -> list[tuple[float, float]]:
+    """The bootstrap 95% interval of the mean of each (c, f) sample, each as stats.mean_ci
+    of it alone; the samples of one length are drawn together, CHUNK values at a time."""
+    out = [(np.nan, np.nan)] * len(samples)
+    lengths = np.array([len(c) for c, _ in samples], dtype=int)
+    for n in np.unique(lengths[lengths > 0]):
+        ks = np.flatnonzero(lengths == n)
+        size = max(1, CHUNK // (n * resamples))
+        for chunk in (ks[i:i + size] for i in range(0, len(ks), size)):
+            c = np.stack([samples[k][0] for k in chunk])
+            f = np.stack([samples[k][1] for k in chunk])
+            low, high = stats.mean_ci([(c, f)], 0.95, resamples, seed)
+            for k, lo, hi in zip(chunk, low, high):
+                out[k] = (float(lo), float(hi))
+    return out
+
+
+def differences(pairs: list[tuple[np.ndarray, np.ndarray]], min_effects: list[float],
+                resamples: int = stats.RESAMPLES, seed: int = stats.SEED) -> list[dict]:
+    """Per paired difference a - b ((c, f) parts, from `pair`): its mean, bootstrap 95%
+    interval and verdict (reports.compare: better, worse, equivalent, inconclusive)
+    against its minimum effect."""
+    out = []
+    for (c, f), (low, high), e in zip(pairs, _intervals(pairs, resamples, seed), min_effects):
+        out.append({"diff": float(stats.limit(c.sum(), f.mean())) if len(c) else np.nan,
+                    "diff_low": low, "diff_high": high, "verdict": verdict(low, high, e)})
+    return out
 
 
 def min_effect(best: np.ndarray, rel: float, floor: float) -> float:
@@ -114,37 +150,35 @@ def min_effect(best: np.ndarray, rel: float, floor: float) -> float:
     return rel * float(np.mean(best[np.isfinite(best)])) + floor
 
 
-def _point(wide: pd.DataFrame, bound: np.ndarray, rel: float, floor: float, resamples: int,
-           seed: int) -> list[dict]:
-    """The rows of one grid point: wide (trials, methods) values (NaN: no trial), bound
-    (trials,) the bound's errors (NaN where it has none)."""
-    rows = []
-    for m in wide.columns:
-        x = wide[m].to_numpy()
-        x = x[~np.isnan(x)]
-        low, high = stats.mean_ci([stats.parts(x)], 0.95, resamples, seed)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ratio = wide[m].to_numpy() / bound
+def _point(values: np.ndarray, methods: list[str], bound: np.ndarray, rel: float,
+           floor: float) -> tuple[list[dict], list[tuple], list[tuple]]:
+    """One grid point, values (trials, methods) (NaN: no trial) and bound (trials,) the
+    bound's errors (NaN where it has none): its rows but for the bootstrap intervals, each
+    method's sample as (c, f) parts, and (row, (c, f) of its difference to the best) of
+    every other method that gave a shape."""
+    samples = [values[~np.isnan(v), j] for j, v in enumerate(values.T)]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratios = values / bound[:, None]
+    rows, parts = [], []
+    for m, x, ratio in zip(methods, samples, ratios.T):
         ratio = ratio[np.isfinite(ratio)]
         c, f = stats.parts(x)
+        parts.append((c, f))
         rows.append({"method": m, "trials": len(x), "failed": int(c.sum()),
-                     "mean": stats.mean(x), "ci_low": low, "ci_high": high,
+                     "mean": stats.mean(x),
                      "ml_ratio": float(ratio.mean()) if ratio.size else np.nan,
-                     "rank": (c.mean(), f.mean()) if len(x) else None,
                      "verdict": None if np.isfinite(x).any() else "failed"})
-    ran = [r for r in rows if r["verdict"] is None]
-    if ran:
-        best = min(ran, key=lambda r: r["rank"])  # the first of equals: the methods' order
-        best["verdict"] = "best"
-        b = wide[best["method"]].to_numpy()
-        e = min_effect(b, rel, floor)
-        for r in rows:
-            r["min_effect"] = e
-            if r["verdict"] is None:
-                r.update(paired(wide[r["method"]].to_numpy(), b, e, resamples, seed))
-                if r["verdict"] not in ("equivalent", "worse"):
-                    r["verdict"] = "inconclusive"  # (better than the best cannot be)
-    return rows
+    ran = [j for j, r in enumerate(rows) if r["verdict"] is None]
+    if not ran:
+        return rows, parts, []
+    # fewest failures first, then the lowest mean; the first of equals: the methods' order
+    best = min(ran, key=lambda j: (parts[j][0].mean(), parts[j][1].mean()))
+    rows[best]["verdict"] = "best"
+    e = min_effect(values[:, best], rel, floor)
+    for r in rows:
+        r["min_effect"] = e
+    return rows, parts, [(rows[j], pair(values[:, j], values[:, best])) for j in ran
+                         if j != best]
 
 
 def point_values(df: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame, pd.Series]:
@@ -162,6 +196,18 @@ def point_values(df: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame, pd.Serie
     return points, wide, bound.where(np.isfinite(bound))  # a failed bound: no ratio
 
 
+def blocks(points: pd.DataFrame, wide: pd.DataFrame, bound: pd.Series):
+    """Per grid point that has trials (point_values): the point (a row of `points`), its
+    values (trials, methods) and the bound's errors (trials,), the trials in wide's order."""
+    rows = wide.groupby(level="dataset", sort=False).indices
+    values = wide.to_numpy(np.float64)
+    bounds = bound.reindex(wide.index).to_numpy(np.float64)
+    for point in points.itertuples(index=False):
+        if point.dataset in rows:
+            k = rows[point.dataset]
+            yield point, values[k], bounds[k]
+
+
 def map_table(df: pd.DataFrame, rel: float = RELATIVE, floor: float = FLOOR,
               resamples: int = stats.RESAMPLES, seed: int = stats.SEED) -> pd.DataFrame:
     """The verdict table (COLUMNS) of a map run's results: one row per grid point and
@@ -169,16 +215,25 @@ def map_table(df: pd.DataFrame, rel: float = RELATIVE, floor: float = FLOOR,
     if not (rel >= 0 and floor >= 0):
         raise InputError(f"minimum effect: relative {rel}, floor {floor}; give numbers >= 0")
     points, wide, bound = point_values(df)
-    out = []
-    for point in points.itertuples(index=False):
-        if point.dataset not in wide.index:
-            continue
-        w = wide.loc[point.dataset]
-        b = bound.reindex([(point.dataset, t, s) for t, s in w.index]).to_numpy()
-        axes = {a: getattr(point, a) for a in AXES}
-        out += [{**axes, **r} for r in _point(w, b, rel, floor, resamples, seed)]
-    return pd.DataFrame(out, columns=COLUMNS).sort_values(list(AXES), kind="stable",
-                                                          ignore_index=True)
+    methods = list(wide.columns)
+    rows, samples, pending = [], [], []
+    for point, values, b in blocks(points, wide, bound):
+        own, parts, against = _point(values, methods, b, rel, floor)
+        for r in own:
+            r.update({a: getattr(point, a) for a in AXES})
+        rows += own
+        samples += parts
+        pending += against
+    for r, (low, high) in zip(rows, _intervals(samples, resamples, seed)):
+        r["ci_low"], r["ci_high"] = low, high
+    found = differences([d for _, d in pending], [r["min_effect"] for r, _ in pending],
+                        resamples, seed)
+    for (r, _), d in zip(pending, found):
+        r.update(d)
+        if r["verdict"] not in ("equivalent", "worse"):
+            r["verdict"] = "inconclusive"  # (better than the best cannot be)
+    return pd.DataFrame(rows, columns=COLUMNS).sort_values(list(AXES), kind="stable",
+                                                           ignore_index=True)
 
 
 # --------------------------------------------------------------------------- pictures
@@ -203,121 +258,127 @@ def _panels(table: pd.DataFrame, x: str, y: str) -> tuple[str | None, list, list
     return col, cols, row_axes, rows
 
 
-def _select(table: pd.DataFrame, col: str | None, c, row_axes: list[str], r: tuple):
-    mask = np.ones(len(table), bool) if col is None else (table[col] == c).to_numpy()
-    for a, v in zip(row_axes, r):
-        mask = mask & (table[a] == v).to_numpy()
-    return table[mask]
-
-
 def _title(col, c, row_axes, r) -> str:
     parts = ([] if col is None else [f"{col}={c}"]) + [f"{a}={v}" for a, v in zip(row_axes, r)]
     return ", ".join(parts)
 
 
+def _tick(value) -> str:
+    return value if isinstance(value, str) else f"{value:g}"
+
+
 def _png(fig: Figure) -> bytes:
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=100)
+    fig.savefig(buf, format="png", dpi=DPI, pil_kwargs=PNG)
     return buf.getvalue()
 
 
-def winner_figure(table: pd.DataFrame, x: str, y: str) -> bytes:
-    """The winner map over axes x (columns of each panel) and y (rows), PNG bytes."""
+def _winners(table: pd.DataFrame) -> tuple[dict, dict]:
+    """({grid point's axes (AXES order): its best method}, {...: the methods equivalent
+    to the best})."""
+    best, equal = {}, {}
+    keys = zip(*(table[a].tolist() for a in AXES))
+    for key, m, v in zip(keys, table["method"].tolist(), table["verdict"].tolist()):
+        if v == "best":
+            best[key] = m
+        elif v == "equivalent":
+            equal.setdefault(key, []).append(m)
+    return best, equal
+
+
+def winner_figure(table: pd.DataFrame, x: str, y: str) -> Multiples:
+    """The winner map over axes x (columns of each panel) and y (rows)."""
+    from matplotlib.colors import to_rgb
+    from matplotlib.patches import Patch
+
     methods = list(dict.fromkeys(table["method"]))
-    color = {m: COLORS[i % len(COLORS)] for i, m in enumerate(methods)}
+    color = {m: np.array(to_rgb(COLORS[i % len(COLORS)])) for i, m in enumerate(methods)}
+    best, equal = _winners(table)
     col, cols, row_axes, rows = _panels(table, x, y)
     xs, ys = _levels(table, x), _levels(table, y)
-    w, h = 0.45 * len(xs) + 0.9, 0.3 * len(ys) + 0.8
-    fig = Figure(figsize=(max(w * len(cols) + 0.5, 7.0), h * len(rows) + 1.3),
-                 layout="constrained")
-    axes = np.atleast_2d(fig.subplots(len(rows), len(cols), squeeze=False))
+    fixed = {a: table[a].iloc[0] for a in AXES}  # (an axis of one level)
+    titles = [_title(col, c, row_axes, r) for r in rows for c in cols]
+    grid = Multiples(len(rows), len(cols), len(xs), len(ys),
+                     (cell_width(0.5, len(xs), titles), 0.32), (0.55, 0.6),
+                     (0.75, 0.2, 1.05, 0.75), min_width=7.0)
+    centres, faces, letters, hatched, crossed = [], [], [], [], []
     for (i, r), (j, c) in itertools.product(enumerate(rows), enumerate(cols)):
-        ax = axes[i, j]
-        part = _select(table, col, c, row_axes, r)
+        x0, y0 = grid.origin(i, j)
+        point = {**fixed, **({} if col is None else {col: c}), **dict(zip(row_axes, r))}
         for (xi, xv), (yi, yv) in itertools.product(enumerate(xs), enumerate(ys)):
-            cell = part[(part[x] == xv) & (part[y] == yv)]
-            best = cell[cell["verdict"] == "best"]
-            if best.empty:
-                ax.add_patch(_box(xi, yi, "white", hatch="xx"))
+            key, at = tuple({**point, x: xv, y: yv}[a] for a in AXES), (x0 + xi, y0 + yi)
+            if key not in best:
+                crossed.append(at)
                 continue
-            m = best["method"].iloc[0]
-            equal = cell[cell["verdict"] == "equivalent"]["method"].tolist()
-            ax.add_patch(_box(xi, yi, color[m], alpha=0.45 if equal else 1.0,
-                              hatch="//" if equal else None))
-            ax.text(xi, yi, _letter(m) + "".join(_letter(e).lower() for e in equal),
-                    ha="center", va="center", fontsize=7)
-        ax.set_xlim(-0.5, len(xs) - 0.5)
-        ax.set_ylim(-0.5, len(ys) - 0.5)
-        ax.set_xticks(range(len(xs)), [f"{v:g}" for v in xs], fontsize=6, rotation=90)
-        ax.set_yticks(range(len(ys)), [f"{v:g}" if not isinstance(v, str) else v
-                                       for v in ys], fontsize=6)
-        ax.set_title(_title(col, c, row_axes, r), fontsize=7)
-        if i == len(rows) - 1:
-            ax.set_xlabel(x, fontsize=7)
-        if j == 0:
-            ax.set_ylabel(y, fontsize=7)
-    handles = [_box(0, 0, color[m]) for m in methods]
-    fig.legend(handles, [f"{_letter(m)} {m}" for m in methods], loc="outside upper center",
-               ncols=min(len(methods), 3), fontsize=8,
-               title="the best method (its letter); lighter and hatched: others equivalent\n"
-                     "(their lower-case letters); crossed: every method failed",
-               title_fontsize=8)
-    return _png(fig)
+            m, equals = best[key], equal.get(key, [])
+            centres.append(at)
+            faces.append(color[m] * LIGHT + (1 - LIGHT) if equals else color[m])
+            letters.append(_letter(m) + "".join(_letter(e).lower() for e in equals))
+            if equals:
+                hatched.append(at)
+    grid.cells(centres, facecolors=faces, edgecolors="white", linewidths=0.5)
+    grid.cells(hatched, facecolors="none", edgecolors="white", linewidths=0, hatch="//")
+    grid.cells(crossed, facecolors="white", edgecolors="0.5", linewidths=0, hatch="xx")
+    grid.labels(centres, letters, 7)
+    grid.frames(titles, [_tick(v) for v in xs], [_tick(v) for v in ys], x, y)
+    grid.fig.legend([Patch(color=color[m]) for m in methods],
+                    [f"{_letter(m)} {m}" for m in methods], loc="upper center",
+                    ncols=min(len(methods), 3), fontsize=8,
+                    title="the best method (its letter); lighter and hatched: others "
+                          "equivalent\n(their lower-case letters); crossed: every method "
+                          "failed", title_fontsize=8)
+    return grid
 
 
-def _box(x, y, color, alpha=1.0, hatch=None):
-    from matplotlib.patches import Rectangle
-
-    return Rectangle((x - 0.5, y - 0.5), 1, 1, facecolor=color, alpha=alpha, hatch=hatch,
-                     edgecolor="white", linewidth=0.5)
+def _heat_values(table: pd.DataFrame, column: str, x: str, y: str) -> pd.Series:
+    """Each method's `column` per (method, motion, y, x), pooled over the other axes:
+    ml_ratio's geometric mean over its positive values, or the failure rate (failed
+    trials over trials)."""
+    keys = [table[k] for k in ("method", "motion", y, x)]
+    if column == "ml_ratio":
+        v = table["ml_ratio"]
+        return np.exp(np.log(v.where(np.isfinite(v) & (v > 0))).groupby(keys).mean())
+    sums = table[["failed", "trials"]].groupby(keys).sum()
+    return (sums["failed"] / sums["trials"]).where(sums["trials"] > 0)
 
 
 def heat_figure(table: pd.DataFrame, column: str, x: str = "depth_ratio",
-                y: str = "noise") -> bytes:
+                y: str = "noise") -> Multiples:
     """Each method's `column` (ml_ratio: geometric mean; failure rate: mean) over axes x
     and y, a panel per method (columns) and motion (rows), pooled over the other axes."""
+    from matplotlib.colors import LogNorm, Normalize
+
     methods = list(dict.fromkeys(table["method"]))
     motions = _levels(table, "motion")
     xs, ys = _levels(table, x), _levels(table, y)
     ratio = column == "ml_ratio"
-    fig = Figure(figsize=(2.3 * len(methods) + 1.2, 1.9 * len(motions) + 0.8),
-                 layout="constrained")
-    axes = fig.subplots(len(motions), len(methods), squeeze=False)
-    image = None
+    values = _heat_values(table, column, x, y)
+    right = 1.3  # for the colour bar
+    titles = [f"{m}, {motion}" for motion in motions for m in methods]
+    grid = Multiples(len(motions), len(methods), len(xs), len(ys),
+                     (cell_width(0.3, len(xs), titles), max(0.36, 1.45 / len(ys))),
+                     (0.4, 0.45), (0.6, right, 0.3, 0.65))
+    centres, shown = [], []
     for (i, motion), (j, m) in itertools.product(enumerate(motions), enumerate(methods)):
-        part = table[(table["motion"] == motion) & (table["method"] == m)]
-        grid = np.full((len(ys), len(xs)), np.nan)
+        x0, y0 = grid.origin(i, j)
         for (xi, xv), (yi, yv) in itertools.product(enumerate(xs), enumerate(ys)):
-            cell = part[(part[x] == xv) & (part[y] == yv)]
-            if ratio:
-                v = cell["ml_ratio"].to_numpy()
-                v = v[np.isfinite(v) & (v > 0)]
-                grid[yi, xi] = np.exp(np.log(v).mean()) if v.size else np.nan
-            elif cell["trials"].sum():
-                grid[yi, xi] = cell["failed"].sum() / cell["trials"].sum()
-        ax = axes[i, j]
-        if ratio:
-            from matplotlib.colors import LogNorm
-
-            image = ax.imshow(grid, origin="lower", cmap="viridis", aspect="auto",
-                              norm=LogNorm(1.0, 10.0))
-        else:
-            image = ax.imshow(grid, origin="lower", cmap="Reds", vmin=0, vmax=1, aspect="auto")
-        for (yi, xi), v in np.ndenumerate(grid):
+            v = values.get((m, motion, yv, xv), np.nan)
             if np.isfinite(v):
-                ax.text(xi, yi, f"{v:.2g}" if ratio else f"{v:.0%}", ha="center", va="center",
-                        fontsize=5.5, color="white" if (ratio and v < 3) or (not ratio and v > 0.5)
-                        else "black")
-        ax.set_xticks(range(len(xs)), [f"{v:g}" for v in xs], fontsize=6, rotation=90)
-        ax.set_yticks(range(len(ys)), [f"{v:g}" for v in ys], fontsize=6)
-        ax.set_title(f"{m}, {motion}", fontsize=7)
-        if i == len(motions) - 1:
-            ax.set_xlabel(x, fontsize=7)
-        if j == 0:
-            ax.set_ylabel(y, fontsize=7)
-    label = "ml_ratio (geometric mean)" if ratio else "failure rate"
-    fig.colorbar(image, ax=axes, shrink=0.6, label=label)
-    return _png(fig)
+                centres.append((x0 + xi, y0 + yi))
+                shown.append(v)
+    shown = np.array(shown)
+    faces = grid.cells(centres, array=shown, cmap="viridis" if ratio else "Reds",
+                       norm=LogNorm(1.0, 10.0) if ratio else Normalize(0, 1),
+                       edgecolors="face", linewidths=0.3)
+    light = (shown < 3) if ratio else (shown > 0.5)  # on the dark end of the colour map
+    grid.labels(centres, [f"{v:.2g}" if ratio else f"{v:.0%}" for v in shown], 5.5,
+                colors=np.where(light, "white", "black").tolist())
+    grid.frames(titles, [_tick(v) for v in xs], [_tick(v) for v in ys], x, y)
+    width, height = grid.fig.get_size_inches()
+    bar = grid.fig.add_axes((1 - (right - 0.35) / width, 0.2, 0.15 / width, 0.6))
+    grid.fig.colorbar(faces, cax=bar,
+                      label="ml_ratio (geometric mean)" if ratio else "failure rate")
+    return grid
 
 
 # --------------------------------------------------------------------------- findings
@@ -375,11 +436,11 @@ def _html(table: pd.DataFrame, figures: list[tuple[str, bytes]], rel: float, flo
 
 def figures(table: pd.DataFrame) -> list[tuple[str, bytes]]:
     """(title, PNG) of every picture of the map."""
-    out = [(f"Winner map: {x} x {y}", winner_figure(table, x, y)) for x, y in PAIRS
+    out = [(f"Winner map: {x} x {y}", _png(winner_figure(table, x, y).fig)) for x, y in PAIRS
            if table[x].nunique() > 1 or table[y].nunique() > 1]
-    out.append(("ml_ratio: each method's error over the ML bound's", heat_figure(table,
-                                                                               "ml_ratio")))
-    out.append(("Failure rate", heat_figure(table, "failed")))
+    out.append(("ml_ratio: each method's error over the ML bound's",
+                _png(heat_figure(table, "ml_ratio").fig)))
+    out.append(("Failure rate", _png(heat_figure(table, "failed").fig)))
     return out
 
 
