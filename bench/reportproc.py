@@ -14,6 +14,7 @@ with the harness (Linux: the parent-death signal, as for bench.guard's children)
 from __future__ import annotations
 
 import atexit
+import gc
 import logging
 import os
 import subprocess
@@ -89,6 +90,12 @@ def main(parent: int) -> int:
     from bench.guard import die_with
 
     die_with(parent)
+    # This process is on the run's critical path and lives about a second: the cyclic
+    # garbage collector, which would walk every object of pandas and matplotlib several
+    # times while they load, has nothing worth freeing here.
+    gc.disable()
+    # The plots draw on Agg; naming the backend spares loading pyplot to resolve it.
+    os.environ["MPLBACKEND"] = "agg"
     # the slow imports, while the parent runs the trials
     from reports.report import build as build_report
     import reports.html  # noqa: F401 - imported inside build_report
@@ -102,4 +109,10 @@ def main(parent: int) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main(int(sys.argv[1])))
+    code = main(int(sys.argv[1]))
+    # The files are written and closed: skip the interpreter's teardown (about 0.1 s of
+    # freeing pandas and matplotlib), which the parent would wait for.
+    logging.shutdown()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)

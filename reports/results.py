@@ -150,12 +150,17 @@ def split_identities(raw: pd.DataFrame, where: str = "results") -> pd.DataFrame:
     cols = [c for c in IDENTITY if c in raw.columns]
     if not cols:
         return raw
-    out = raw
-    for (dataset, method), rows in raw.groupby(["dataset", "method"], sort=False):
-        kinds = [c for c in cols if rows[c].nunique() > 1]
-        if not kinds:
-            continue
-        out = raw.copy() if out is raw else out
+    # the counts of all labels at once: a selection per label costs about a millisecond,
+    # seconds for the thousands of labels of a map, where none is usually mixed
+    labels = raw.groupby(["dataset", "method"], sort=False)
+    counts = labels[cols].nunique()
+    mixed = counts[(counts > 1).any(axis=1)]
+    if mixed.empty:
+        return raw
+    out, at = raw.copy(), labels.indices
+    for (dataset, method), count in mixed.iterrows():
+        rows = raw.iloc[at[(dataset, method)]]
+        kinds = [c for c in cols if count[c] > 1]
         code = any(c != "config_digest" for c in kinds)
         for _, part in rows.groupby(kinds, sort=False):
             first = part.iloc[0]

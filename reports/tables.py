@@ -1,11 +1,15 @@
 """Summary tables of a results table, and their Markdown, CSV, LaTeX and HTML forms.
 
-All formatting goes through pandas (to_markdown via tabulate, to_csv, to_latex,
-to_html); numbers are shown with 4 significant digits, failures as 'inf'.
+Numbers are shown with 4 significant digits, failures as 'inf'. CSV and HTML go through
+pandas (to_csv, to_html). Markdown and LaTeX are written here, in the layouts of pandas'
+to_markdown (tabulate's "pipe" format) and to_latex (booktabs): those import tabulate
+and pandas' Styler, and compile its templates, which costs about 0.1 s per process, as
+much as the rest of a run's report (docs/performance.md, the main job).
 """
 from __future__ import annotations
 
 import logging
+import re
 from pathlib import Path
 
 import numpy as np
@@ -101,7 +105,35 @@ def markdown_table(table: pd.DataFrame) -> str:
     """A GitHub Markdown table of display text, text left and numbers right aligned."""
     text = formatted(table)
     align = ["right" if pd.api.types.is_numeric_dtype(table[c]) else "left" for c in table]
-    return text.to_markdown(index=False, disable_numparse=True, colalign=align)
+    header = [str(c) for c in text.columns]
+    rows = [["" if v is None else str(v) for v in row] for row in text.itertuples(index=False)]
+    if not all(_plain(t) for t in header + [v for row in rows for v in row]):
+        # tabulate measures the display width of wide characters, and breaks lines
+        return text.to_markdown(index=False, disable_numparse=True, colalign=align)
+    return pipe_table(header, rows, align)
+
+
+def _plain(text: str) -> bool:
+    """Printable ASCII: one character one column, no line breaks or control codes."""
+    return text.isascii() and text.isprintable()
+
+
+def pipe_table(header: list[str], rows: list[list[str]], align: list[str]) -> str:
+    """tabulate's "pipe" table (as pandas' to_markdown writes it) of one-line text cells,
+    `align` "left" or "right" per column: each column as wide as its widest cell or its
+    header plus 2, cells stripped. A table without rows has its header left aligned and
+    no colons, as tabulate's."""
+    rows = [[v.strip() for v in row] for row in rows]
+    widths = [max([len(h) + 2] + [len(row[i]) for row in rows]) for i, h in enumerate(header)]
+    align = align if rows else [""] * len(header)
+
+    def line(cells: list[str]) -> str:
+        return "| " + " | ".join(c.rjust(w) if a == "right" else c.ljust(w)
+                                 for c, w, a in zip(cells, widths, align)) + " |"
+
+    rule = {"left": ":{}", "right": "{}:", "": "-{}"}
+    below = "|" + "|".join(rule[a].format("-" * (w + 1)) for a, w in zip(align, widths)) + "|"
+    return "\n".join([line(header), below] + [line(row) for row in rows])
 
 
 def summary_markdown(table: pd.DataFrame) -> str:
@@ -113,10 +145,34 @@ def summary_markdown(table: pd.DataFrame) -> str:
     return "\n".join(parts)
 
 
+#: LaTeX's special characters in text, escaped as pandas' to_latex(escape=True) does.
+LATEX_ESCAPES = {**{c: "\\" + c for c in "&%$#_{}"}, "~": r"\textasciitilde ",
+                 "^": r"\textasciicircum ", "\\": r"\textbackslash "}
+_LATEX_SPECIAL = re.compile(r"[&%$#_{}]|([~^\\])( ?)")
+
+
+def latex_escape(text: str) -> str:
+    r"""`text` with LaTeX's special characters escaped; a control word that a space follows
+    gets `\space`, or it would swallow the space."""
+    return _LATEX_SPECIAL.sub(
+        lambda m: LATEX_ESCAPES[m[0][0]] + ("\\space " if m[2] else ""), text)
+
+
+def latex_table(header: list[str], rows: list[list[str]], align: str) -> str:
+    """A booktabs tabular (as pandas' to_latex writes it) of text cells, escaped;
+    `align`: the column format ("llr")."""
+    lines = [f"\\begin{{tabular}}{{{align}}}", "\\toprule",
+             " & ".join(map(latex_escape, header)) + " \\\\", "\\midrule"]
+    lines += [" & ".join(map(latex_escape, row)) + " \\\\" for row in rows]
+    return "\n".join(lines + ["\\bottomrule", "\\end{tabular}", ""])
+
+
 def summary_latex(table: pd.DataFrame) -> str:
     """summary.tex: one tabular with a dataset column (LaTeX special characters escaped)."""
     align = "".join("r" if pd.api.types.is_numeric_dtype(table[c]) else "l" for c in table)
-    return formatted(table).to_latex(index=False, escape=True, column_format=align)
+    text = formatted(table)
+    return latex_table([str(c) for c in text.columns],
+                       [[str(v) for v in row] for row in text.itertuples(index=False)], align)
 
 
 def write_tables(table: pd.DataFrame, folder: str | Path) -> dict[str, Path]:
