@@ -87,19 +87,21 @@ def _stop() -> None:
 
 
 def main(parent: int) -> int:
+    # This process is on the run's critical path: while numpy, pandas and matplotlib load,
+    # the cyclic garbage collector would walk all their objects several times and free
+    # nothing. It runs again for the report, over the objects made after the imports.
+    gc.disable()
     from bench.guard import die_with
 
     die_with(parent)
-    # This process is on the run's critical path and lives about a second: the cyclic
-    # garbage collector, which would walk every object of pandas and matplotlib several
-    # times while they load, has nothing worth freeing here.
-    gc.disable()
     # The plots draw on Agg; naming the backend spares loading pyplot to resolve it.
     os.environ["MPLBACKEND"] = "agg"
     # the slow imports, while the parent runs the trials
     from reports.report import build as build_report
     import reports.html  # noqa: F401 - imported inside build_report
     import reports.plots  # noqa: F401
+    gc.freeze()
+    gc.enable()
 
     folder = sys.stdin.readline().strip()
     if not folder:  # the run ended without results

@@ -126,3 +126,17 @@ def test_a_killed_run_takes_its_report_process_along(tmp_path):
     while report_processes(proc.pid):
         assert time.monotonic() < end, "the report process outlived the run"
         time.sleep(0.05)
+
+
+@pytest.mark.slow
+def test_the_report_process_passes_its_warnings_on(run_folder, capsys):
+    import pandas as pd
+
+    # rows of one label made with two configs: loading them warns that they are shown apart
+    table = pd.read_csv(run_folder / "results.csv", dtype=str, keep_default_na=False)
+    table.loc[0, "config_digest"] = "ffff0000eeee9999"
+    table.to_csv(run_folder / "results.csv", index=False)
+    reportproc.start(["method=weak"])
+    assert reportproc.build(run_folder)
+    assert "holds rows made with 2 different configs" in capsys.readouterr().err
+    assert "weak (config ffff0000)" in (run_folder / "summary.md").read_text()
