@@ -9,27 +9,27 @@ hands it the folder and says whether it succeeded; on failure, or when no proces
 started, the caller builds the report itself (and meets any error in its usual form).
 
 The process exits when its stdin closes without a folder (the run ended early) and dies
-with the harness (Linux: the parent-death signal, as for bench.guard's children).
+with the harness (Linux: the parent-death signal, as for bench.guard's children). It
+loads the libraries with the cyclic garbage collector off and, the report written, exits
+without the interpreter's teardown: both would only lengthen the run.
 """
 from __future__ import annotations
 
 import atexit
 import gc
-import logging
 import os
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
-log = logging.getLogger(__name__)
+# Only what starting the process needs is imported here (logging, for instance, is not):
+# every millisecond before the start delays the report, which is the run's critical path.
 
 #: Command-line words after which a run builds no full report (a multirun's cells, a
 #: suite, Hydra's informational commands).
 NO_REPORT = ("-m", "--multirun", "-c", "--cfg", "-h", "--help", "--hydra-help", "-i",
              "--info", "-sc", "--shell-completion", "-p", "--package")
 _process: subprocess.Popen | None = None
-_errors = None  # the process's stderr (a temporary file: a pipe could fill and block it)
 
 
 def wants_report(argv: list[str]) -> bool:
@@ -40,17 +40,18 @@ def wants_report(argv: list[str]) -> bool:
 
 def start(argv: list[str]) -> None:
     """Start the report process when `argv` is a single run (see wants_report)."""
-    global _process, _errors
+    global _process
     if _process is not None or not wants_report(argv):
         return
-    _errors = tempfile.TemporaryFile()
     try:
+        # stderr is a pipe: the process writes to it (its warnings) once it has the run
+        # folder, while build() reads it; anything before that stays far below its size
         _process = subprocess.Popen(
             [sys.executable, "-m", "bench.reportproc", str(os.getpid())],
-            stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=_errors, text=True)
+            stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+            text=True, errors="replace")
     except OSError as exc:  # no second process: the run builds its report itself
-        log.debug("no report process (%s)", exc)
-        _errors.close()
+        _debug("no report process (%s)", exc)
         return
     atexit.register(_stop)
 
@@ -63,16 +64,14 @@ def build(out_dir: Path) -> bool:
     if proc is None:
         return False
     try:
-        proc.communicate(f"{Path(out_dir).resolve()}\n")
+        _, err = proc.communicate(f"{Path(out_dir).resolve()}\n")
     except OSError:  # it died before reading (a broken pipe)
-        proc.wait()
-    _errors.seek(0)
-    err = _errors.read()
-    _errors.close()
+        proc.kill()
+        _, err = proc.communicate()
     if proc.returncode == 0:
-        sys.stderr.write(err.decode(errors="replace"))
+        sys.stderr.write(err)
         return True
-    log.debug("report process failed (exit %s): %s", proc.returncode, err[-2000:])
+    _debug("report process failed (exit %s): %s", proc.returncode, err[-2000:])
     return False
 
 
@@ -82,8 +81,13 @@ def _stop() -> None:
     proc, _process = _process, None
     if proc is not None:
         proc.kill()
-        proc.wait()
-        _errors.close()
+        proc.communicate()
+
+
+def _debug(*args) -> None:
+    import logging
+
+    logging.getLogger(__name__).debug(*args)
 
 
 def main(parent: int) -> int:
@@ -114,6 +118,8 @@ if __name__ == "__main__":
     code = main(int(sys.argv[1]))
     # The files are written and closed: skip the interpreter's teardown (about 0.1 s of
     # freeing pandas and matplotlib), which the parent would wait for.
+    import logging
+
     logging.shutdown()
     sys.stdout.flush()
     sys.stderr.flush()
