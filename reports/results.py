@@ -7,6 +7,7 @@ Tables are read as text first (so that combining cells copies them unchanged), c
 from __future__ import annotations
 
 import logging
+import math
 import re
 from pathlib import Path
 
@@ -106,35 +107,38 @@ def concat_tables(paths: list[Path]) -> pd.DataFrame:
 
 def typed(raw: pd.DataFrame, where: str = "results") -> pd.DataFrame:
     """A text results table with numbers as float64 and flags as 1.0 / 0.0 / NaN."""
+    # whole columns and their distinct values: a map's table has 50,000 rows, and
+    # pandas' text methods (strip, lower) loop in Python over every one of them
     df = raw.copy()
-    bad_status = sorted(set(df["status"]) - set(STATUSES))
+    bad_status = sorted(set(pd.unique(df["status"])) - set(STATUSES))
     if bad_status:
         raise InputError(f"{where}: unknown status {', '.join(map(repr, bad_status))}; "
                          f"valid: {', '.join(STATUSES)}")
     for col in NUMERIC:
         if col in df.columns:
-            text = df[col].str.strip()
-            try:
-                df[col] = pd.to_numeric(text.where(text != "", None), errors="raise").astype(
-                    np.float64)
-            except (ValueError, TypeError):
-                bad = next(v for v in text if v != "" and _not_number(v))
-                raise InputError(f"{where}: column {col}: {bad!r} is not a number") from None
+            text = df[col]
+            values = pd.to_numeric(text, errors="coerce")  # spaces read; blanks: NaN
+            unread = text[values.isna() & (text != "")]
+            bad = next((v for v in unread if _lost(v)), None)
+            if bad is not None:
+                raise InputError(f"{where}: column {col}: {bad!r} is not a number")
+            df[col] = values.astype(np.float64)
     for col in FLAGS:
-        flags = df[col].str.strip().str.lower()
-        unknown = sorted(set(flags) - set(_FLAG_VALUES))
+        flags = {v: v.strip().lower() for v in pd.unique(df[col])}
+        unknown = sorted(set(flags.values()) - set(_FLAG_VALUES))
         if unknown:
             raise InputError(f"{where}: column {col}: {unknown[0]!r} is not true/false")
-        df[col] = flags.map(_FLAG_VALUES).astype(np.float64)
+        df[col] = df[col].map({v: _FLAG_VALUES[f] for v, f in flags.items()}).astype(
+            np.float64)
     return df
 
 
-def _not_number(text: str) -> bool:
+def _lost(text: str) -> bool:
+    """Whether a text that pandas read as NaN held a value: it is neither blank nor NaN."""
     try:
-        float(text)
+        return not math.isnan(float(text)) if text.strip() else False
     except ValueError:
         return True
-    return False
 
 
 def load_raw(path: str | Path) -> pd.DataFrame:

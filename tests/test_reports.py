@@ -148,8 +148,22 @@ def test_missing_columns_and_bad_values_are_refused(tmp_path):
     fixed_results().assign(seconds="fast").to_csv(path, index=False)
     with pytest.raises(InputError, match="column seconds: 'fast' is not a number"):
         load_results(path)
+    fixed_results().assign(seconds="1_000").to_csv(path, index=False)  # float() reads it
+    with pytest.raises(InputError, match="column seconds: '1_000' is not a number"):
+        load_results(path)
     with pytest.raises(InputError, match="no such file or folder"):
         load_results(tmp_path / "nowhere")
+
+
+def test_spaces_nan_and_flags_in_any_case_are_read(tmp_path):
+    path = tmp_path / "results.csv"
+    table = fixed_results().assign(seconds=" 0.5 ", mirror_ok=" TRUE ")
+    table.loc[1, "seconds"] = "nan"
+    table.loc[2, ["seconds", "mirror_ok"]] = ["  ", "False"]
+    table.to_csv(path, index=False)
+    df = load_results(path)
+    assert df["seconds"].iloc[0] == 0.5 and df["seconds"].iloc[1:3].isna().all()
+    assert df["mirror_ok"].tolist()[:3] == [1.0, 1.0, 0.0]
 
 
 def test_sweep_folder_is_combined_and_layouts_must_match(tmp_path):
