@@ -1,6 +1,6 @@
 """The report of a single run, built by a second process started with the command.
 
-Importing what the report needs (pandas, matplotlib, jinja2) takes about 0.7 s, longer
+Importing what the report needs (pandas, matplotlib) takes about 0.7 s, longer
 than composing the config and running a cell's trials. `python -m bench` therefore starts
 this module as a process first thing (`start`); it imports those libraries on the other
 core while the run goes on, then waits for the run folder on its stdin and builds the

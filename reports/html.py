@@ -5,7 +5,6 @@ from __future__ import annotations
 import base64
 from pathlib import Path
 
-import jinja2
 import pandas as pd
 
 from reports.plots import Plot
@@ -13,9 +12,7 @@ from reports.regression import TIME_RATIO, anchor, coverage_line, headline
 from reports.tables import NOTE, failures_table, formatted
 from reports.verdicts import notable
 
-PAGE = jinja2.Template("""<!DOCTYPE html>
-<html lang="en"><head><meta charset="utf-8"><title>{{ title }}</title>
-<style>
+STYLE = """<style>
 body { font-family: sans-serif; margin: 2em; max-width: 80em; }
 table { border-collapse: collapse; margin: 0.5em 0 1.5em; font-size: 0.9em; }
 th, td { border: 1px solid #ccc; padding: 0.2em 0.6em; text-align: right; }
@@ -27,35 +24,68 @@ img { max-width: 100%; }
 .regressed { color: #b00; font-weight: bold; } .improved { color: #070; }
 .missing, .not-comparable { color: #b00; } .changed, .not-judged { color: #a60; }
 .new, .left-out { color: #04a; }
-</style></head><body>
-<h1>{{ title }}</h1>
-{% if verdict %}<section class="verdict" id="verdict">{% if verdict.coverage %}<h2 class="regressed">{{ verdict.coverage }}</h2>
-<p class="regressed">Regression check: {{ verdict.title }}</p>{% else %}<h2 class="{{ verdict.css }}">Regression check: {{ verdict.title }}</h2>{% endif %}
-<ul>{% for item in verdict.rows %}<li class="{{ item.css }}"><a href="#{{ item.anchor }}">{{ item.text }}</a></li>
-{% else %}<li>every cell unchanged, no method slower</li>{% endfor %}</ul>
-<p>{{ verdict.counts }}; details in regression.md and regression.csv{% if history %}; <a href="{{ history }}">history of the runs</a>{% endif %}</p></section>
-{% endif %}{{ forensics|safe }}<p class="note">{{ about }}</p>
-{% if board %}<section id="leaderboard"><h2>Leaderboard: the common support</h2>
-<p class="note">{{ board.legend }}</p>
-{{ board.glance|safe }}
-<figure><img alt="performance profiles" src="data:image/png;base64,{{ board.plot }}"><figcaption>Performance profiles: the share of the datasets on which a method's common-support score is within tau times the best (profiles.csv)</figcaption></figure>
-<p>Mean rank over the datasets, with a bootstrap 95% interval (ranks.csv):</p>
-{{ board.ranks|safe }}
-<details><summary>Every score (leaderboard.csv)</summary>{{ board.full|safe }}</details></section>
-{% endif %}<p class="note">{{ note }}</p>
-{% for section in sections %}
-<h2 id="{{ section.anchor }}">{{ section.dataset }}</h2>
-<p>metric: {{ section.metric }}</p>
-{{ section.table|safe }}
-{% for image in section.images %}<figure><img alt="{{ image.title }}" src="data:image/png;base64,{{ image.data }}"><figcaption>{{ image.title }}</figcaption></figure>
-{% endfor %}{% endfor %}
-{% if sweeps %}<h2>Swept parameters</h2>
-{% for image in sweeps %}<figure><img alt="{{ image.title }}" src="data:image/png;base64,{{ image.data }}"><figcaption>{{ image.title }}</figcaption></figure>
-{% endfor %}{% endif %}
-{% if failures %}<h2>Failed, skipped and partial trials</h2>
-{{ failures|safe }}{% endif %}
-</body></html>
-""", autoescape=True)
+</style>"""
+#: What HTML gives special meaning, as jinja2's autoescape writes it (this page was a
+#: jinja2 template; writing it here spares the report process importing jinja2, 0.03 s).
+ESCAPES = str.maketrans({"&": "&amp;", "<": "&lt;", ">": "&gt;", "'": "&#39;", '"': "&#34;"})
+
+
+def escape(value) -> str:
+    """`value` as HTML text."""
+    return str(value).translate(ESCAPES)
+
+
+def _figure(image: dict) -> str:
+    title = escape(image["title"])
+    return (f'<figure><img alt="{title}" src="data:image/png;base64,{image["data"]}">'
+            f"<figcaption>{title}</figcaption></figure>\n")
+
+
+def _verdict_html(verdict: dict, history: str | None) -> str:
+    """The banner of a verdict (_verdict's parts), with the link to the history page."""
+    title = escape(verdict["title"])
+    head = (f'<h2 class="regressed">{escape(verdict["coverage"])}</h2>\n'
+            f'<p class="regressed">Regression check: {title}</p>' if verdict["coverage"] else
+            f'<h2 class="{escape(verdict["css"])}">Regression check: {title}</h2>')
+    items = "".join(f'<li class="{escape(r["css"])}"><a href="#{escape(r["anchor"])}">'
+                    f'{escape(r["text"])}</a></li>\n' for r in verdict["rows"])
+    link = f'; <a href="{escape(history)}">history of the runs</a>' if history else ""
+    return (f'<section class="verdict" id="verdict">{head}\n'
+            f'<ul>{items or "<li>every cell unchanged, no method slower</li>"}</ul>\n'
+            f'<p>{escape(verdict["counts"])}; details in regression.md and regression.csv'
+            f"{link}</p></section>\n")
+
+
+def _board_html(board: dict) -> str:
+    """The leaderboard section (_board's parts)."""
+    return ('<section id="leaderboard"><h2>Leaderboard: the common support</h2>\n'
+            f'<p class="note">{escape(board["legend"])}</p>\n{board["glance"]}\n'
+            '<figure><img alt="performance profiles" src="data:image/png;base64,'
+            f'{board["plot"]}"><figcaption>Performance profiles: the share of the datasets on '
+            "which a method's common-support score is within tau times the best "
+            "(profiles.csv)</figcaption></figure>\n<p>Mean rank over the datasets, with a "
+            f"bootstrap 95% interval (ranks.csv):</p>\n{board['ranks']}\n<details><summary>"
+            f"Every score (leaderboard.csv)</summary>{board['full']}</details></section>\n")
+
+
+def page(title: str, about: str, note: str, sections: list[dict], sweeps: list[dict],
+         failures: str, verdict: dict | None = None, history: str | None = None,
+         forensics: str = "", board: dict | None = None) -> str:
+    """The whole page; `failures`, `forensics` and the tables of `sections` and `board`
+    are HTML already, every other text is escaped here."""
+    parts = ['<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8"><title>',
+             escape(title), "</title>\n", STYLE, "</head><body>\n<h1>", escape(title),
+             "</h1>\n", _verdict_html(verdict, history) if verdict else "", forensics,
+             f'<p class="note">{escape(about)}</p>\n', _board_html(board) if board else "",
+             f'<p class="note">{escape(note)}</p>\n']
+    for s in sections:
+        parts += [f'\n<h2 id="{escape(s["anchor"])}">{escape(s["dataset"])}</h2>\n'
+                  f'<p>metric: {escape(s["metric"])}</p>\n{s["table"]}\n',
+                  *map(_figure, s["images"])]
+    parts += ["\n", "<h2>Swept parameters</h2>\n" if sweeps else "", *map(_figure, sweeps),
+              "\n", f"<h2>Failed, skipped and partial trials</h2>\n{failures}" if failures
+              else "", "\n</body></html>"]
+    return "".join(parts)
 
 
 def _image(plot: Plot) -> dict:
@@ -132,7 +162,7 @@ def report_html(df: pd.DataFrame, summary: pd.DataFrame, plots: list[Plot],
                          "anchor": anchor("ds", dataset)})
     sweeps = [_image(p) for p in plots if p.dataset is None]
     failures = failures_table(df)
-    return PAGE.render(
+    return page(
         title=title, about=_about(df), note=NOTE, sections=sections, sweeps=sweeps,
         failures=failures.to_html(index=False, border=0) if len(failures) else "",
         verdict=None if verdict is None else _verdict(verdict), history=history,
