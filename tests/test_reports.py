@@ -250,3 +250,22 @@ def test_command_line(run_dir, tmp_path, capsys):
     assert main(["build", str(tmp_path / "nowhere")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error: ") and "nowhere" in err[0]
+
+
+def test_the_page_escapes_text_and_keeps_html():
+    from reports.html import STYLE, page
+
+    text = page(title="a<b & 'c'", about="1 trial", note="n", failures="<table>f</table>",
+                sections=[{"anchor": "ds-x", "dataset": 'x"y', "metric": "fit_px",
+                           "table": "<table>t</table>", "images": []}], sweeps=[],
+                verdict={"title": "passed", "coverage": None, "css": "improved", "rows": [],
+                         "counts": "1 unchanged rows"})
+    assert text == (
+        '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8"><title>a&lt;b &amp; '
+        "&#39;c&#39;</title>\n" + STYLE + "</head><body>\n<h1>a&lt;b &amp; &#39;c&#39;</h1>\n"
+        '<section class="verdict" id="verdict"><h2 class="improved">Regression check: passed'
+        "</h2>\n<ul><li>every cell unchanged, no method slower</li></ul>\n<p>1 unchanged rows; "
+        "details in regression.md and regression.csv</p></section>\n"
+        '<p class="note">1 trial</p>\n<p class="note">n</p>\n'
+        '\n<h2 id="ds-x">x&#34;y</h2>\n<p>metric: fit_px</p>\n<table>t</table>\n'
+        "\n\n<h2>Failed, skipped and partial trials</h2>\n<table>f</table>\n</body></html>")
