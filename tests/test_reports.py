@@ -148,8 +148,22 @@ def test_missing_columns_and_bad_values_are_refused(tmp_path):
     fixed_results().assign(seconds="fast").to_csv(path, index=False)
     with pytest.raises(InputError, match="column seconds: 'fast' is not a number"):
         load_results(path)
+    fixed_results().assign(seconds="1_000").to_csv(path, index=False)  # float() reads it
+    with pytest.raises(InputError, match="column seconds: '1_000' is not a number"):
+        load_results(path)
     with pytest.raises(InputError, match="no such file or folder"):
         load_results(tmp_path / "nowhere")
+
+
+def test_spaces_nan_and_flags_in_any_case_are_read(tmp_path):
+    path = tmp_path / "results.csv"
+    table = fixed_results().assign(seconds=" 0.5 ", mirror_ok=" TRUE ")
+    table.loc[1, "seconds"] = "nan"
+    table.loc[2, ["seconds", "mirror_ok"]] = ["  ", "False"]
+    table.to_csv(path, index=False)
+    df = load_results(path)
+    assert df["seconds"].iloc[0] == 0.5 and df["seconds"].iloc[1:3].isna().all()
+    assert df["mirror_ok"].tolist()[:3] == [1.0, 1.0, 0.0]
 
 
 def test_sweep_folder_is_combined_and_layouts_must_match(tmp_path):
@@ -236,3 +250,22 @@ def test_command_line(run_dir, tmp_path, capsys):
     assert main(["build", str(tmp_path / "nowhere")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error: ") and "nowhere" in err[0]
+
+
+def test_the_page_escapes_text_and_keeps_html():
+    from reports.html import STYLE, page
+
+    text = page(title="a<b & 'c'", about="1 trial", note="n", failures="<table>f</table>",
+                sections=[{"anchor": "ds-x", "dataset": 'x"y', "metric": "fit_px",
+                           "table": "<table>t</table>", "images": []}], sweeps=[],
+                verdict={"title": "passed", "coverage": None, "css": "improved", "rows": [],
+                         "counts": "1 unchanged rows"})
+    assert text == (
+        '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8"><title>a&lt;b &amp; '
+        "&#39;c&#39;</title>\n" + STYLE + "</head><body>\n<h1>a&lt;b &amp; &#39;c&#39;</h1>\n"
+        '<section class="verdict" id="verdict"><h2 class="improved">Regression check: passed'
+        "</h2>\n<ul><li>every cell unchanged, no method slower</li></ul>\n<p>1 unchanged rows; "
+        "details in regression.md and regression.csv</p></section>\n"
+        '<p class="note">1 trial</p>\n<p class="note">n</p>\n'
+        '\n<h2 id="ds-x">x&#34;y</h2>\n<p>metric: fit_px</p>\n<table>t</table>\n'
+        "\n\n<h2>Failed, skipped and partial trials</h2>\n<table>f</table>\n</body></html>")
