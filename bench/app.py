@@ -223,11 +223,19 @@ def run_suite(cfg: DictConfig, out_dir: Path) -> int:
         raise ConfigError(f"no cell of suite {suite.get('name', '')} ran; the first said: "
                           f"{next(iter(not_run.values()), 'nothing')}")
     write_not_run(out_dir, not_run)
+    summary = not suite.get("map")  # a map's summary is its map.csv, not a row per cell
     if shard is not None:  # bench.callbacks finishes the suite on the combined table
-        if ran:
+        if ran and summary:
             write_outputs(out_dir, full=False)
+        elif ran:
+            print(f"results: {out_dir}")
         return 0
-    df = write_outputs(out_dir, full=False)
+    if summary:
+        df = write_outputs(out_dir, full=False)
+    else:
+        from reports.results import load_results
+
+        df = load_results(out_dir / "results.csv")
     return finish_suite(suite, df, out_dir, cfg.history if cfg.get("record") else None)
 
 

@@ -128,9 +128,12 @@ def finish_suite(suite: DictConfig, df: pd.DataFrame, out_dir: Path,
     true`) writes its map instead (reports.map: map.csv, map.html), not the report of
     every cell."""
     if suite.get("map"):
-        from reports.map import write_map
+        from reports.map import wins, write_map
+        from reports.tables import markdown_table
 
-        print(f"map: {write_map(df, out_dir)['html']}")
+        paths = write_map(df, out_dir)
+        print(markdown_table(wins(pd.read_csv(paths["csv"]))))
+        print(f"results: {out_dir}\nmap: {paths['html']}")
         return 0
     from reports import regression
     from reports.history import provenance, record_run, write_page

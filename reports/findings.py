@@ -180,8 +180,9 @@ def page(df: pd.DataFrame, table: pd.DataFrame, rel: float, floor: float,
         "# Which camera model wins where: the map\n",
         "```bash runnable\npython -m bench suite=map suite.grid=small "
         "hydra.run.dir=outputs/map-small\npython -m reports map outputs/map-small\n```\n",
-        "The first command runs the small grid (8 grid points, a first look); the second "
-        "rebuilds its `map.csv` and `map.html` from the run's results. The map runs every "
+        "The first command runs the small grid (8 grid points, a first look) and prints how "
+        "often each method wins; the second rebuilds its `map.csv` and `map.html` from the "
+        "run's results. The map runs every "
         f"method ({methods}) and COLMAP's bound (bundle adjustment from the truth, the "
         "maximum-likelihood ceiling; [COLMAP](colmap.md)) on the same seeded trials at every "
         "point of a grid over the `grid` generator's parameters ([datasets](datasets.md)); "

@@ -38,7 +38,8 @@ SMALL_MAP = ["suite=map", "suite.grid=small", "suite.trials=4"]
 
 @pytest.fixture(scope="session")
 def small_map(tmp_path_factory):
-    """The run folder of the small map grid, run once, unsharded."""
+    """The run folder of the small map grid, run once, unsharded (what it printed in
+    stdout.txt beside it)."""
     import subprocess
     import sys
 
@@ -47,4 +48,5 @@ def small_map(tmp_path_factory):
                         f"out_root={out}", f"hydra.run.dir={out / 'run'}"],
                        capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-3000:]
+    (out / "stdout.txt").write_text(r.stdout)
     return out / "run"

@@ -167,6 +167,17 @@ def test_the_small_map_shows_the_physics(small_map):
 
 
 @pytest.mark.slow
+def test_the_map_prints_where_each_method_wins_not_a_row_per_cell(small_map):
+    out = (small_map.parent / "stdout.txt").read_text()
+    table = pd.read_csv(small_map / "map.csv")
+    rows = [line.split("|") for line in out.splitlines()
+            if line.startswith("| ") and not line.startswith("| method")]
+    assert sorted(r[1].strip() for r in rows) == sorted(table["method"].unique())
+    points = table[["motion", "depth_ratio", "offset", "noise", "missing"]].drop_duplicates()
+    assert sum(int(r[2]) for r in rows) == len(points) == 8  # one best per grid point
+    assert out.rstrip().endswith(f"map: {small_map / 'map.html'}")
+
+
 def test_the_map_rebuilds_from_its_results_and_its_ml_ratio_is_the_runners(small_map,
                                                                            tmp_path):
     before = (small_map / "map.csv").read_bytes()
