@@ -131,7 +131,7 @@ def finish_sweep(config: DictConfig, failed: list[str]) -> int:
 
             code = finish_suite(config.suite, load_results(sweep_dir), sweep_dir)
         # the command's answer for the user, like Hydra's own launch lines
-        log.info("combined report: %s", report)
+        log.info("combined %s: %s", "report" if report.suffix == ".html" else "results", report)
     elif not (missing or failed):
         # every cell failed before its first trial (each said why): exit as bad input
         print(f"error: no cell of the sweep {sweep_dir} produced results", file=sys.stderr)

@@ -101,7 +101,7 @@ def complete(tracks: np.ndarray, rank: int = 3, affine: bool = True, *,
     filled = np.where(mask > 0, W, U @ V.T + m[:, None])
     out = filled.reshape(M, 2, N).transpose(0, 2, 1).copy()
     rms = math.sqrt(cost / n_obs)
-    log.info("completion rank %d%s: rms %.6g px on %d observed coordinates, %d iterations, "
+    log.debug("completion rank %d%s: rms %.6g px on %d observed coordinates, %d iterations, "
              "converged %s", rank, " + centroid" if affine else "", rms, int(n_obs), iterations,
              converged)
     return Completion(out, rms, iterations, converged, starts, np.sqrt(costs / n_obs))
