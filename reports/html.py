@@ -100,8 +100,11 @@ def _about(df: pd.DataFrame) -> str:
             return "-"
         text = {f"{v:g}" if isinstance(v, float) else str(v) for v in df[col].dropna()}
         return ", ".join(sorted(text - {""})) or "-"
-    return (f"{len(df)} trials of {df['method'].nunique()} methods on "
-            f"{df['dataset'].nunique()} datasets; version {values('version')}; "
+    def count(n: int, what: str) -> str:
+        return f"{n} {what}{'' if n == 1 else 's'}"
+
+    return (f"{count(len(df), 'trial')} of {count(df['method'].nunique(), 'method')} on "
+            f"{count(df['dataset'].nunique(), 'dataset')}; version {values('version')}; "
             f"commit {values('commit')}; schema {values('schema')}")
 
 

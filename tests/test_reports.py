@@ -269,3 +269,12 @@ def test_the_page_escapes_text_and_keeps_html():
         '<p class="note">1 trial</p>\n<p class="note">n</p>\n'
         '\n<h2 id="ds-x">x&#34;y</h2>\n<p>metric: fit_px</p>\n<table>t</table>\n'
         "\n\n<h2>Failed, skipped and partial trials</h2>\n<table>f</table>\n</body></html>")
+
+
+def test_the_reports_header_counts_in_the_singular_and_plural():
+    from reports.html import _about
+
+    one = pd.DataFrame({"method": ["weak"], "dataset": ["approach"]})
+    two = pd.DataFrame({"method": ["weak", "para"], "dataset": ["approach", "approach"]})
+    assert _about(one).startswith("1 trial of 1 method on 1 dataset; version -;")
+    assert _about(two).startswith("2 trials of 2 methods on 1 dataset; ")
