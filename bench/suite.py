@@ -17,8 +17,9 @@ reports.map), `grids` and `grid` (a block with `grid: true` sweeps the grid that
 names among `grids`);
 and `shards` / `shard` to split the cells over the jobs of a multirun
 (`-m suite=nightly suite.shards=4 suite.shard=0,1,2,3`): job i runs the cells of every
-4th dataset from dataset i (bench.app.shard_cells), and the multirun's end (bench.callbacks) finishes the suite on the combined table,
-so a sharded nightly is checked and recorded once, by one process.
+4th dataset from dataset i (bench.app.shard_cells), and the multirun's end
+(bench.callbacks) finishes the suite on the combined table, so a sharded nightly is
+checked and recorded once, by one process.
 """
 from __future__ import annotations
 
