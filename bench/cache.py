@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import copy
 import hashlib
+import time
 from dataclasses import replace
 
 import numpy as np
@@ -54,16 +55,18 @@ class SuiteCache:
 
     def complete(self, tracks: np.ndarray, make):
         """`make(tracks)` (a methods.completion.Completion) for these tracks, made once for
-        equal tracks; each caller gets its own copy of the filled tracks."""
+        equal tracks, and the seconds that making it took (the same for every caller: what
+        the completion costs each method that needs it); each caller gets its own copy of
+        the filled tracks."""
         key = (tracks.shape, hashlib.blake2b(np.ascontiguousarray(tracks).tobytes(),
                                              digest_size=16).digest())
         if key not in self._completions:
-            done = make(tracks)
+            done, seconds = timed_completion(make, tracks)
             if not self._keep(done.tracks):
-                return done
-            self._completions[key] = done
-        done = self._completions[key]
-        return replace(done, tracks=done.tracks.copy())
+                return done, seconds
+            self._completions[key] = done, seconds
+        done, seconds = self._completions[key]
+        return replace(done, tracks=done.tracks.copy()), seconds
 
     def _keep(self, tracks: np.ndarray) -> bool:
         """Whether `tracks` fit in what is kept (KEPT_BYTES), counting them in when they do."""
@@ -71,3 +74,10 @@ class SuiteCache:
             return False
         self._bytes += tracks.nbytes
         return True
+
+
+def timed_completion(make, tracks: np.ndarray):
+    """make(tracks) and its wall seconds."""
+    t0 = time.perf_counter()
+    done = make(tracks)
+    return done, time.perf_counter() - t0

@@ -24,8 +24,11 @@ and dataset, its identity and resume check, the progress bar, the sync), as the 
 one-trial cell minus one trial. --main-job K times the wall of `python -m bench
 method=symmetric dataset=approach` K times, each run followed by one of a process that only
 imports hydra, numpy, pandas and matplotlib.pyplot (the floor of any such command).
---suite NAME runs `python -m bench suite=NAME` and gives its wall against the sum of its
-methods' own `seconds` (results.csv), and the time of building its report again. Writes
+--suite NAME runs `python -m bench suite=NAME` (with --suite-args, as --shards side-by-side
+shards) and gives its overhead: the CPU seconds of all its processes (getrusage of the
+waited children: the command, its shards, the report process) over the sum of its methods'
+`seconds` and the harness's `prepare_seconds` (results.csv), beside the load average;
+and the time of building its report again. Writes
 perf.md (tables, machine, library versions) and perf.png (log-log warm time vs M x N) to
 --out. With --check the exit status is 1 when a performance target is missed:
 
@@ -37,8 +40,8 @@ perf.md (tables, machine, library versions) and perf.png (log-log warm time vs M
 - the harness's own cost per cell of a suite at most 10 ms;
 - the main job within 1.1 times the wall of the import-only process (medians of
   --main-job interleaved runs);
-- a suite's wall within 1.5 times its methods' own seconds, and its report built within 5 s
-  (at 58 cells; --suite).
+- a suite's CPU seconds within 1.3 times its methods' and preparation's seconds, and its
+  report built within 5 s (at 58 cells; --suite).
 """
 from __future__ import annotations
 
@@ -49,6 +52,8 @@ import logging
 import math
 import os
 import platform
+import resource
+import shlex
 import statistics
 import subprocess
 import sys
@@ -84,7 +89,7 @@ MAIN_JOB = ("method=symmetric", "dataset=approach")
 MAIN_JOB_RATIO = 1.1  # of the wall of a process that only imports what it needs
 IMPORTS = "import hydra, numpy, pandas, matplotlib.pyplot"
 CELL_LIMIT = 0.010  # seconds of the harness's own per cell of a suite
-SUITE_RATIO = 1.5  # a suite's wall over its methods' own seconds
+SUITE_RATIO = 1.3  # a suite's CPU seconds over its methods' and preparation's seconds
 REPORT_LIMIT = 5.0  # seconds to build a suite's report (of up to REPORT_CELLS cells)
 REPORT_CELLS = 58
 CONF = Path(__file__).parent / "conf" / "method"
@@ -178,6 +183,7 @@ class Result:
     imports: list[float] = field(default_factory=list)  # the import-only run after each
     cell: dict = field(default_factory=dict)  # the harness's own seconds per suite cell
     suites: list[dict] = field(default_factory=list)  # suite_run of each --suite
+    load: tuple = (math.nan, math.nan)  # 1-minute load average before and after the suites
 
     def get(self, size, name) -> Row | None:
         return next((r for r in self.rows if r.size == size and r.name == name), None)
@@ -309,26 +315,52 @@ def cell_overhead(repeats: int, folder: Path, trials: int = 5) -> dict:
     return out
 
 
-def suite_run(name: str, folder: Path) -> dict:
-    """`python -m bench suite=NAME` into `folder`: its wall, cells, the sum of its methods'
-    `seconds`, its exit status, and the seconds of building its report again in this
-    process (reports.report.build: tables, plots, report.html)."""
+def suite_command(name: str, run: Path, shards: int, extra: list[str]) -> list[str]:
+    """`python -m bench suite=NAME` into `run`, in one process, or (shards > 1) as the
+    multirun of that many shards on local processes side by side (docs/map.md)."""
+    head = [sys.executable, "-m", "bench"]
+    if shards == 1:
+        return [*head, f"suite={name}", "progress=false", f"hydra.run.dir={run}", *extra]
+    return [*head, "-m", f"suite={name}", f"suite.shards={shards}",
+            f"suite.shard=range({shards})", "hydra/launcher=joblib",
+            f"hydra.launcher.n_jobs={shards}", "progress=false", f"hydra.sweep.dir={run}",
+            *extra]
+
+
+def children_cpu() -> float:
+    """User and system CPU seconds of this process's children that have ended and been
+    waited for, and of theirs (getrusage counts a waited child's own waited children)."""
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def suite_run(name: str, folder: Path, shards: int = 1, extra: list[str] = ()) -> dict:
+    """`python -m bench suite=NAME` (suite_command) into `folder`: its wall; the CPU seconds
+    of all its processes (the command, its shards, the report process); its cells; the sum
+    of its methods' `seconds` and of the harness's `prepare_seconds`; its exit status; and
+    the seconds of building its report again in this process (the map's map.csv and
+    map.html, or reports.report.build: tables, plots, report.html)."""
+    from reports.map import MAP_FILE, build_map
     from reports.report import build as build_report
     from reports.results import load_results
 
     run = folder / f"suite-{name}"
-    t0 = time.perf_counter()
-    r = subprocess.run([sys.executable, "-m", "bench", f"suite={name}", "progress=false",
-                        f"hydra.run.dir={run}"], capture_output=True, text=True)
-    seconds = time.perf_counter() - t0
+    cpu, t0 = children_cpu(), time.perf_counter()
+    r = subprocess.run(suite_command(name, run, shards, list(extra)), capture_output=True,
+                       text=True)
+    seconds, cpu = time.perf_counter() - t0, children_cpu() - cpu
     if r.returncode not in (0, 1):  # 1: a regression, still a timed run
         lines = r.stderr.strip().splitlines() or [f"exit status {r.returncode}"]
         raise RuntimeError(f"suite={name}: {lines[-1]}")
-    df = load_results(run / "results.csv")
+    df = load_results(run)
     t0 = time.perf_counter()
-    build_report(run)
+    if (run / MAP_FILE).is_file():
+        build_map(run)
+    else:
+        build_report(run)
     report = time.perf_counter() - t0
-    return {"suite": name, "wall": seconds, "methods": float(df["seconds"].sum()),
+    return {"suite": " ".join([name, *extra]), "shards": shards, "wall": seconds, "cpu": cpu,
+            "methods": float(df["seconds"].sum()), "prepare": float(df["prepare_seconds"].sum()),
             "cells": int(df.groupby(["method", "dataset"]).ngroups), "trials": len(df),
             "status": r.returncode, "report": report}
 
@@ -444,12 +476,17 @@ def targets(res: Result, small, large) -> list[tuple[str, float, float, bool]]:
         add(f"main job wall / import-only wall (medians of {len(res.main_job)})",
             statistics.median(res.main_job) / statistics.median(res.imports), MAIN_JOB_RATIO)
     for run in res.suites:
-        add(f"suite={run['suite']} wall / its methods' seconds", run["wall"] / run["methods"],
-            SUITE_RATIO)
+        add(f"suite={run['suite']} ({run['shards']} process(es)): CPU / (methods + "
+            "preparation)", overhead(run), SUITE_RATIO)
         if run["cells"] <= REPORT_CELLS:
             add(f"suite={run['suite']} report seconds ({run['cells']} cells)", run["report"],
                 REPORT_LIMIT)
     return out
+
+
+def overhead(run: dict) -> float:
+    """A suite_run's CPU seconds over its methods' and preparation's seconds."""
+    return run["cpu"] / (run["methods"] + run["prepare"])
 
 
 def machine() -> list[str]:
@@ -509,10 +546,16 @@ def markdown(res: Result, sizes, small, large, command: str, cold_trials: int) -
                   f"{statistics.median(res.imports):.3g}: " +
                   ", ".join(f"{v:.3g}" for v in res.imports)]
     if res.suites:
-        lines += ["", "| suite | cells | trials | wall s | methods' seconds | wall / methods | "
-                  "report s | exit |", "|---|---|---|---|---|---|---|---|"]
-        lines += [f"| {r['suite']} | {r['cells']} | {r['trials']} | {r['wall']:.3g} | "
-                  f"{r['methods']:.3g} | {r['wall'] / r['methods']:.3g} | {r['report']:.3g} | "
+        lines += ["", "A suite's overhead: the CPU seconds of all its processes (the command, "
+                  "its shards, the report process) over the sum of its methods' `seconds` and "
+                  "the harness's `prepare_seconds` (results.csv); load average "
+                  f"{res.load[0]:.2f} at the start, {res.load[1]:.2f} at the end.", "",
+                  "| suite | processes | cells | trials | wall s | CPU s | methods s | "
+                  "preparation s | CPU / (methods + preparation) | report again s | exit |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|"]
+        lines += [f"| {r['suite']} | {r['shards']} | {r['cells']} | {r['trials']} | "
+                  f"{r['wall']:.3g} | {r['cpu']:.3g} | {r['methods']:.3g} | "
+                  f"{r['prepare']:.3g} | {overhead(r):.3g} | {r['report']:.3g} | "
                   f"{r['status']} |" for r in res.suites]
     found = targets(res, small, large)
     if found:
@@ -567,15 +610,19 @@ def main(argv: list[str] | None = None) -> int:
                     help=f"also time `python -m bench {' '.join(MAIN_JOB)}` K times")
     ap.add_argument("--suite", type=lambda t: t.split(","), default=[], metavar="NAMES",
                     help="also run `python -m bench suite=NAME` for each (comma-separated)")
+    ap.add_argument("--suite-args", type=shlex.split, default=[], metavar="OVERRIDES",
+                    help="overrides for every --suite run, e.g. 'suite.grid=medium'")
+    ap.add_argument("--shards", type=int, default=1,
+                    help="run each --suite as this many shards side by side (joblib)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, default=Path("perf"))
     ap.add_argument("--check", action="store_true", help="exit 1 when a target is missed")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     bad = [m for m in args.methods if m not in METHODS]
-    if bad or args.repeats < 1 or args.cold_trials < 1 or args.main_job < 0:
-        log.error("bench.perf: --methods %s: valid are %s; --repeats and --cold-trials must "
-                  "be >= 1, --main-job >= 0", bad, ", ".join(METHODS))
+    if bad or min(args.repeats, args.cold_trials, args.shards) < 1 or args.main_job < 0:
+        log.error("bench.perf: --methods %s: valid are %s; --repeats, --cold-trials and "
+                  "--shards must be >= 1, --main-job >= 0", bad, ", ".join(METHODS))
         return 2
     rng = np.random.default_rng(args.seed)
     sizes = sorted(args.sizes, key=lambda s: s[0] * s[1])
@@ -592,7 +639,11 @@ def main(argv: list[str] | None = None) -> int:
         res.cell = cell_overhead(args.repeats, args.out)
     if args.main_job:
         res.main_job, res.imports = main_job(args.main_job, args.out)
-    res.suites = [suite_run(name, args.out) for name in args.suite]
+    if args.suite:
+        before = os.getloadavg()[0]
+        res.suites = [suite_run(name, args.out, args.shards, args.suite_args)
+                      for name in args.suite]
+        res.load = (before, os.getloadavg()[0])
     command = "python -m bench.perf " + " ".join(argv if argv is not None else sys.argv[1:])
     (args.out / "perf.md").write_text(markdown(res, sizes, small, large, command,
                                                args.cold_trials))

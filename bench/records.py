@@ -29,9 +29,11 @@ from pathlib import Path
 from bench.kernel import IDENTITY, file_name, git_output
 from bench.types import RESULT_COLUMNS, SCHEMA_VERSION, ConfigError, InputError
 
-EXTRA_COLUMNS = ("points_total", "ml_ratio", "completion_px", "ref_seconds", "method_params",
-                 "dataset_params", "info", "config_digest", "run_params", "version", "commit",
-                 "schema")
+EXTRA_COLUMNS = ("points_total", "ml_ratio", "completion_px", "ref_seconds",
+                 "completion_seconds", "prepare_seconds", "method_params", "dataset_params",
+                 "info", "config_digest", "run_params", "version", "commit", "schema")
+#: The columns that hold wall times, which differ between runs of the same config.
+TIMINGS = ("seconds", "ref_seconds", "completion_seconds", "prepare_seconds")
 #: Dataset parameters that say where the data is or how much memory it may take, not what it
 #: is (its digest in run_params covers that): they do not enter the config digest.
 NOT_IDENTITY = frozenset({"root", "max_bytes"})
@@ -115,6 +117,8 @@ class Record:
     ml_ratio: float | None = None
     completion_px: float | None = None
     ref_seconds: float | None = None
+    completion_seconds: float | None = None
+    prepare_seconds: float | None = None
     method_params: dict = field(default_factory=dict)
     dataset_params: dict = field(default_factory=dict)
     info: dict = field(default_factory=dict)

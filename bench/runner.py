@@ -23,7 +23,7 @@ from omegaconf.errors import MissingMandatoryValue
 from tqdm import tqdm
 
 from bench import guard, scoring
-from bench.cache import SuiteCache
+from bench.cache import SuiteCache, timed_completion
 from bench.kernel import file_name
 from bench.records import (Record, ResultsFile, identity, one_line, scalar_info,
                            sequence_digest)
@@ -176,6 +176,7 @@ class Prepared:
     skip: str | None = None
     completion_px: float | None = None
     kept: np.ndarray | None = None  # the points of `scored` in the sequence (None: all)
+    completion_seconds: float | None = None  # what making the completion took
 
 
 def prepare(sequence: Sequence, method: Method, missing: str,
@@ -197,11 +198,12 @@ def prepare(sequence: Sequence, method: Method, missing: str,
     if missing == "complete":
         from methods.completion import complete
 
-        done = complete(sequence.tracks) if cache is None else cache.complete(sequence.tracks,
-                                                                              complete)
+        done, seconds = (timed_completion(complete, sequence.tracks) if cache is None
+                         else cache.complete(sequence.tracks, complete))
         filled = Sequence(sequence.name, done.tracks, sequence.K, sequence.principal_point,
                           sequence.truth, dict(sequence.meta))
-        return Prepared(filled, sequence, completion_px=done.rms_observed)
+        return Prepared(filled, sequence, completion_px=done.rms_observed,
+                        completion_seconds=seconds)
     return Prepared(None, None, unmet_needs(method, sequence))
 
 
@@ -211,36 +213,50 @@ def finite_or_none(v):
 
 def run_trial(method: Method, sequence: Sequence, rec_template: dict, missing: str,
               bound: Method | None = None, timeout: float | None = None,
-              reference: bool = False,
-              cache: SuiteCache | None = None) -> tuple[Record, Reconstruction | None]:
+              reference: bool = False, cache: SuiteCache | None = None,
+              started: float | None = None) -> tuple[Record, Reconstruction | None]:
     """Run and score one trial; every failure becomes a failed record. With `reference`,
     ref_seconds is timed right after reconstruct returns (reference_seconds); `cache`: a
-    suite's (prepare).
+    suite's (prepare). prepare_seconds is the wall time of the trial's work outside the
+    method's call, its reference and the bound: from `started` (the time.perf_counter at
+    which the caller began the trial, e.g. making its sequence; default: now) to the
+    scored record.
 
     With a timeout, reconstruct runs in a child process that is killed at the limit, unless
     the method runs an outside program and keeps the limit itself (`runs_program`). The
     reconstruction returned is in the points of `sequence` (NaN rows for the points left
     out of the complete block)."""
+    start = time.perf_counter() if started is None else started
+    outside = 0.0  # the method's call, its reference and the bound: not the harness's work
     record = Record(**rec_template, frames=sequence.frames, points_total=sequence.points)
+
+    def done(result: Reconstruction | None) -> tuple[Record, Reconstruction | None]:
+        record.prepare_seconds = time.perf_counter() - start - outside
+        return record, result
+
     try:
         prep = prepare(sequence, method, missing, cache)
     except HarnessError as exc:
         record.status, record.error = "failed", one_line(exc)
-        return record, None
+        return done(None)
     if prep.skip:
         record.status, record.error = "skipped", prep.skip
-        return record, None
-    record.completion_px = prep.completion_px
+        return done(None)
+    record.completion_px, record.completion_seconds = prep.completion_px, prep.completion_seconds
     result = None
     try:
-        if method.runs_program:
-            result, record.seconds = guard.call(partial(method.reconstruct, timeout=timeout),
-                                                prep.given)
-        else:
-            result, record.seconds = guard.call(method.reconstruct, prep.given,
-                                                timeout=timeout)
-        if reference and record.seconds:  # under the same load, before anything else
-            record.ref_seconds = reference_seconds(record.seconds)
+        call = time.perf_counter()
+        try:
+            if method.runs_program:
+                result, record.seconds = guard.call(partial(method.reconstruct,
+                                                            timeout=timeout), prep.given)
+            else:
+                result, record.seconds = guard.call(method.reconstruct, prep.given,
+                                                    timeout=timeout)
+            if reference and record.seconds:  # under the same load, before anything else
+                record.ref_seconds = reference_seconds(record.seconds)
+        finally:
+            outside += time.perf_counter() - call
         if not isinstance(result, Reconstruction):
             raise InputError(f"reconstruct returned {type(result).__name__}, "
                              "expected a Reconstruction")
@@ -264,10 +280,12 @@ def run_trial(method: Method, sequence: Sequence, rec_template: dict, missing: s
             setattr(record, k, None)
         result = None
     if bound is not None and record.shape_rms_mirror is not None:
+        call = time.perf_counter()
         record.ml_ratio = ml_ratio(record.shape_rms_mirror, bound, prep.scored)
+        outside += time.perf_counter() - call
     if result is not None and prep.kept is not None:
         result = in_sequence(result, prep.scored, prep.kept, sequence.points)
-    return record, result
+    return done(result)
 
 
 def in_sequence(result: Reconstruction, scored: Sequence, kept: np.ndarray,
@@ -365,7 +383,11 @@ def run_cell(cfg: DictConfig, method_label: str, dataset_label: str, results: Re
         make = partial(dataset.sequence, trial_rng(seed, k))
         return make() if cache is None else cache.sequence(dataset, seed, k, make)
 
+    if cfg.missing == "complete":
+        import methods.completion  # noqa: F401 - imported here, not in a trial's preparation
+    made = time.perf_counter()
     first = sequence(0)  # bad data fails here, before any output
+    made = time.perf_counter() - made  # counted in trial 0's prepare_seconds
     run_params = {"method._target_": cfg.method.get("_target_"),
                   "dataset._target_": cfg.dataset.get("_target_"), "missing": cfg.missing,
                   "ml_bound": bool(cfg.ml_bound), "timeout": timeout,
@@ -381,6 +403,7 @@ def run_cell(cfg: DictConfig, method_label: str, dataset_label: str, results: Re
     bar = tqdm(total=len(todo), desc=f"{method_label} on {dataset_label}", unit="trial",
                delay=2.0, disable=not cfg.progress, leave=False)
     for k in todo:
+        started = time.perf_counter() - (made if k == 0 else 0.0)
         try:
             seq = first if k == 0 else sequence(k)
         except HarnessError as exc:
@@ -388,7 +411,8 @@ def run_cell(cfg: DictConfig, method_label: str, dataset_label: str, results: Re
                                     error=one_line(exc)), None
         else:
             record, result = run_trial(method, seq, dict(template, trial=k), cfg.missing,
-                                       bound, timeout, reference=True, cache=cache)
+                                       bound, timeout, reference=True, cache=cache,
+                                       started=started)
             if cfg.save and result is not None:
                 folder = out_dir / "reconstructions"
                 folder.mkdir(exist_ok=True)

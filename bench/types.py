@@ -19,7 +19,7 @@ import numpy as np
 
 log = logging.getLogger(__name__)
 
-SCHEMA_VERSION = 3
+SCHEMA_VERSION = 4
 
 #: The columns that other tools rely on, in this order (docs/results.md).
 RESULT_COLUMNS = (

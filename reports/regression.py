@@ -48,7 +48,7 @@ import pandas as pd
 
 from bench.types import InputError
 from reports import stats
-from reports.results import SCORED, metric_for
+from reports.results import SCORED, cost, metric_for
 from reports.tables import markdown_table
 from reports.verdicts import (VERDICTS, equal_to_rounding, failed, notable, pair_trials,
                               any_regressed)
@@ -104,9 +104,11 @@ def trial_table(results: pd.DataFrame) -> pd.DataFrame:
 
 def time_ratios(results: pd.DataFrame) -> pd.DataFrame:
     """Per cell: method, dataset, timed (scored trials with a time and a reference) and
-    time_ratio: the lower quartile of their seconds over that of their ref_seconds (NaN
-    without a reference). A quartile, not the mean, because on a loaded machine some
+    time_ratio: the lower quartile of what they cost the method (results.cost: seconds
+    and the completion's) over that of their ref_seconds (NaN without a reference). A
+    quartile, not the mean, because on a loaded machine some
     timings lose time slices to other processes; the fastest three quarters are kept."""
+    results = results.assign(seconds=cost(results))
     ok = results[results["status"].isin(SCORED) & (results["seconds"] > 0)
                  & (results["ref_seconds"] > 0)]
     cells = results[["method", "dataset"]].drop_duplicates()

@@ -22,13 +22,15 @@ log = logging.getLogger(__name__)
 RESULTS_FILE = "results.csv"
 STATUSES = ("ok", "partial", "failed", "skipped")
 #: Older results schemas that read as this one, with the columns they lack (read empty).
-OLDER_SCHEMAS = {"2": ("coverage", "frame_coverage", "completeness", "auc")}
+TIMINGS = ("completion_seconds", "prepare_seconds")  # schema 4
+OLDER_SCHEMAS = {"3": TIMINGS, "2": ("coverage", "frame_coverage", "completeness", "auc",
+                                     *TIMINGS)}
 #: Trials with scores: partial ones are scored on the points the method reconstructed.
 SCORED = ("ok", "partial")
 NUMERIC = ("trial", "seed", "shape_rms", "shape_rms_mirror", "rot_err_deg", "fit_px",
            "reproj_px", "truth_px", "iterations", "seconds", "frames", "points", "points_total",
            "ml_ratio", "ref_seconds", "schema", "coverage", "frame_coverage", "completeness",
-           "auc")
+           "auc", *TIMINGS)
 FLAGS = ("mirror_ok", "converged")
 _FLAG_VALUES = {"true": 1.0, "1": 1.0, "1.0": 1.0, "false": 0.0, "0": 0.0, "0.0": 0.0,
                 "": np.nan}
@@ -201,6 +203,14 @@ def metric_for(rows: pd.DataFrame) -> str:
     if len(ok) and ok["shape_rms_mirror"].isna().all():
         return "truth_px" if ok["truth_px"].notna().any() else "fit_px"
     return "shape_rms_mirror"
+
+
+def cost(rows: pd.DataFrame) -> pd.Series:
+    """What each trial cost its method, in seconds: `seconds` plus, for a method given
+    completed tracks (missing=complete), `completion_seconds`, the time of making the
+    completion (charged in full to every method that needs it, also where a suite made it
+    once for several)."""
+    return rows["seconds"] + rows["completion_seconds"].fillna(0.0)
 
 
 def errors(rows: pd.DataFrame, metric: str) -> np.ndarray:

@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 
 from reports import stats
-from reports.results import SCORED, metric_for
+from reports.results import SCORED, cost, metric_for
 
 log = logging.getLogger(__name__)
 
@@ -37,8 +37,8 @@ def summary_table(df: pd.DataFrame, resamples: int = stats.RESAMPLES,
 
     df: a results table as load_results returns it. The error metric is chosen per
     dataset (results.metric_for); `ok` counts the scored trials (ok and partial),
-    mirror_ok is the share of them with mirror_ok, iterations their mean, seconds their
-    median.
+    mirror_ok is the share of them with mirror_ok, iterations their mean, seconds the
+    median of what they cost the method (results.cost: with the completion's time).
     """
     # plain arrays and row numbers per cell: a pandas selection per cell costs a
     # millisecond, which a suite of a thousand cells pays many times over
@@ -46,7 +46,8 @@ def summary_table(df: pd.DataFrame, resamples: int = stats.RESAMPLES,
     scored, failed = np.isin(status, SCORED), status == "failed"
     skipped = status == "skipped"
     column = {c: df[c].to_numpy(dtype=np.float64, na_value=np.nan)
-              for c in ("mirror_ok", "iterations", "seconds", *METRICS) if c in df.columns}
+              for c in ("mirror_ok", "iterations", *METRICS) if c in df.columns}
+    column["seconds"] = cost(df).to_numpy(dtype=np.float64, na_value=np.nan)
     cells: dict = {}
     for i, (dataset, method) in enumerate(zip(df["dataset"], df["method"])):
         cells.setdefault(dataset, {}).setdefault(method, []).append(i)

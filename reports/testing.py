@@ -11,7 +11,8 @@ from bench.types import RESULT_COLUMNS, SCHEMA_VERSION
 
 #: The columns the runner writes: the shared ones, then the extras (docs/results.md).
 COLUMNS = RESULT_COLUMNS + ("method_params", "dataset_params", "points_total", "ml_ratio",
-                            "version", "commit", "schema", "ref_seconds")
+                            "version", "commit", "schema", "ref_seconds",
+                            "completion_seconds", "prepare_seconds")
 
 
 @dataclass

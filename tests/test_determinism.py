@@ -9,9 +9,11 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from bench.records import TIMINGS
+
 pytestmark = pytest.mark.slow
 
-TIMING = ["seconds", "ref_seconds"]
+TIMING = list(TIMINGS)
 
 
 def bench(cwd: Path, *args: str) -> None:

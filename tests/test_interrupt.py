@@ -17,13 +17,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from bench.records import COLUMNS
+from bench.records import COLUMNS, TIMINGS
 from procs import is_running
 
 pytestmark = pytest.mark.slow
 
 TRIALS = 120
-TIMING = ["seconds", "ref_seconds"]
+TIMING = list(TIMINGS)
 
 METHODS = '''
 import os, time

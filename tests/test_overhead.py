@@ -13,7 +13,7 @@ from bench import cache as cache_module
 from bench import runner
 from bench.app import compose_method, data_groups, shard_cells
 from bench.cache import SuiteCache
-from bench.records import ResultsFile
+from bench.records import TIMINGS, ResultsFile
 from bench.runner import run_cell
 from bench.types import ConfigError, Sequence
 from methods.completion import Completion
@@ -135,11 +135,12 @@ def test_equal_tracks_are_completed_once_and_each_cell_gets_its_own_filled_track
         return Completion(np.nan_to_num(t), 0.5, 3, True, 1, np.array([0.5]))
 
     cache.sequence(data, 0, 0, data.sequence)  # the dataset whose trial data are kept
-    first = cache.complete(tracks, make)
-    second = cache.complete(tracks.copy(), make)  # equal content, another array
+    first, made_in = cache.complete(tracks, make)
+    second, again = cache.complete(tracks.copy(), make)  # equal content, another array
     assert len(made) == 1 and first.tracks is not second.tracks
+    assert again == made_in > 0  # each caller is charged the one making's time
     first.tracks[0, 0, 0] = -1.0
-    assert cache.complete(tracks, make).tracks[0, 0, 0] == 0.0
+    assert cache.complete(tracks, make)[0].tracks[0, 0, 0] == 0.0
     changed = tracks.copy()
     changed[2, 7, 1] += 1e-9  # any change of an entry: completed again
     cache.complete(changed, make)
@@ -171,7 +172,7 @@ def test_a_cell_with_the_suites_cache_records_what_it_records_alone(tmp_path):
     import bench.__main__  # noqa: F401 - the config's resolvers
 
     def rows(path):
-        return pd.read_csv(path).drop(columns=["seconds", "ref_seconds"])
+        return pd.read_csv(path).drop(columns=list(TIMINGS))
 
     cache = SuiteCache()
     with initialize_config_module("bench.conf", version_base="1.3"):
@@ -186,3 +187,52 @@ def test_a_cell_with_the_suites_cache_records_what_it_records_alone(tmp_path):
     assert len(alone) == 6
     pd.testing.assert_frame_equal(alone, shared)
     assert (alone["completion_px"] > 0).all()  # the completion ran
+
+
+def test_a_trial_records_its_preparation_and_each_method_is_charged_the_completion(
+        monkeypatch):
+    from datasets.synthetic import Approach
+    from methods import completion
+    from methods.orthographic import Orthographic
+
+    clock = {"t": 0.0}
+
+    def advance(seconds):
+        clock["t"] += seconds
+
+    def complete(tracks):  # the completion takes 2 s of the fake clock
+        advance(2.0)
+        return Completion(np.nan_to_num(tracks), 0.5, 3, True, 1, np.array([0.5]))
+
+    class Slow(Orthographic):  # the method's call takes 4 s
+        def reconstruct(self, sequence):
+            advance(4.0)
+            return super().reconstruct(sequence)
+
+    monkeypatch.setattr(runner.time, "perf_counter", lambda: clock["t"])
+    monkeypatch.setattr(runner, "_reference", lambda: advance(0.1))
+    monkeypatch.setattr(completion, "complete", complete)
+    seq = Approach(frames=6, points=20).sequence(np.random.default_rng(0))
+    seq.tracks[1, 3] = np.nan
+    cache, records = SuiteCache(), []
+    for method in ("orthographic", "weak"):  # two methods on the same trial
+        started = clock["t"]
+        advance(1.0)  # making the sequence, which the caller times from `started`
+        record, _ = runner.run_trial(Slow(), seq, dict(method=method, dataset="d", trial=0,
+                                                       seed=0), "complete", reference=True,
+                                     cache=cache, started=started)
+        records.append(record)
+    first, second = records
+    assert first.status == "ok" and first.seconds == pytest.approx(4.0)
+    # the reference: calls of 0.1 s until a tenth of the 4 s trial has passed
+    assert first.ref_seconds == pytest.approx(0.1)
+    # preparation: the sequence (1 s) and the completion (2 s), not the call or reference
+    assert first.prepare_seconds == pytest.approx(3.0)
+    assert first.completion_seconds == pytest.approx(2.0)
+    # the second method gets the kept completion: it did not wait for it, but is charged
+    assert second.prepare_seconds == pytest.approx(1.0)
+    assert second.completion_seconds == pytest.approx(2.0)
+    df = pd.DataFrame([r.row() for r in records]).replace("", np.nan).astype(
+        {"seconds": float, "completion_seconds": float})
+    from reports.results import cost
+    assert cost(df).tolist() == pytest.approx([6.0, 6.0])

@@ -1,4 +1,5 @@
 """The benchmark command runs and writes its table and plot (no timing is asserted)."""
+import os
 import subprocess
 import sys
 
@@ -51,3 +52,59 @@ def test_perf_main_job_alone(tmp_path):
     assert "main job wall / import-only wall (medians of 2)" in table
     assert 'Each followed by `python -c "import hydra, numpy, pandas, matplotlib.pyplot"`' in table
     assert not (tmp_path / "perf.png").exists()
+
+
+# A `weak` that spends BURN seconds of CPU in every call, loaded at start-up
+# (sitecustomize) by every process of the suite, shards included.
+BURN = 1.0
+SPENDING = f"""
+import time
+import methods.weak
+
+_original = methods.weak.Weak.reconstruct
+
+
+def _spending(self, sequence):
+    start = time.process_time()
+    while time.process_time() - start < {BURN}:
+        pass
+    return _original(self, sequence)
+
+
+methods.weak.Weak.reconstruct = _spending
+"""
+
+SUITE = """
+name: mini
+trials: 4
+blocks:
+  - methods: [weak]
+    datasets: [approach, christy]
+shards: 1
+shard: null
+"""
+
+
+def test_a_suites_overhead_counts_the_cpu_of_all_its_processes(tmp_path):
+    (tmp_path / "conf" / "suite").mkdir(parents=True)
+    (tmp_path / "conf" / "suite" / "mini.yaml").write_text(SUITE)
+    (tmp_path / "inject").mkdir()
+    (tmp_path / "inject" / "sitecustomize.py").write_text(SPENDING)
+    env = {**os.environ, "PYTHONPATH": str(tmp_path / "inject")}
+    r = subprocess.run([sys.executable, "-m", "bench.perf", "--sizes", "none", "--suite",
+                        "mini", "--suite-args", f"hydra.searchpath=[file://{tmp_path}/conf]",
+                        "--shards", "2", "--out", str(tmp_path / "perf")],
+                       capture_output=True, text=True, timeout=600, env=env)
+    assert r.returncode == 0, r.stderr[-2000:]
+    lines = [ln for ln in (tmp_path / "perf" / "perf.md").read_text().splitlines()
+             if ln.startswith("| ")]
+    header = [c.strip() for c in lines[0].strip("|").split("|")]
+    row = dict(zip(header, (c.strip() for c in lines[1].strip("|").split("|"))))
+    cpu, methods = float(row["CPU s"]), float(row["methods s"])
+    prepare = float(row["preparation s"])
+    assert (row["processes"], row["cells"], row["trials"]) == ("2", "2", "8")
+    # 8 calls of `weak` spent BURN s of CPU each in the two shards' processes: counted in
+    # the CPU, and in the methods' wall seconds (a call's wall is at least its CPU)
+    assert cpu >= 8 * BURN and methods >= 8 * BURN and prepare > 0
+    assert float(row["CPU / (methods + preparation)"]) == pytest.approx(
+        cpu / (methods + prepare), rel=0.01)

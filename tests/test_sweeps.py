@@ -7,8 +7,10 @@ import sys
 import pandas as pd
 import pytest
 
+from bench.records import TIMINGS
+
 pytestmark = pytest.mark.slow
-TIMING = ["seconds", "ref_seconds"]
+TIMING = list(TIMINGS)
 
 
 def bench(cwd, *args, env=None):
