@@ -21,6 +21,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from bench import reportproc
 from bench.cache import SuiteCache
+from bench.checks import import_target
 from bench.kernel import cell_labels, label, suite_cells
 from bench.records import ResultsFile
 from bench.runner import run_cell
@@ -32,9 +33,10 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 
 
-def compose_method(name: str) -> DictConfig:
-    """The config of method `name` (for methods that take another method as `init`)."""
-    return compose(config_name="config", overrides=[f"method={name}"]).method
+def compose_method(name: str, hydra: list[str] = ()) -> DictConfig:
+    """The config of method `name` (for methods that take another method as `init`), with
+    the command line's `hydra` overrides (its search path)."""
+    return compose(config_name="config", overrides=[*hydra, f"method={name}"]).method
 
 
 class CellConfigs:
@@ -103,7 +105,57 @@ class CellConfigs:
         """The config of method `name` (for methods that take another method as `init`),
         as compose_method gives it."""
         found = self._group(f"method/{name}")
-        return compose_method(name) if found is None else OmegaConf.create(found)
+        return (compose_method(name, searchpath(self.base)) if found is None
+                else OmegaConf.create(found))
+
+
+def searchpath(overrides: list[str]) -> list[str]:
+    """The `hydra.searchpath` override among a command line's hydra overrides (at most one),
+    which every compose in the job must be given to find the configs it adds."""
+    return [o for o in overrides if o.split("=", 1)[0].lstrip("+~") == "hydra.searchpath"]
+
+
+def unresolved(choices: set[tuple[str, str]], overrides: list[str]) -> dict:
+    """Why each (group, name) of `choices`, e.g. ("method", "stretch"), cannot be built on
+    the config search path with the `hydra.searchpath` of `overrides`: an unknown name (the
+    valid ones and the folders searched), or a `_target_` that cannot be imported."""
+    loader = GlobalHydra.instance().config_loader()
+    _, repo = loader._parse_overrides_and_create_caching_repo("config", searchpath(overrides))
+    where = ", ".join(s.full_path() for s in repo.get_sources()
+                      if s.provider not in ("hydra", "schema"))
+    found = {}
+    for group, name in sorted(choices):
+        options = repo.get_group_options(group)
+        if name not in options:
+            found[(group, name)] = (f"unknown {group} {name!r}; valid: {', '.join(options)} "
+                                    f"(config search path: {where})")
+            continue
+        target = repo.load_config(f"{group}/{name}").config.get("_target_")
+        try:
+            if target is not None:
+                import_target(target)
+        except ConfigError as exc:
+            found[(group, name)] = f"{group} {name}: {exc}"
+    return found
+
+
+def check_cells(cells: list, overrides: list[str], suite: str) -> None:
+    """Every cell's method and dataset resolved before any cell runs (`overrides`: the
+    command line's hydra overrides): ConfigError naming each cell that cannot run, and why."""
+    def choices(cell):
+        return [tuple(o.split("=", 1)) for o in cell[0][:2]]
+
+    why = unresolved({c for cell in cells for c in choices(cell)}, overrides)
+    failing: dict[str, list[str]] = {}
+    for cell in cells:
+        for c in choices(cell):
+            if c in why:
+                failing.setdefault(why[c], []).append(" on ".join(cell_labels(cell[0])))
+    if failing:
+        count = len({name for names in failing.values() for name in names})
+        raise ConfigError(f"suite {suite}: {count} of {len(cells)} cells cannot run, so none "
+                          "ran: " + "; ".join(f"{reason}: {', '.join(names)}"
+                                             for reason, names in failing.items()))
 
 
 def data_groups(cells: list) -> list[list]:
@@ -190,13 +242,16 @@ def run_suite(cfg: DictConfig, out_dir: Path) -> int:
     thresholds(suite)
     allowed_missing(suite)
     results = ResultsFile(out_dir / "results.csv")
-    # Command-line overrides apply to every cell, except the choices the cells make.
-    base = [o for o in HydraConfig.get().overrides.task
+    # Command-line overrides apply to every cell, except the choices the cells make; the
+    # search path too, for the configs it adds.
+    hc = HydraConfig.get()
+    base = [o for o in hc.overrides.task
             if o.split("=", 1)[0].lstrip("+~") not in ("suite", "method", "dataset")
-            and not o.startswith("suite.")]
+            and not o.startswith("suite.")] + searchpath(list(hc.overrides.hydra))
     shard = suite.get("shard")  # one job of a sharded suite: every shards-th dataset
     groups = shard_cells(suite_cells(suite), suite.get("shards", 1), shard)
     cells = [cell for group in groups for cell in group]
+    check_cells(cells, base, suite.get("name", ""))
     not_run = {}  # cell labels -> why it did not run
     empty = _no_recorded_data(cfg.get("data_root"))
     if empty and any(recorded for _, _, recorded in cells):

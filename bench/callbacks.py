@@ -28,7 +28,7 @@ from hydra.experimental.callback import Callback
 from hydra.types import RunMode
 from omegaconf import DictConfig
 
-from bench.app import shard_cells
+from bench.app import shard_cells, unresolved
 from bench.kernel import cell_labels, suite_cells
 from bench.types import ConfigError, HarnessError
 
@@ -70,6 +70,23 @@ def sweep_shards(config: DictConfig) -> tuple[int, list[int]] | None:
         shard_cells(cells, shards, shard)
     run = [s for s in values["suite.shard"] if s is not None]
     return (shards, run) if run else None
+
+
+def check_sweep(config: DictConfig) -> None:
+    """The methods and datasets a sweep's jobs choose, resolved before any job runs, with
+    the command line's search path: ConfigError naming each that cannot be built and why."""
+    choices = set()
+    for override in OverridesParser.create().parse_overrides(list(config.hydra.overrides.task)):
+        if override.key_or_group in ("method", "dataset") and not override.is_delete():
+            try:
+                names = (list(override.sweep_string_iterator()) if override.is_sweep_override()
+                         else [override.get_value_element_as_str()])
+            except Exception:  # noqa: BLE001 - a sweep form Hydra expands itself (glob)
+                continue
+            choices |= {(override.key_or_group, name) for name in names}
+    why = unresolved(choices, list(config.hydra.overrides.hydra))
+    if why:
+        raise ConfigError(f"the sweep cannot run: {'; '.join(why.values())}")
 
 
 def missing_shards(sweep_dir: Path, shards: int) -> list[int]:
@@ -155,13 +172,15 @@ def _shard_marker(config: DictConfig) -> Path | None:
 
 
 class CombineReport(Callback):
-    """Checks a sharded suite's shards before any job starts; marks each shard job that
-    finished; at the end of the multirun, finish_sweep. The exit statuses pass Hydra's
-    callback guard (which turns exceptions into warnings) as SystemExit."""
+    """Checks the sweep's methods and datasets and a sharded suite's shards before any job
+    starts (check_sweep, sweep_shards); marks each shard job that finished; at the end of
+    the multirun, finish_sweep. The exit statuses pass Hydra's callback guard (which turns
+    exceptions into warnings) as SystemExit."""
 
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
         global _running
         try:
+            check_sweep(config)
             sweep_shards(config)
         except ConfigError as exc:
             print(f"error: {exc}", file=sys.stderr)

@@ -3,16 +3,20 @@
 The cells of the run's regression.csv whose accuracy moved (regressed, improved or changed)
 are looked up in the history store: the run itself (by its folder), and the last run
 before it of the same suite and machine in which those cells' trials equal the baseline's
-(the good run). The commits from the good run's to tonight's (first parents) are bisected
-in temporary `git worktree`s (removed again whatever happens, Ctrl-C included). Trials are
-seeded, so a commit is judged exactly by rerunning only the trials that moved: good when
+(the good run). Every commit between the good run's and tonight's is a suspect, those of
+merged branches included (`git rev-list GOOD..TONIGHT`, as git's own bisection); they are
+rerun in temporary `git worktree`s (removed again whatever happens, Ctrl-C included). Trials
+are seeded, so a commit is judged exactly by rerunning only the trials that moved: good when
 each gives the good run's value again (to rounding, same status), bad otherwise.
 
-Reruns: one of the good commit (does it still give its recorded values?), then a binary
-search of the N commits after it, tonight's known bad: at most ceil(log2 N) + 1 when the
-cells share one culprit (cells whose intervals part are searched on, each rerun serving
-every cell it splits). Then one more run of tonight's commit, of the worst trial of each
-cell only, for the forensics (reports.forensics); it must give tonight's value again.
+Reruns: one of tonight's commit, of the worst trial of each cell only, for the forensics
+(reports.forensics; it must give tonight's value again), one of the good commit (does it
+still give its recorded values?), then a search of the suspects as git bisect does it: a
+good commit clears itself and its ancestors, a bad one leaves only its own ancestors
+suspect; each rerun is the commit that splits the suspects most evenly, ceil(log2 N) reruns
+for N commits in a line, and serves every cell whose suspects it splits. The culprit is the
+one suspect left: a bad commit whose parents are good. When it is a merge, each parent is
+good alone and the culprit is the two sides together.
 
 Written: the culprit (first bad commit and its subject) into a `culprit` column of
 regression.csv, a section of regression.md, the history store (table `culprits`) and its
@@ -61,8 +65,8 @@ class Cell:
     trials: int
     good: pd.DataFrame
     tonight: pd.DataFrame
-    lo: int = 0  # index of the last commit known good
-    hi: int = 0  # index of the first commit known bad
+    bad: int = 0  # index of the commit known bad whose ancestors are the suspects
+    passed: set[int] = field(default_factory=set)  # indices of the commits rerun good
     culprit: int | None = None
 
     @property
@@ -81,7 +85,9 @@ class Cell:
 
 @dataclass
 class Plan:
-    """What is bisected: the run folder, its config, the store and the two runs."""
+    """What is bisected: the run folder, its config, the store, the two runs, and the
+    commits: the good run's first, then every commit after it up to tonight's (last), each
+    after its parents, with `parents` {commit: its parents}."""
 
     folder: Path
     config: dict
@@ -89,7 +95,24 @@ class Plan:
     run: int
     good_run: int
     commits: list[str]
+    parents: dict[str, list[str]]
     cells: list[Cell] = field(default_factory=list)
+
+    def ancestry(self) -> list[set[int]]:
+        """Per commit index: the indices of itself and its ancestors after the good one."""
+        index = {c: i for i, c in enumerate(self.commits)}
+        above: list[set[int]] = []
+        for i, c in enumerate(self.commits):
+            above.append({i} if i else set())
+            for parent in self.parents.get(c, []):
+                if index.get(parent, 0):
+                    above[i] |= above[index[parent]]
+        return above
+
+    def merge(self, i: int) -> list[str]:
+        """The parents of commit `i` when it is a merge, else []."""
+        found = self.parents.get(self.commits[i], [])
+        return found if len(found) > 1 else []
 
 
 def git(repo: Path, *args: str) -> str:
@@ -201,15 +224,19 @@ def plan(folder: Path, store: Path | None = None, repo: Path | None = None) -> P
                        good["commit_id"], commit]).returncode:
         raise InputError(f"the good run's commit {good['commit_id'][:10]} is not an ancestor "
                          f"of tonight's {commit[:10]}; cannot bisect between them")
-    commits = [good["commit_id"]] + git(repo, "rev-list", "--first-parent", "--reverse",
-                                        f"{good['commit_id']}..{commit}").split()
+    # every commit in between, merged branches included, each after its parents
+    listed = [line.split() for line in git(repo, "rev-list", "--parents", "--topo-order",
+                                           "--reverse", f"{good['commit_id']}..{commit}")
+              .splitlines()]
+    commits = [good["commit_id"]] + [c for c, *_ in listed]
     if len(commits) < 2:
         raise InputError(f"the good run and tonight's are both commit {commit[:10]}: the "
                          "change is not in the code (package versions? data?)")
     labels = {}
     for overrides, n, _ in suite_cells(OmegaConf.create(suite)):
         labels[cell_labels(overrides)] = (overrides, n)
-    out = Plan(folder, config, store, int(tonight["id"]), int(good["id"]), commits)
+    out = Plan(folder, config, store, int(tonight["id"]), int(good["id"]), commits,
+               {c: parents for c, *parents in listed})
     now = hist.trials[hist.trials["run"] == tonight["id"]]
     for m, d, metric in keys:
         if (m, d) not in labels:
@@ -220,7 +247,7 @@ def plan(folder: Path, store: Path | None = None, repo: Path | None = None) -> P
                              "pair them")
         step = history.movement(a, b) > 0
         out.cells.append(Cell(m, d, metric, *labels[(m, d)], a[step].reset_index(drop=True),
-                              b[step].reset_index(drop=True), 0, len(commits) - 1))
+                              b[step].reset_index(drop=True), len(commits) - 1))
     return out
 
 
@@ -281,10 +308,31 @@ def _judge(results: pd.DataFrame | None, cell: Cell, trials: list[int],
                  want[want["trial"].isin(trials)].reset_index(drop=True))
 
 
-def _planned(cells: list[Cell], done: int, checked: bool) -> int:
-    """Reruns done plus those still needed at most (the good end, then the search)."""
-    left = max((math.ceil(math.log2(c.hi - c.lo)) for c in cells if c.hi - c.lo > 1),
-               default=0)
+def suspects(cell: Cell, above: list[set[int]]) -> set[int]:
+    """The commits that may still be the cell's first bad one: its known bad commit and
+    the ancestors of it that no good commit has (Plan.ancestry gives `above`)."""
+    return above[cell.bad].difference(*(above[i] for i in cell.passed))
+
+
+def next_commit(cells: list[Cell], above: list[set[int]]) -> tuple[int | None, list[Cell]]:
+    """The commit to rerun next and the cells it serves: of the cell with the most
+    suspects, the suspect whose ancestors make the share of them nearest to half (the
+    first such in the order of the commits); every cell whose suspects it splits."""
+    sets = {c.name: suspects(c, above) for c in cells}
+    widest = max(cells, key=lambda c: len(sets[c.name]))
+    left = sets[widest.name]
+    if len(left) < 2:
+        return None, []
+    index = max(sorted(left), key=lambda i: min(len(above[i] & left),
+                                                 len(left) - len(above[i] & left)))
+    return index, [c for c in cells if 0 < len(above[index] & sets[c.name]) < len(sets[c.name])]
+
+
+def _planned(cells: list[Cell], above: list[set[int]], done: int, checked: bool) -> int:
+    """Reruns done plus those still needed (the good end, then the search; the search's
+    count exact for commits in a line, a merge's branches can ask for more)."""
+    left = max((math.ceil(math.log2(n)) for n in (len(suspects(c, above)) for c in cells)
+                if n > 1), default=0)
     return done + left + (0 if checked else 1)
 
 
@@ -292,10 +340,11 @@ def bisect(p: Plan, repo: Path, scratch: Path, echo=print) -> list[Cell]:
     """Find each cell's first bad commit (worktrees and reruns below `scratch`, the
     forensics in scratch/forensics); one line per rerun through `echo`."""
     commits, cells = p.commits, p.cells
+    above = p.ancestry()
     n = len(commits) - 1
     echo(f"bisect: {len(cells)} cells moved between run {p.good_run} (commit "
          f"{commits[0][:7]}, good) and run {p.run} ({commits[-1][:7]}): {n} commits after "
-         f"the good one, at most {_planned(cells, 0, False)} reruns")
+         f"the good one, {_planned(cells, above, 0, False)} reruns")
     kept = scratch / "forensics"
     worst = {c.name: [c.worst] for c in cells}
     results, folder, err = rerun(repo, commits[-1], cells, worst, p.config, scratch)
@@ -318,24 +367,28 @@ def bisect(p: Plan, repo: Path, scratch: Path, echo=print) -> list[Cell]:
                                  f"recorded values for {c.name} ({err}): other package "
                                  "versions or data? cannot bisect")
             if good[c.name]:
-                c.lo = max(c.lo, index)
+                c.passed.add(index)
             else:
-                c.hi = min(c.hi, index)
+                c.bad = index
         if index == 0:
             forensics.keep(kept, folder, cells, "good", commits[0])
         word = ("good" if all(good.values()) else "bad" if not any(good.values()) else
                 "good for " + ", ".join(k for k, v in good.items() if v) + "; bad for "
                 + ", ".join(k for k, v in good.items() if not v))
-        echo(f"step {step}/{_planned(cells, step, True)}: {commits[index][:7]} "
+        echo(f"step {step}/{_planned(cells, above, step, True)}: {commits[index][:7]} "
              f"{subject(repo, commits[index])}: {word}"
              + ("" if results is not None else f" (did not run: {err})"))
-        open_ = [c for c in cells if c.hi - c.lo > 1]
-        widest = max(open_, key=lambda c: c.hi - c.lo, default=None)
-        index = 0 if widest is None else (widest.lo + widest.hi) // 2
-        todo = [c for c in open_ if c.lo < index < c.hi]
+        index, todo = next_commit(cells, above)
     for c in cells:
-        c.culprit = c.hi
+        c.culprit = c.bad
     return cells
+
+
+def merge_note(p: Plan, c: Cell) -> str:
+    """What a culprit that is a merge means ("" for any other commit)."""
+    parents = p.merge(c.culprit)
+    return (f" (a merge: its parents {' and '.join(x[:10] for x in parents)} are each good "
+            "alone; the change is in their combination)") if parents else ""
 
 
 def write(p: Plan, repo: Path, kept: Path) -> dict[str, str]:
@@ -357,9 +410,11 @@ def write(p: Plan, repo: Path, kept: Path) -> dict[str, str]:
     text = md.read_text(encoding="utf-8").split(f"\n{SECTION}\n")[0].rstrip() + "\n"
     rows = pd.DataFrame([dict(method=c.method, dataset=c.dataset, metric=c.metric,
                               commit=p.commits[c.culprit][:10],
-                              subject=subjects[p.commits[c.culprit]]) for c in p.cells])
+                              subject=subjects[p.commits[c.culprit]] + merge_note(p, c))
+                         for c in p.cells])
     md.write_text(text + f"\n{SECTION}\n\nFirst bad commit per moved cell, bisected over the "
-                  f"{len(p.commits) - 1} commits after {p.commits[0][:10]} (run "
+                  f"{len(p.commits) - 1} commits after {p.commits[0][:10]}, merged branches "
+                  f"included (run "
                   f"{p.good_run}, the last with the baseline's values):\n\n"
                   + rows.to_markdown(index=False) + "\n", encoding="utf-8")
     conn = history.connect(p.store)
@@ -379,7 +434,7 @@ def write(p: Plan, repo: Path, kept: Path) -> dict[str, str]:
     page = history.write_page(p.store, baseline=base)
     build(p.folder, history=os.path.relpath(page.resolve(), p.folder.resolve()))
     return {c.name: f"{p.commits[c.culprit][:10]} {subjects[p.commits[c.culprit]]}"
-            for c in p.cells}
+                    + merge_note(p, c) for c in p.cells}
 
 
 def bisect_folder(folder: str | Path, store: str | Path | None = None,
