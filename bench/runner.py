@@ -200,7 +200,7 @@ def prepare(sequence: Sequence, method: Method, missing: str,
         done = complete(sequence.tracks) if cache is None else cache.complete(sequence.tracks,
                                                                               complete)
         filled = Sequence(sequence.name, done.tracks, sequence.K, sequence.principal_point,
-                          sequence.truth, dict(sequence.meta))
+                          sequence.truth, dict(sequence.meta), sequence.image_size)
         return Prepared(filled, sequence, completion_px=done.rms_observed)
     return Prepared(None, None, unmet_needs(method, sequence))
 
@@ -306,6 +306,8 @@ def save_reconstruction(path: Path, sequence: Sequence, result: Reconstruction) 
         arrays["rec_images"] = images
     if sequence.K is not None:
         arrays["K"] = np.asarray(sequence.K)
+    if sequence.image_size is not None:
+        arrays["image_size"] = np.array(sequence.image_size)
     tr = sequence.truth
     if tr is not None:
         for key, val in (("points3d", tr.points), ("R", tr.R), ("t", tr.t),

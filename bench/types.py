@@ -101,6 +101,15 @@ def perspective_projection(points: np.ndarray, R: np.ndarray, t: np.ndarray,
         return x[..., :2] / x[..., 2:3]
 
 
+def inside_image(pixels: np.ndarray, size: tuple[float, float] | None) -> np.ndarray:
+    """Mask (...,) of the pixels (..., 2) inside the width x height image `size`, edges
+    included (0 <= x <= width, 0 <= y <= height); all True when `size` is None (unknown)."""
+    if size is None:
+        return np.ones(pixels.shape[:-1], dtype=bool)
+    x, y = pixels[..., 0], pixels[..., 1]
+    return (x >= 0) & (x <= size[0]) & (y >= 0) & (y <= size[1])
+
+
 # --------------------------------------------------------------------------- data
 @dataclass
 class Truth:
@@ -119,7 +128,9 @@ class Sequence:
     """Tracked feature points of one image sequence.
 
     tracks: (M, N, 2) pixels, NaN where unseen. K: (3, 3) or (M, 3, 3), or None;
-    principal_point: (2,) when only that is known (derived from K when K is given).
+    principal_point: (2,) when only that is known (derived from K when K is given);
+    image_size: (width, height) px of the images, or None where the data does not say
+    (then every true image counts as inside, see `inside_image`).
     """
 
     name: str
@@ -128,6 +139,7 @@ class Sequence:
     principal_point: np.ndarray | None = None
     truth: Truth | None = None
     meta: dict = field(default_factory=dict)
+    image_size: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         self.validate()
@@ -167,6 +179,12 @@ class Sequence:
                                  "lengths and last row (0, 0, 1)")
         if self.principal_point is not None:
             self.principal_point = check_array("principal_point", self.principal_point, (2,))
+        if self.image_size is not None:
+            size = check_array("image_size", self.image_size, (2,))
+            if not (size > 0).all():
+                raise InputError(f"image_size: expected (width, height) > 0 px, found "
+                                 f"{tuple(size.tolist())}")
+            self.image_size = (float(size[0]), float(size[1]))
         if self.truth is not None:
             tr = self.truth
             if tr.points is not None:
@@ -245,7 +263,7 @@ class Sequence:
                           None if tr.t is None else tr.t[f],
                           None if tr.images is None else tr.images[f][:, p])
         return Sequence(name or self.name, self.tracks[f][:, p], K, self.principal_point,
-                        truth, dict(self.meta))
+                        truth, dict(self.meta), self.image_size)
 
 
 @dataclass

@@ -16,7 +16,7 @@ from typing import Any, ClassVar
 from bench.types import InputError, Sequence
 from datasets.matrix import load_measurement_matrix
 from datasets.pba import image_camera
-from datasets.recorded import Recorded
+from datasets.recorded import Recorded, image_size
 
 
 @dataclass
@@ -31,9 +31,11 @@ class CmuHouse(Recorded):
     f: Any = None
 
     def load(self, path: Path) -> Sequence:
-        K, principal_point = image_camera("cmu_house", self.image_size, self.f)
+        size = image_size("cmu_house", self.image_size)
+        K, principal_point = image_camera("cmu_house", size, self.f)
         tracks = load_measurement_matrix(path / self.file, float("nan"))  # no missing marker
         try:
-            return Sequence("cmu_house", tracks, K, principal_point, meta={"source": path.name})
+            return Sequence("cmu_house", tracks, K, principal_point, meta={"source": path.name},
+                            image_size=size)
         except InputError as exc:
             raise InputError(f"{path / self.file}: {exc}") from None

@@ -73,7 +73,7 @@ def load_group(path: Path, body: int, f: Any, name: str) -> Sequence:
     try:
         return Sequence(name, tracks, K, principal_point, meta={
             "source": path.name, "category": category(name),
-            "image_size": list(size), **({} if K is not None else {"why_no_K": NO_K})})
+            **({} if K is not None else {"why_no_K": NO_K})}, image_size=size)
     except InputError as exc:
         raise InputError(f"{path}: {exc}") from None
 

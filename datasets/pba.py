@@ -24,6 +24,7 @@ from bench.types import ConfigError, InputError, Sequence, Truth
 from datasets.matfile import load_mat, matrix
 from datasets.matrix import matrix_tracks
 from datasets.recorded import Recorded, existing_file
+from datasets.recorded import image_size as recorded_image_size
 from datasets.scenes import intrinsics
 
 
@@ -31,14 +32,7 @@ def image_camera(dataset: str, image_size: Any, f: Any) -> tuple[np.ndarray | No
     """(K (3, 3) or None, principal point (2,)) for an image of `image_size` [width, height]
     px with the principal point at its centre and an assumed focal length `f` px (None: no
     K); ConfigError naming the bad parameter."""
-    try:
-        w, h = (float(v) for v in image_size)
-    except (TypeError, ValueError):
-        raise ConfigError(f"dataset {dataset}: image_size={image_size!r}; expected [width, "
-                          "height] in pixels") from None
-    if not (w > 0 and h > 0):
-        raise ConfigError(f"dataset {dataset}: image_size={image_size!r}; expected positive "
-                          "[width, height] in pixels")
+    w, h = recorded_image_size(dataset, image_size)
     if f is None:
         return None, np.array([w / 2.0, h / 2.0])
     if isinstance(f, bool) or not isinstance(f, (int, float)) or not f > 0:
@@ -49,9 +43,10 @@ def image_camera(dataset: str, image_size: Any, f: Any) -> tuple[np.ndarray | No
 
 
 def load_pba(path: Path, name: str, K: np.ndarray | None = None,
-             principal_point: np.ndarray | None = None) -> Sequence:
+             principal_point: np.ndarray | None = None,
+             image_size: tuple[float, float] | None = None) -> Sequence:
     """Tracks (F, N, 2) with NaN where W is 0, and the image truth (F, N, 2) from M_true;
-    K (3, 3) and principal_point (2,) as given."""
+    K (3, 3), principal_point (2,) and image_size (width, height) as given."""
     mat = load_mat(path, ("M", "W", "M_true"))
     W = matrix(path, "W", mat["W"], (None, None))
     shape = W.shape
@@ -68,7 +63,7 @@ def load_pba(path: Path, name: str, K: np.ndarray | None = None,
     tracks = matrix_tracks(np.where(seen, M, np.nan))
     try:
         return Sequence(name, tracks, K, principal_point, Truth(images=matrix_tracks(truth)),
-                        meta={"source": path.parent.name})
+                        meta={"source": path.parent.name}, image_size=image_size)
     except InputError as exc:
         raise InputError(f"{path}: {exc}") from None
 
@@ -85,5 +80,6 @@ class PbaScene(Recorded):
     f: Any = None
 
     def load(self, path: Path) -> Sequence:
-        K, pp = image_camera(self.label, self.image_size, self.f)
-        return load_pba(existing_file(path / self.file, self.label), self.label, K, pp)
+        size = recorded_image_size(self.label, self.image_size)
+        K, pp = image_camera(self.label, size, self.f)
+        return load_pba(existing_file(path / self.file, self.label), self.label, K, pp, size)

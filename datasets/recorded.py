@@ -19,6 +19,7 @@ in at least `min_views` of them (others carry too little to reconstruct).
 """
 from __future__ import annotations
 
+import math
 import os
 import re
 from dataclasses import dataclass
@@ -62,6 +63,19 @@ def data_file(root: str | os.PathLike | None, path: str, dataset: str) -> Path:
     """The resolved `<root>/<path>` of one file, or ConfigError as data_folder's."""
     folder, _, name = str(path).rpartition("/")
     return existing_file(data_folder(root, folder, dataset) / name, dataset)
+
+
+def image_size(dataset: str, value: Any) -> tuple[float, float]:
+    """(width, height) px from a config's `image_size` [width, height], or ConfigError."""
+    try:
+        w, h = (float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ConfigError(f"dataset {dataset}: image_size={value!r}; expected [width, "
+                          "height] in pixels") from None
+    if not (w > 0 and h > 0 and math.isfinite(w) and math.isfinite(h)):
+        raise ConfigError(f"dataset {dataset}: image_size={value!r}; expected positive "
+                          "[width, height] in pixels")
+    return w, h
 
 
 def frame_indices(frames: Any, total: int, dataset: str) -> np.ndarray:
@@ -132,39 +146,46 @@ class Recorded:
 
 @dataclass
 class House(Recorded):
-    """Oxford VGG Model House: 10 frames; default frames 0-4, complete tracks (182)."""
+    """Oxford VGG Model House: 10 frames; default frames 0-4, complete tracks (182);
+    `image_size` [width, height] px: its images' (house.00N.pgm)."""
 
     folder: str = "model-house"
     frames: Any = "0-4"
     complete: bool = True
+    image_size: Any = (768, 576)
 
     def load(self, path: Path) -> Sequence:
-        return load_vgg(path, HOUSE, "house")
+        return load_vgg(path, HOUSE, "house", image_size("house", self.image_size))
 
 
 @dataclass
 class Merton(Recorded):
-    """Oxford VGG Merton College I: 3 frames, 717 tracks."""
+    """Oxford VGG Merton College I: 3 frames, 717 tracks; `image_size` [width, height] px:
+    its images' (00N.jpg)."""
 
     folder: str = "merton-college-1"
+    image_size: Any = (1024, 768)
 
     def load(self, path: Path) -> Sequence:
-        return load_vgg(path, MERTON, "merton")
+        return load_vgg(path, MERTON, "merton", image_size("merton", self.image_size))
 
 
 @dataclass
 class Dino(Recorded):
     """Buchanan-Fitzgibbon rotating dinosaur: 36 frames x 319 tracks; with `cameras` (a .mat
     file of the 36 cameras, or null: no camera, no truth) K, R, t and triangulated points,
-    keeping the tracks that reproject within `max_truth_px` (null: all)."""
+    keeping the tracks that reproject within `max_truth_px` (null: all); `image_size`
+    [width, height] px: its images' (images/viff.0NN.ppm)."""
 
     folder: str = "rotdino"
     file: str = "rotdino.M_inliers.txt"
     missing: float = 0.0
     cameras: str | None = "dino_Ps.mat"
     max_truth_px: float | None = 2.0
+    image_size: Any = (720, 576)
 
     def load(self, path: Path) -> Sequence:
+        size = image_size("dino", self.image_size)
         if isinstance(self.missing, bool) or not isinstance(self.missing, (int, float)):
             raise ConfigError(f"dataset dino: missing={self.missing!r}; expected the number that "
                               "marks a missing entry (e.g. 0.0, or .nan)")
@@ -175,7 +196,7 @@ class Dino(Recorded):
                               "pixels (> 0), or null to keep every track")
         tracks = load_measurement_matrix(path / self.file, float(self.missing))
         try:
-            seq = Sequence("dino", tracks, meta={"source": path.name})
+            seq = Sequence("dino", tracks, meta={"source": path.name}, image_size=size)
         except InputError as exc:
             raise InputError(f"{path / self.file}: {exc}") from None
         if self.cameras is None:
@@ -198,4 +219,5 @@ class Dino(Recorded):
         dropped = np.setdiff1d(np.arange(len(err)), keep)
         return Sequence("dino", seq.tracks, K, truth=Truth(points, R, t), meta={
             "source": path.name, "world_reflected": reflected,
-            "dropped_tracks": dropped.tolist(), "truth_px_median": float(np.median(err[keep]))})
+            "dropped_tracks": dropped.tolist(), "truth_px_median": float(np.median(err[keep]))},
+            image_size=size)

@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from bench.types import ConfigError, Sequence, Truth
+from bench.types import ConfigError, Sequence, Truth, inside_image
 from datasets.projection import MODELS, depths, project
 
 
@@ -108,9 +108,9 @@ def check_visible(gen: str, points: np.ndarray, R: np.ndarray, t: np.ndarray,
         raise ConfigError(f"{gen}: point {n} is behind the camera in frame {m} "
                           f"(depth {z[m, n]:.3g}); {hint}")
     w, h = size
-    inside = (pixels >= 0) & (pixels <= np.array([w, h], dtype=np.float64))  # x <= w, y <= h
+    inside = inside_image(pixels, size)
     if not inside.all():
-        m, n = (int(i) for i in np.argwhere(~inside)[0][:2])
+        m, n = (int(i) for i in np.argwhere(~inside)[0])
         x, y = pixels[m, n]
         raise ConfigError(f"{gen}: point {n} leaves the {w}x{h} image in frame {m} "
                           f"(at {x:.0f}, {y:.0f} px); {hint}")
@@ -137,4 +137,4 @@ def render(gen: str, points: np.ndarray, R: np.ndarray, t: np.ndarray, K: np.nda
     check_visible(gen, points, R, t, pixels, size, hint)
     tracks = pixels + noise * rng.standard_normal(pixels.shape)
     return Sequence(gen, tracks, K, truth=Truth(points, R, t, pixels),
-                    meta={**meta, "model": model, "scale": scale})
+                    meta={**meta, "model": model, "scale": scale}, image_size=size)

@@ -3,6 +3,8 @@
 NPZ (read with allow_pickle=False semantics; no pickle is ever unpickled): keys
 - `tracks` (M, N, 2) float pixels, NaN where a point is not seen (required);
 - `K` (3, 3) or (M, 3, 3) intrinsics; `principal_point` (2,) when only that is known;
+- `image_size` (2,): the images' width and height, px (true images outside them are
+  scored apart; without it every one counts as inside);
 - `points3d` (N, 3), `R` (M, 3, 3), `t` (M, 3): the truth, camera-from-world
   x_cam = R X + t;
 - `tracks_true` (M, N, 2): the noise-free true images of every point in every frame,
@@ -17,10 +19,10 @@ CSV: a folder (or its tracks file, any *.csv) holding
 - optional `tracks_true.csv`, header `frame,point,x,y`, one row per frame and point: the
   image truth;
 - optional `camera.json`, an object with `K`, and optionally `principal_point`, `R`,
-  `t`, `name` (arrays as nested lists).
+  `t`, `image_size`, `name` (arrays as nested lists).
 
-Saving then loading gives an identical sequence (tracks, K, principal point, truth and
-name, bit for bit; `meta` records where it was loaded from). Anything malformed raises
+Saving then loading gives an identical sequence (tracks, K, principal point, image size,
+truth and name, bit for bit; `meta` records where it was loaded from). Anything malformed raises
 bench.types.InputError with one line naming the file (and the line, for CSV) and what is
 wrong. Files are written to a temporary file in the same folder and then renamed, so a
 failure never leaves a half-written file.
@@ -52,9 +54,10 @@ LIMIT_ENV = "BENCH_MAX_FILE_BYTES"
 CSV_ROW_BYTES = 320
 MAX_JSON_BYTES = 64 * 2**20
 
-NPZ_KEYS = ("tracks", "K", "principal_point", "points3d", "R", "t", "tracks_true", "name")
+NPZ_KEYS = ("tracks", "K", "principal_point", "image_size", "points3d", "R", "t", "tracks_true",
+            "name")
 IGNORED_KEYS = ("rec_points3d", "rec_R", "rec_t", "rec_images")
-CAMERA_KEYS = ("K", "principal_point", "R", "t", "name")
+CAMERA_KEYS = ("K", "principal_point", "image_size", "R", "t", "name")
 TRACKS_HEADER = ("frame", "point", "x", "y")
 POINTS_HEADER = ("point", "X", "Y", "Z")
 
@@ -171,7 +174,7 @@ def _load_npz(path: str, limit: Budget) -> Sequence:
         truth = Truth(arrays.get("points3d"), arrays.get("R"), arrays.get("t"),
                       arrays.get("tracks_true"))
     return _sequence(path, name, arrays["tracks"], arrays.get("K"),
-                     arrays.get("principal_point"), truth, "npz")
+                     arrays.get("principal_point"), truth, "npz", arrays.get("image_size"))
 
 
 def read_npz(path: str, limit: Budget, keys: tuple[str, ...] = NPZ_KEYS,
@@ -262,11 +265,11 @@ def _read_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo, path: str, key: str
 
 
 def _sequence(path: str, name: str, tracks, K, principal_point, truth: Truth | None,
-              fmt: str) -> Sequence:
+              fmt: str, image_size) -> Sequence:
     """Build and validate the Sequence; errors name the file."""
     try:
         seq = Sequence(name, tracks, K, principal_point, truth,
-                       meta={"source": path, "format": fmt})
+                       meta={"source": path, "format": fmt}, image_size=image_size)
     except InputError as exc:
         raise _fail(path, str(exc)) from None
     if seq.truth is not None and seq.truth.R is not None:
@@ -390,8 +393,8 @@ def _read_camera(path: str) -> dict:
     if "name" in cam and not isinstance(cam["name"], str):
         raise _fail(path, f"name must be a string, found {type(cam['name']).__name__}")
     out = {"name": cam.get("name")}
-    shapes = {"principal_point": (2,), "R": (None, 3, 3), "t": (None, 3)}
-    for key in ("K", "principal_point", "R", "t"):
+    shapes = {"principal_point": (2,), "image_size": (2,), "R": (None, 3, 3), "t": (None, 3)}
+    for key in ("K", "principal_point", "image_size", "R", "t"):
         if key in cam:
             shape = shapes.get(key) or ((None, 3, 3) if _depth(cam[key]) == 3 else (3, 3))
             try:
@@ -468,7 +471,7 @@ def _load_csv(tracks_path: str, limit: Budget) -> Sequence:
     if name is None:
         name = os.path.basename(os.path.abspath(folder))
     return _sequence(tracks_path, name, tracks, cam.get("K"), cam.get("principal_point"),
-                     truth, "csv")
+                     truth, "csv", cam.get("image_size"))
 
 
 def _read_images(path: str, M: int, N: int, limit: Budget) -> np.ndarray | None:
@@ -512,7 +515,7 @@ def _arrays(sequence: Sequence) -> dict[str, np.ndarray]:
     out = {"tracks": sequence.tracks}
     tr = sequence.truth or Truth()
     for key, value in (("K", sequence.K), ("principal_point", sequence.principal_point),
-                       ("points3d", tr.points), ("R", tr.R), ("t", tr.t),
+                       ("image_size", sequence.image_size), ("points3d", tr.points), ("R", tr.R), ("t", tr.t),
                        ("tracks_true", tr.images)):
         if value is not None:
             out[key] = np.asarray(value, dtype=np.float64)

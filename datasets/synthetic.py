@@ -402,7 +402,8 @@ class Grid(_Synthetic):
         if share > 0:
             tracks = seq.tracks.copy()
             tracks[~track_windows(rng, M, N, share)] = np.nan
-            seq = Sequence(seq.name, tracks, seq.K, truth=seq.truth, meta=seq.meta)
+            seq = Sequence(seq.name, tracks, seq.K, truth=seq.truth, meta=seq.meta,
+                           image_size=seq.image_size)
         return seq
 
     def poses(self, frames, X):

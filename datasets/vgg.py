@@ -138,9 +138,11 @@ def triangulate(cameras: np.ndarray, tracks: np.ndarray) -> tuple[np.ndarray, np
     return X, err
 
 
-def load_vgg(folder: str | Path, layout: Layout, name: str) -> Sequence:
+def load_vgg(folder: str | Path, layout: Layout, name: str,
+             image_size: tuple[float, float] | None = None) -> Sequence:
     """All views and tracks of a VGG multi-view sequence in `folder`, truth in the harness's
-    convention (proper rotations, see the module docstring); meta['world_reflected']."""
+    convention (proper rotations, see the module docstring); meta['world_reflected'];
+    `image_size` (width, height) px of its images."""
     folder = Path(folder)
     matches_path = folder / layout.matches
     index, lines = read_matches(matches_path)
@@ -168,6 +170,7 @@ def load_vgg(folder: str | Path, layout: Layout, name: str) -> Sequence:
                                                 paths, folder)
     try:
         return Sequence(name, tracks, K, truth=Truth(points, R, t),
-                        meta={"source": folder.name, "world_reflected": reflected})
+                        meta={"source": folder.name, "world_reflected": reflected},
+                        image_size=image_size)
     except InputError as exc:
         raise InputError(f"{folder}: {exc}") from None

@@ -35,7 +35,7 @@ def init_input(init: Method, sequence: Sequence, missing: str | None
         if missing == "complete":
             filled = complete(sequence.tracks).tracks
             return Sequence(sequence.name, filled, sequence.K, sequence.principal_point,
-                            sequence.truth, dict(sequence.meta)), None
+                            sequence.truth, dict(sequence.meta), sequence.image_size), None
         if missing == "block":
             keep = np.flatnonzero(sequence.observed().all(axis=0))
             return sequence.subset(keep), keep

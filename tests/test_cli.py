@@ -45,6 +45,7 @@ def test_single_run_writes_results_summary_config_and_report(tmp_path):
                 "rec_images"} <= set(z)
         assert z["tracks"].shape == (11, 50, 2) and z["rec_points3d"].shape == (50, 3)
         assert z["rec_images"].shape == (11, 50, 2)
+        assert z["image_size"].tolist() == [600.0, 600.0]  # approach's image_size
 
 
 def test_overridden_parameters_label_the_cell(tmp_path):

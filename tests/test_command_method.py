@@ -106,9 +106,10 @@ def test_the_input_file_holds_the_given_sequence_without_its_truth(tmp_path):
     record = trial(f"sh -c 'cp \"$0\" {saved}' {{input}} {{output}}", seq)
     assert record.status == "failed" and "wrote no {output} file" in record.error
     keys = sorted(np.load(saved).files)
-    assert keys == ["K", "name", "tracks"]
+    assert keys == ["K", "image_size", "name", "tracks"]
     again = load_sequence(saved)
     assert np.array_equal(again.tracks, seq.tracks) and np.array_equal(again.K, seq.K)
+    assert seq.image_size is not None and again.image_size == seq.image_size
 
 
 def test_placeholders_are_shell_quoted_then_the_line_is_split():

@@ -1,6 +1,7 @@
 """Loaders and datasets of the recorded sequences (datasets/recorded.py, vgg.py, matrix.py)."""
 from __future__ import annotations
 
+import struct
 import tempfile
 from pathlib import Path
 
@@ -17,6 +18,7 @@ from datasets.matrix import load_measurement_matrix
 from datasets.projection import depths, project
 from datasets.recorded import Dino, House, Merton, frame_indices
 from datasets.vgg import HOUSE, REFLECTION, load_vgg, read_matches
+from needs import missing
 
 CONF = Path(__file__).resolve().parents[1] / "bench" / "conf" / "dataset"
 
@@ -124,6 +126,45 @@ def test_yaml_configs_instantiate(data_root, name, shape):
     dataset = instantiate(cfg)
     assert type(dataset).stochastic is False
     assert dataset.sequence(np.random.default_rng(1)).tracks.shape == shape
+
+
+def header_size(path: Path) -> tuple[int, int]:
+    """(width, height) read from an image file's header: a binary PNM (P5/P6: magic, width,
+    height) or a JPEG (the SOFn marker's height and width after its precision byte)."""
+    data = path.read_bytes()
+    if data[:2] in (b"P5", b"P6"):
+        width, height = data.split(maxsplit=3)[1:3]
+        return int(width), int(height)
+    i = 2  # after the start-of-image marker, segments of FF marker, 2-byte length, body
+    while data[i + 1] not in (0xC0, 0xC1, 0xC2):
+        i += 2 + struct.unpack(">H", data[i + 2:i + 4])[0]
+    height, width = struct.unpack(">HH", data[i + 5:i + 9])
+    return width, height
+
+
+@pytest.mark.recorded
+@pytest.mark.parametrize("name, image", [("house", "model-house/images/house.000.pgm"),
+                                         ("merton", "merton-college-1/images/001.jpg"),
+                                         ("dino", "rotdino/images/viff.000.ppm")])
+def test_image_size_is_the_images(data_root, name, image):
+    path = Path(data_root) / image
+    if not path.is_file():
+        missing(f"{path} is not in the data root (python -m datasets fetch {name} --images)")
+    cfg = OmegaConf.load(CONF / f"{name}.yaml")
+    cfg.root = data_root
+    assert instantiate(cfg).sequence(None).image_size == header_size(path)
+
+
+@pytest.mark.recorded
+@pytest.mark.parametrize("name, size", [
+    ("corridor", (512, 512)), ("wadham", (1024, 768)),  # assumed: bench/conf/dataset/*.yaml
+    ("cmu_house", (512, 480)),
+    ("hopkins", (640, 480)),  # 1R2RC_truth.mat's width and height
+])
+def test_image_size_of_the_other_recorded_datasets(data_root, name, size):
+    cfg = OmegaConf.load(CONF / f"{name}.yaml")
+    cfg.root = data_root
+    assert instantiate(cfg).sequence(None).image_size == size
 
 
 def test_missing_data_root_is_one_line_config_error(tmp_path):

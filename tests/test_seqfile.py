@@ -28,11 +28,12 @@ def sample(missing=True, per_frame_K=False, truth=True, name="approach") -> Sequ
     K = K.copy()
     if per_frame_K:
         K[:, 2] = [0, 0, 1]
-    return Sequence(name, seq.tracks, K, truth=seq.truth if truth else None)
+    return Sequence(name, seq.tracks, K, truth=seq.truth if truth else None,
+                    image_size=seq.image_size)
 
 
 def assert_identical(a: Sequence, b: Sequence) -> None:
-    assert a.name == b.name
+    assert a.name == b.name and a.image_size == b.image_size
     for x, y in [(a.tracks, b.tracks), (a.K, b.K), (a.principal_point, b.principal_point)]:
         assert (x is None) == (y is None)
         if x is not None:
@@ -71,6 +72,17 @@ def test_round_trip_is_bit_for_bit(tmp_path, target, kind):
                 if f.endswith(".tmp")]
     save_sequence(back, path)  # writing again over it gives the same again
     assert_identical(seq, load_sequence(path))
+
+
+def test_image_size_is_kept_and_optional(tmp_path):
+    seq = sample()
+    assert seq.image_size == (600.0, 600.0)  # Approach's image_size [600, 600]
+    for target in ("a.npz", "b"):
+        save_sequence(seq, tmp_path / target)
+        assert load_sequence(tmp_path / target).image_size == (600.0, 600.0)
+        plain = Sequence("p", seq.tracks, seq.K)
+        save_sequence(plain, tmp_path / target)  # without it: none read back
+        assert load_sequence(tmp_path / target).image_size is None
 
 
 def test_csv_floats_are_written_with_repr_precision(tmp_path):
@@ -282,6 +294,9 @@ CORPUS = [
     ("npz-unknown-key", npz(extra=np.zeros(3)), "valid keys: tracks", None),
     ("npz-no-tracks", npz(tracks=None), "tracks", None),
     ("npz-name-not-string", npz(name=np.array(3)), "name", None),
+    ("npz-image-size-shape", npz(image_size=np.array([640.0])), "image_size", None),
+    ("npz-image-size-zero", npz(image_size=np.array([640.0, 0.0])), "image_size", None),
+    ("npz-image-size-nan", npz(image_size=np.array([np.nan, 480.0])), "NaN", None),
     ("npz-absurd-size", npy_member((10**12, 50, 2)), "limit", None),
     ("npz-header-lies", npy_member((11, 50, 2), body=b"\0" * 64), "truncated", None),
     ("npz-object-header", npy_member((3,), dtype="|O"), "objects", None),
@@ -322,6 +337,8 @@ CORPUS = [
     ("json-K-strings", csv_with(camera='{"K": [["a","b","c"],[0,1,0],[0,0,1]]}'), "K", None),
     ("json-not-object", csv_with(camera="[1, 2, 3]"), "object", None),
     ("json-name-not-string", csv_with(camera=K_JSON[:-1] + ', "name": 5}'), "name", None),
+    ("json-image-size-negative", csv_with(camera=K_JSON[:-1] + ', "image_size": [-640, 480]}'),
+     "image_size", None),
     ("json-frames-beyond-R", csv_with(camera=json.dumps({"R": [np.eye(3).tolist()] * 2,
                                                          "t": [[0, 0, 5]] * 2})),
      "beyond", 10),

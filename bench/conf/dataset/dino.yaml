@@ -15,3 +15,4 @@ max_truth_px: 2.0
 frames: null
 complete: false
 min_views: 2
+image_size: [720, 576]  # px, as its images images/viff.0NN.ppm

@@ -7,3 +7,4 @@ folder: model-house
 frames: 0-4
 complete: true
 min_views: 2
+image_size: [768, 576]  # px, as its images house.00N.pgm

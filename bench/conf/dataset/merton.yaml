@@ -6,3 +6,4 @@ folder: merton-college-1
 frames: null
 complete: false
 min_views: 2
+image_size: [1024, 768]  # px, as its images 00N.jpg
