@@ -8,28 +8,26 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 
 import pytest  # noqa: E402
 
-from bench.types import ConfigError  # noqa: E402
-from datasets.fetch import data_root as resolve_root, files, names  # noqa: E402
-from datasets.recorded import data_file  # noqa: E402
-from needs import missing  # noqa: E402
+from datasets.fetch import data_root as resolve_root  # noqa: E402
+from needs import data_missing, need  # noqa: E402
 
 
 @pytest.fixture(scope="session")
 def data_root() -> str:
     """The recorded-data root: env BENCH_DATA_ROOT, else the per-user cache that `python -m
-    datasets fetch all` fills. Unless every dataset's files are there, the test skips (fails
-    under CI=true) with the loader's own message, naming the data root and the fetch
+    datasets fetch all` fills. Unless every file of the registry is there with its size and
+    SHA-256, the test skips (fails under CI=true), naming the data root and the fetch
     command."""
-    try:
-        for name in names():
-            for entry in files([name]):
-                data_file(None, entry.path, name)
-    except ConfigError as exc:
-        reason = (f"{exc} (these tests need every dataset under the data root "
-                  f"{resolve_root()}: python -m datasets fetch all)")
-    else:
-        return str(resolve_root())
-    missing(reason)  # outside the except: the failure is this line, not a chain
+    need(data_missing())
+    return str(resolve_root())
+
+
+def pytest_collection_modifyitems(items):
+    """A test that takes the recorded data is marked `recorded`, so that `-m "not recorded"`
+    leaves out exactly the tests that need it."""
+    for item in items:
+        if "data_root" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.recorded)
 
 
 #: The small map grid as the tests run it (tests/test_map.py, tests/test_slurm.py).

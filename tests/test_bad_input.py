@@ -26,12 +26,10 @@ import numpy as np
 import pytest
 
 from datasets.fetch import data_root as resolve_root
-from needs import missing
+from needs import data_missing, need
 
 M, N = 5, 8
 REAL_DATA = resolve_root()  # BENCH_DATA_ROOT, else the per-user cache (as conftest.py)
-NO_DATA = (f"recorded data not found under the data root {REAL_DATA}; set BENCH_DATA_ROOT "
-           "or run python -m datasets fetch all")
 
 
 def arrays(**changes) -> dict:
@@ -339,15 +337,11 @@ def run_case(name: str, case: Case, root: Path) -> tuple:
     return proc, tmp, out
 
 
-def have_recorded() -> bool:
-    return (REAL_DATA / "model-house").is_dir()
-
-
 @pytest.fixture(scope="module")
 def outcomes(tmp_path_factory):
     """Every command-line case's (process, folder, out_root), run a few at a time."""
     root = tmp_path_factory.mktemp("bad")
-    names = [n for n in CLI if n in CASES or have_recorded()]
+    names = [n for n in CLI if n in CASES or data_missing() is None]
     with ThreadPoolExecutor(3) as pool:
         futures = {n: pool.submit(run_case, n, ALL[n], root) for n in names}
     return {n: f.result() for n, f in futures.items()}
@@ -375,7 +369,7 @@ def check_line(line: str, case: Case) -> None:
 @pytest.mark.slow
 def test_bad_input_exits_2_with_one_line(outcomes, name):
     if name not in outcomes:
-        missing(NO_DATA)
+        need(data_missing())
     proc, tmp, out = outcomes[name]
     lines = proc.stderr.strip().splitlines()
     assert proc.returncode == 2, f"exit {proc.returncode}; stderr: {proc.stderr[-2000:]}"
@@ -399,8 +393,8 @@ def test_bad_file_is_an_input_error_naming_it(tmp_path, name):
     from datasets.recorded import Dino, House, Merton
     from datasets.seqfile import FileDataset
 
-    if name in RECORDED and not have_recorded():
-        missing(NO_DATA)
+    if name in RECORDED:
+        need(data_missing())
     tmp, args = prepare(name, ALL[name], tmp_path)
     opts = dict(a.split("=", 1) for a in args)
     if opts["dataset"] == "file":

@@ -21,7 +21,7 @@ from bench.scoring import align_rms
 from bench.types import ConfigError, InputError
 from datasets.seqfile import load_sequence
 from methods.orthographic import Orthographic
-from needs import missing
+from needs import missing, need, toolchain_missing
 from procs import is_running
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -33,8 +33,7 @@ TEMPLATE = dict(method="command", dataset="orthographic", trial=0, seed=0)
 @pytest.fixture(scope="module")
 def tk(tmp_path_factory) -> str:
     """The C example built with its Makefile into a temporary folder: its path."""
-    if shutil.which("make") is None or shutil.which("cc") is None:
-        missing("the C example needs make and a C compiler (Debian: gcc make)")
+    need(toolchain_missing())
     out = tmp_path_factory.mktemp("tk") / "tomasi_kanade"
     r = subprocess.run(["make", "-C", str(EXAMPLE), f"OUT={out}"], capture_output=True,
                        text=True)

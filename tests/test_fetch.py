@@ -1,7 +1,7 @@
 """Fetching the recorded datasets: the registry, the mirror, atomic checked downloads.
 
 A copy of the recorded data (found through the `data_root` fixture, copied into a temporary
-folder) is served at the registry URLs' paths by the standard library's http.server on
+folder; the tests that take it are marked `recorded`) is served at the registry URLs' paths by the standard library's http.server on
 127.0.0.1, and BENCH_DATA_MIRROR points there; no test contacts any other host (in this
 process a guard on socket.connect refuses it).
 """
@@ -281,13 +281,23 @@ def test_bad_command_line_is_one_line_exit_2(argv, words, capsys, tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.fixture
+def empty_mirror(tmp_path, monkeypatch):
+    """A mirror serving nothing (the test below needs no data, only to see that nothing is
+    asked of it)."""
+    (tmp_path / "served").mkdir()
+    server = Server(tmp_path / "served")
+    monkeypatch.setenv(MIRROR_ENV, server.url)
+    yield server
+    server.close()
+
+
 @pytest.mark.slow
-def test_bench_never_downloads_and_names_the_fetch_command(mirror, tmp_path):
+def test_bench_never_downloads_and_names_the_fetch_command(empty_mirror, tmp_path):
     """With no data root set and an empty cache, a recorded dataset exits 2 with one line
     naming the fetch command; the mirror is never asked for anything."""
     env = {k: v for k, v in os.environ.items() if k != "BENCH_DATA_ROOT"}
     env.update(XDG_CACHE_HOME=str(tmp_path / "cache"), PYTHONPATH=str(REPO))
-    asked = len(mirror.requests)
     proc = subprocess.run([sys.executable, "-m", "bench", "method=weak", "dataset=house",
                            "trials=1", f"out_root={tmp_path / 'out'}"], cwd=tmp_path, env=env,
                           capture_output=True, text=True, timeout=120)
@@ -296,5 +306,5 @@ def test_bench_never_downloads_and_names_the_fetch_command(mirror, tmp_path):
     assert len(lines) == 1, proc.stderr
     assert "`python -m datasets fetch house`" in lines[0]
     assert str(tmp_path / "cache" / "affine-bench" / "model-house") in lines[0]
-    assert len(mirror.requests) == asked
-    assert not (tmp_path / "cache").exists()
+    assert empty_mirror.requests == []
+    assert not (tmp_path / "cache" / "affine-bench").exists()

@@ -3,7 +3,6 @@ start` runs a single-node one with accounting): the sharded nightly gives the ba
 launcher's results, the small map sharded gives the unsharded map.csv; a cancelled job and a
 missing shard give the incomplete status (3), and a resume completes the table (on a small suite: a cancelled job's sweep waits for the others). Skipped where no cluster answers, except under CI=true."""
 import os
-import shutil
 import subprocess
 import sys
 import time
@@ -11,6 +10,7 @@ import time
 import pandas as pd
 import pytest
 from conftest import SMALL_MAP
+from needs import need, slurm_missing
 from test_sweeps import bench, combined, resume_words, sharded_suite, table
 
 pytestmark = pytest.mark.slow
@@ -23,33 +23,15 @@ def run(*cmd):
     return subprocess.run(cmd, capture_output=True, text=True, timeout=60)
 
 
-def slurm_missing() -> str | None:
-    """Why the Slurm tests cannot run here, or None when a cluster with accounting answers."""
-    for tool in ("sbatch", "squeue", "scancel", "sinfo", "sacct"):
-        if shutil.which(tool) is None:
-            return f"no Slurm here ({tool} not found; ci/slurm-cluster.sh start runs one)"
-    r = run("sinfo", "-h", "-o", "%T")
-    if r.returncode or not {"idle", "mixed", "allocated"} & set(r.stdout.split()):
-        return f"no Slurm node is up (sinfo: {' '.join((r.stdout + r.stderr).split())})"
-    r = run("sacct", "-n", "-X", "-S", "now")
-    if r.returncode:
-        return (f"Slurm has no job accounting (sacct: {' '.join(r.stderr.split())}): "
-                "submitit could not see a job that died")
-    return None
-
-
 @pytest.fixture(scope="module")
 def slurm():
-    reason = slurm_missing()
-    if reason is not None:
-        if os.environ.get("CI") == "true":
-            pytest.fail(f"CI runs the Slurm tests, but {reason}")
-        pytest.skip(reason)
+    need(slurm_missing())
 
 
 @pytest.fixture(scope="module")
-def reference(slurm, tmp_path_factory):
-    """The sharded nightly's combined table from the basic launcher."""
+def reference(slurm, data_root, tmp_path_factory):
+    """The sharded nightly's combined table from the basic launcher (its recorded cells read
+    the data root)."""
     cwd = tmp_path_factory.mktemp("basic")
     r = bench(cwd, "-m", *NIGHTLY, "suite.shards=4", "suite.shard=range(4)")
     assert r.returncode == 0, r.stderr[-3000:]
