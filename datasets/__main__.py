@@ -30,7 +30,8 @@ def _parser() -> argparse.ArgumentParser:
                      help=f"{', '.join(names())}, or all")
     get.add_argument("--list", action="store_true", help="list the datasets instead")
     get.add_argument("--images", action="store_true",
-                     help="also fetch the image files (.pgm, .jpg), which no loader reads")
+                     help="also fetch the image files (.pgm, .ppm, .jpg, .png), which "
+                     "only the image-sequence datasets read")
     get.add_argument("--retries", type=int, default=2, help="retries per file (default 2)")
     for p in (get, sub.add_parser("list", help="name, size, fetched or not, citation")):
         p.add_argument("--data-root", help="default: BENCH_DATA_ROOT, else the per-user cache")

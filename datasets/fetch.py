@@ -8,9 +8,9 @@ an interrupted or corrupted download never leaves a file that passes as valid.
 
 The data root is `BENCH_DATA_ROOT` when set, otherwise a per-user cache folder
 (`~/.cache/affine-bench` on Linux). `BENCH_DATA_MIRROR=URL` fetches every file from URL +
-the path of its registry URL (everything after the host). Image files (.pgm, .jpg), which
-no loader reads, are fetched only when asked (`images=True`). Nothing here runs unless asked:
-the loaders never download.
+the path of its registry URL (everything after the host). Image files (.pgm, .ppm, .jpg,
+.png), which only the image-sequence datasets read (datasets/images.py), are fetched only when
+asked (`images=True`). Nothing here runs unless asked: the loaders never download.
 """
 from __future__ import annotations
 
@@ -33,7 +33,7 @@ log = logging.getLogger(__name__)
 ROOT_ENV = "BENCH_DATA_ROOT"
 MIRROR_ENV = "BENCH_DATA_MIRROR"
 CACHE_NAME = "affine-bench"
-IMAGE_SUFFIXES = (".pgm", ".jpg")
+IMAGE_SUFFIXES = (".pgm", ".ppm", ".jpg", ".png")
 
 
 class FetchError(HarnessError):

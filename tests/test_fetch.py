@@ -139,7 +139,7 @@ def check_nothing_invalid(root: Path) -> list[str]:
 # --------------------------------------------------------------------------- the registry
 def test_registry_entries_are_pinned_and_cited():
     entries = registry()
-    assert len(entries) == len({e.path for e in entries}) == 440
+    assert len(entries) == len({e.path for e in entries}) == 578
     for e in entries:
         parts = urlsplit(e.url)
         assert parts.scheme == "https" and parts.netloc == "raw.githubusercontent.com", e.url
@@ -149,13 +149,17 @@ def test_registry_entries_are_pinned_and_cited():
         assert not e.path.startswith("/") and ".." not in e.path.split("/")
         assert set(e.datasets) <= set(citations()), e.datasets
     assert list(citations()) == ["house", "merton", "dino", "wadham", "corridor", "library",
-                                 "merton2", "merton3", "hopkins", "cmu_house"]
+                                 "merton2", "merton3", "hopkins", "cmu_house", "temple_ring",
+                                 "dino_ring"]
     for name in citations():
         assert files([name]), f"{name} has no data file"
     assert [e.path for e in files(["merton3"])] == ["vgg-pba/Merton_3/merton_3.mat",
                                                     "vgg-pba/README.md"]
     assert {e.path for e in files(["house"], images=True)} - {e.path for e in files(["house"])} \
         == {f"model-house/images/house.00{i}.pgm" for i in range(10)}
+    assert [e.path for e in files(["temple_ring"])] == [
+        f"middlebury-temple-ring/{n}" for n in ("README.txt", "templeR_ang.txt", "templeR_par.txt")]
+    assert len(files(["dino_ring"], images=True)) == 52  # 48 PNG views beside 4 text files
 
 
 def test_registry_matches_the_recorded_data(data_root):
@@ -184,14 +188,14 @@ def test_mirror_replaces_scheme_and_host_only():
 # --------------------------------------------------------------------------- fetching
 def test_fetch_all_gives_byte_identical_files(mirror, data_root, tmp_path):
     root = tmp_path / "cache"
-    assert fetch(["all"], root) == (379, 0)  # images only when asked
+    assert fetch(["all"], root) == (386, 0)  # images only when asked
     assert not any(e.image for e in registry() if (root / e.path).exists())
-    assert fetch(["all"], root, images=True) == (61, 379)
+    assert fetch(["all"], root, images=True) == (192, 386)
     for e in registry():
         assert (root / e.path).read_bytes() == (Path(data_root) / e.path).read_bytes(), e.path
-    assert len(check_nothing_invalid(root)) == 440
+    assert len(check_nothing_invalid(root)) == 578
     asked = len(mirror.requests)
-    assert fetch(["all"], root, images=True) == (0, 440)
+    assert fetch(["all"], root, images=True) == (0, 578)
     assert len(mirror.requests) == asked, "a valid file was downloaded again"
 
 
