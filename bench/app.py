@@ -145,7 +145,7 @@ def shard_cells(cells: list, shards, shard) -> list[list]:
 def write_outputs(out_dir: Path, full: bool = True) -> pd.DataFrame:
     """summary.md (with full=True also the plots and report.html) from the run's
     results.csv; print the summary table."""
-    from reports.report import build
+    from reports.pages.report import build
     from reports.results import load_results
     from reports.tables import write_summary
 
@@ -175,7 +175,7 @@ def run_single(cfg: DictConfig, out_dir: Path) -> int:
     else:
         write_outputs(out_dir)
     if cfg.get("record") and cfg.get("history"):
-        from reports.history import record_run
+        from reports.nightly.history import record_run
         from reports.results import load_results
 
         record_run(cfg.history, load_results(out_dir / "results.csv"), folder=str(out_dir))

@@ -122,7 +122,7 @@ def finish_sweep(config: DictConfig, failed: list[str]) -> int:
     missing = missing_shards(sweep_dir, sharding[0]) if sharding else []
     code = 0
     if any(sweep_dir.glob("*/results.csv")):
-        from reports.report import combine  # pandas and matplotlib: only when needed
+        from reports.pages.report import combine  # pandas and matplotlib: only when needed
 
         report = combine(sweep_dir, report=not (config.get("suite") or {}).get("map"))
         if config.get("suite") is not None:  # a sharded suite: its report and regression check

@@ -89,7 +89,7 @@ def cell_labels(overrides: list[str]) -> tuple[str, str]:
 
 # --------------------------------------------------------------------------- data
 #: Hopkins 155's categories, in the order of its tables (the data's README.txt); a row's
-#: category travels in its `run_params` (datasets/hopkins.py gives it, reports/realdata.py
+#: category travels in its `run_params` (datasets/hopkins.py gives it, reports/leaderboard/hopkins.py
 #: reads it).
 CATEGORIES = ("checkerboard", "traffic", "articulated")
 

@@ -312,8 +312,8 @@ def cell_overhead(repeats: int, folder: Path, trials: int = 5) -> dict:
 def suite_run(name: str, folder: Path) -> dict:
     """`python -m bench suite=NAME` into `folder`: its wall, cells, the sum of its methods'
     `seconds`, its exit status, and the seconds of building its report again in this
-    process (reports.report.build: tables, plots, report.html)."""
-    from reports.report import build as build_report
+    process (reports.pages.report.build: tables, plots, report.html)."""
+    from reports.pages.report import build as build_report
     from reports.results import load_results
 
     run = folder / f"suite-{name}"

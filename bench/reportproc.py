@@ -4,7 +4,7 @@ Importing what the report needs (pandas, matplotlib) takes about 0.7 s, longer
 than composing the config and running a cell's trials. `python -m bench` therefore starts
 this module as a process first thing (`start`); it imports those libraries on the other
 core while the run goes on, then waits for the run folder on its stdin and builds the
-report there (reports.report.build: the summary tables, plots and report.html). `build`
+report there (reports.pages.report.build: the summary tables, plots and report.html). `build`
 hands it the folder and says whether it succeeded; on failure, or when no process was
 started, the caller builds the report itself (and meets any error in its usual form).
 
@@ -101,9 +101,9 @@ def main(parent: int) -> int:
     # The plots draw on Agg; naming the backend spares loading pyplot to resolve it.
     os.environ["MPLBACKEND"] = "agg"
     # the slow imports, while the parent runs the trials
-    from reports.report import build as build_report
-    import reports.html  # noqa: F401 - imported inside build_report
-    import reports.plots  # noqa: F401
+    from reports.pages.report import build as build_report
+    import reports.pages.html  # noqa: F401 - imported inside build_report
+    import reports.pages.plots  # noqa: F401
     gc.freeze()
     gc.enable()
 

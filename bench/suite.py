@@ -3,17 +3,17 @@
 A suite config (bench/conf/suite/*.yaml) has `name`, `trials`, `blocks` (cross products of
 methods x datasets x swept values, see bench.kernel.suite_cells) and optionally
 `paper` (kanatani2007 | christy1996: the paper's tables and figure), `baseline` (a file
-name under reports/baselines/: compare with it, write regression.csv and regression.md,
+name under reports/nightly/baselines/: compare with it, write regression.csv and regression.md,
 exit 1 on a regression), `update_baseline` (write the baseline from this run instead),
 `accuracy_relative`, `accuracy_floor`, `speed_threshold`, `speed_threshold_long`
-(reports.regression), `recorded` (false: leave the recorded blocks out, and judge the
+(reports.nightly.regression), `recorded` (false: leave the recorded blocks out, and judge the
 generated cells only), `allow_missing` (cells that may be absent: a method, a dataset or
 'METHOD on DATASET', wildcards * and ?), `history` (a history store to record every run
 of the suite in, e.g. `${history}`: on a machine other than the baseline's, speed is
 judged against the suite's recent runs there), `bisect` (true: on a regression, find
-the commit that caused it, reports.bisect), `leaderboard` (true: write the leaderboard,
-reports.leaderboard, which report.html then shows), `map` (true: the suite is a map,
-reports.map), `grids` and `grid` (a block with `grid: true` sweeps the grid that `grid`
+the commit that caused it, reports.nightly.bisect), `leaderboard` (true: write the leaderboard,
+reports.leaderboard.board, which report.html then shows), `map` (true: the suite is a map,
+reports.map.grid), `grids` and `grid` (a block with `grid: true` sweeps the grid that `grid`
 names among `grids`);
 and `shards` / `shard` to split the cells over the jobs of a multirun
 (`-m suite=nightly suite.shards=4 suite.shard=0,1,2,3`): job i runs the cells of every
@@ -41,7 +41,7 @@ NOT_RUN = "not-run.csv"
 def thresholds(suite: DictConfig) -> dict:
     """The regression check's thresholds from the suite config (InputError if one is not a
     number >= 0): checked before the cells run, so that a typo does not cost a run."""
-    from reports import regression
+    from reports.nightly import regression
 
     values = dict(rel=suite.get("accuracy_relative", regression.RELATIVE),
                   floor=suite.get("accuracy_floor", regression.FLOOR),
@@ -62,7 +62,7 @@ def suite_labels(suite: DictConfig, recorded: bool | None = None) -> dict:
 def allowed_missing(suite: DictConfig) -> dict:
     """The cells suite.allow_missing names (InputError for a pattern naming none): checked
     before the cells run."""
-    from reports.regression import allowed_missing as allowed
+    from reports.nightly.regression import allowed_missing as allowed
 
     return allowed(list(suite.get("allow_missing") or []), list(suite_labels(suite, True)),
                    "suite.allow_missing")
@@ -92,7 +92,7 @@ def coverage(suite: DictConfig, baseline, out_dir: Path):
     """Why the baseline's cells that are absent from this run are absent: the reasons
     recorded while the cells ran, the cells the suite no longer has; and those left out
     on purpose (suite.recorded=false, suite.allow_missing)."""
-    from reports.regression import Coverage
+    from reports.nightly.regression import Coverage
 
     cells = suite_labels(suite, True)
     not_run = {c: f"not a cell of suite {suite.get('name', '')} (rewrite the baseline on "
@@ -108,8 +108,8 @@ def coverage(suite: DictConfig, baseline, out_dir: Path):
 def speed_reference(baseline, meta: dict, store: str | None, suite: DictConfig):
     """The baseline's speed rows on the machine that made them; elsewhere the median of
     the suite's recent runs on this machine in the history store."""
-    from reports.history import same_machine, speed_reference as recent
-    from reports.regression import SpeedReference, baseline_speed
+    from reports.nightly.history import same_machine, speed_reference as recent
+    from reports.nightly.regression import SpeedReference, baseline_speed
 
     if same_machine(baseline.meta.get("machine"), meta["machine"]):
         return baseline_speed(baseline, "the baseline's time ratios (made on this machine, "
@@ -126,28 +126,28 @@ def finish_suite(suite: DictConfig, df: pd.DataFrame, out_dir: Path,
     else the suite's own `history`), write the report with the verdict first (and paper
     outputs). Returns the exit status: 1 when the check failed (a regression, or a
     baseline cell that did not run or could not be paired), else 0. A map suite (`map:
-    true`) writes its map instead (reports.map: map.csv, map.html), not the report of
+    true`) writes its map instead (reports.map.grid: map.csv, map.html), not the report of
     every cell."""
     if suite.get("map"):
-        from reports.map import wins, write_map
+        from reports.map.grid import wins, write_map
         from reports.tables import markdown_table
 
         paths = write_map(df, out_dir)
         print(markdown_table(wins(pd.read_csv(paths["csv"]))))
         print(f"results: {out_dir}\nmap: {paths['html']}")
         return 0
-    from reports import regression
-    from reports.history import provenance, record_run, write_page
-    from reports.papers import write_paper
-    from reports.regression import baseline_path
-    from reports.report import build
+    from reports.nightly import regression
+    from reports.nightly.history import provenance, record_run, write_page
+    from reports.papers.experiments import write_paper
+    from reports.nightly.regression import baseline_path
+    from reports.pages.report import build
 
     if suite.get("paper"):
         for path in write_paper(suite.paper, df, out_dir).values():
             log.info("wrote %s", path)
         print((out_dir / f"{suite.paper}.md").read_text())
     if suite.get("leaderboard"):
-        from reports.leaderboard import write_leaderboard
+        from reports.leaderboard.board import write_leaderboard
 
         print(write_leaderboard(out_dir, df=df)["md"].read_text())
     verdict, label = None, None
@@ -181,7 +181,7 @@ def finish_suite(suite: DictConfig, df: pd.DataFrame, out_dir: Path,
     link = None if page is None else os.path.relpath(page.resolve(), out_dir.resolve())
     print(f"report: {build(out_dir, history=link)['html']}")
     if suite.get("bisect") and store and verdict is not None and verdict.regressed:
-        from reports.bisect import bisect_folder
+        from reports.nightly.bisect import bisect_folder
 
         try:  # the culprit, into the report; the nightly's verdict stands either way
             bisect_folder(out_dir, store)

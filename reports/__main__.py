@@ -26,8 +26,8 @@ from pathlib import Path
 from bench.types import ConfigError, InputError
 from reports import stats
 from reports.compare import comparison_markdown, compare
-from reports import history, regression
-from reports.report import build
+from reports.nightly import history, regression
+from reports.pages.report import build
 from reports.results import METRICS, load_results
 from reports.tables import markdown_table
 
@@ -122,24 +122,24 @@ def run(args: argparse.Namespace) -> int:
         print(comparison_markdown(result, *names, args.metric, args.min_effect))
         return 0
     if args.command == "docs":
-        from reports.docs import include_tables  # loads matplotlib (reports.papers)
+        from reports.papers.docs import include_tables  # loads matplotlib (reports.papers.experiments)
         for kind in include_tables(args.folder, args.page):
             print(f"{args.page}: {kind} table from {args.folder / (kind + '.md')}")
         return 0
     if args.command == "map":
-        from reports.map import build_map  # loads matplotlib
+        from reports.map.grid import build_map  # loads matplotlib
         paths = build_map(args.folder, doc=args.doc)
         print("\n".join(str(p) for p in paths.values()))
         return 0
     if args.command == "history":
         return show_history(args)
     if args.command == "bisect":
-        from reports.bisect import bisect_folder
+        from reports.nightly.bisect import bisect_folder
 
         bisect_folder(args.folder, args.history, args.repo)
         return 0
     if args.command == "leaderboard":
-        from reports.leaderboard import write_leaderboard  # loads matplotlib
+        from reports.leaderboard.board import write_leaderboard  # loads matplotlib
         print(write_leaderboard(args.results, args.out)["md"].read_text())
         return 0
     results = load_results(args.results)

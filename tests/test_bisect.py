@@ -16,7 +16,7 @@ import pytest
 from test_nightly import STRETCH, git, mini_project, run_mini
 
 from bench.types import InputError
-from reports import bisect, forensics, history, regression
+from reports.nightly import bisect, forensics, history, regression
 
 pytestmark = pytest.mark.slow
 

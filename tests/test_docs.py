@@ -13,8 +13,8 @@ from typing import NamedTuple
 import pytest
 
 from bench.types import InputError
-from reports.docs import include_tables, marker, replace_table
-from reports.papers import KINDS
+from reports.papers.docs import include_tables, marker, replace_table
+from reports.papers.experiments import KINDS
 
 ROOT = Path(__file__).resolve().parents[1]
 PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]

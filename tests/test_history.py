@@ -11,9 +11,9 @@ import pandas as pd
 import pytest
 
 from bench.types import InputError
-from reports import history
+from reports.nightly import history
 from reports.__main__ import main
-from reports.regression import Baseline, baseline_table, check
+from reports.nightly.regression import Baseline, baseline_table, check
 from reports.testing import Cell, synthetic_results
 
 CELLS = [Cell(m, d, e) for m, e in (("weak", 0.1), ("para", 0.06)) for d in ("approach", "lateral")]
@@ -203,7 +203,7 @@ def test_concurrent_writers_each_record_whole_runs(tmp_path):
     run("aaa").to_csv(tmp_path / "results.csv", index=False)
     code = textwrap.dedent(f"""
         import sys
-        from reports.history import record_run
+        from reports.nightly.history import record_run
         from reports.results import load_results
         df = load_results({str(tmp_path / 'results.csv')!r})
         for _ in range(3):

@@ -19,7 +19,7 @@ from datasets.cmu import CmuHouse
 from datasets.hopkins import Hopkins, category, load_group, sequences
 from methods.para import Para
 from methods.weak import Weak
-from reports.realdata import hopkins_table
+from reports.leaderboard.hopkins import hopkins_table
 from reports.results import load_results
 
 CONF = Path(__file__).resolve().parents[1] / "bench" / "conf" / "dataset"

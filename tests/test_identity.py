@@ -11,7 +11,7 @@ import pytest
 from bench import records
 from bench.records import Record, ResultsFile, differences, identity, sequence_digest
 from bench.types import ConfigError, Sequence, Truth
-from reports.report import combine
+from reports.pages.report import combine
 from reports.results import load_results
 from reports.tables import summary_table
 from reports.testing import fixed_results

@@ -37,10 +37,19 @@ def test_the_parser_sees_every_form_of_import(tmp_path):
                                     "methods.weak"}
 
 
-@pytest.mark.parametrize("path", sorted((ROOT / "reports").glob("*.py")), ids=lambda p: p.name)
+REPORTS = sorted((ROOT / "reports").rglob("*.py"))
+
+
+def test_the_reports_subpackages_are_seen():
+    assert {p.parent.name for p in REPORTS} >= {"reports", "pages", "nightly", "leaderboard",
+                                                 "map", "papers"}
+
+
+@pytest.mark.parametrize("path", REPORTS, ids=lambda p: str(p.relative_to(ROOT / "reports")))
 def test_reports_import_only_the_kernel_of_the_harness(path):
     outside = {n for n in project_imports(path) if not n.startswith("reports")}
-    assert outside <= KERNEL, f"reports/{path.name} imports {sorted(outside - KERNEL)}"
+    name = path.relative_to(ROOT)
+    assert outside <= KERNEL, f"{name} imports {sorted(outside - KERNEL)}"
 
 
 @pytest.mark.parametrize("name", sorted(KERNEL))

@@ -1,5 +1,5 @@
 """Coverage, completeness and auc (bench/scoring.py), and the leaderboard: common support,
-performance profiles and mean ranks (reports/leaderboard.py). Expected values are worked
+performance profiles and mean ranks (reports/leaderboard/board.py). Expected values are worked
 out by hand or by a second, plain computation."""
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ from bench.scoring import score
 from bench.types import Reconstruction, Sequence, Truth
 from methods.orthographic import Orthographic
 from methods.weak import Weak
-from reports.leaderboard import leaderboard, profiles, ranks, saved_reconstructions
+from reports.leaderboard.board import leaderboard, profiles, ranks, saved_reconstructions
 from reports.testing import COLUMNS, record
 
 

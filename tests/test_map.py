@@ -18,7 +18,7 @@ from methods.orthographic import Orthographic
 from methods.para import Para
 from methods.weak import Weak
 from reports import stats
-from reports.map import COLUMNS, heat_figure, map_table, winner_figure
+from reports.map.grid import COLUMNS, heat_figure, map_table, winner_figure
 
 ROOT = Path(__file__).resolve().parents[1]
 SUITE = OmegaConf.load(ROOT / "bench" / "conf" / "suite" / "map.yaml")

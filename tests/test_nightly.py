@@ -17,7 +17,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from reports import history
+from reports.nightly import history
 
 pytestmark = pytest.mark.slow
 ROOT = Path(__file__).resolve().parents[1]

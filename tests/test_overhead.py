@@ -17,7 +17,7 @@ from bench.records import ResultsFile
 from bench.runner import run_cell
 from bench.types import ConfigError, Sequence
 from methods.completion import Completion
-from reports.plots import swept_parameters, write_plots
+from reports.pages.plots import swept_parameters, write_plots
 from reports.testing import Cell, synthetic_results
 
 

@@ -7,7 +7,7 @@ import pytest
 
 from bench.types import InputError
 from reports.__main__ import main
-from reports.regression import (BASELINE_COLUMNS, VERDICT_COLUMNS, Baseline, Coverage,
+from reports.nightly.regression import (BASELINE_COLUMNS, VERDICT_COLUMNS, Baseline, Coverage,
                                 SpeedReference, allowed_missing, baseline_table, check,
                                 load_verdict, read_baseline, write_baseline)
 from reports.testing import Cell, synthetic_results
@@ -287,7 +287,7 @@ def test_command_line(tmp_path, capsys):
 
 
 def test_the_report_opens_with_the_verdict(tmp_path):
-    from reports.report import build
+    from reports.pages.report import build
 
     current = run()
     current.loc[cell(current, "weak", "approach"), "shape_rms_mirror"] *= 1.1

@@ -83,7 +83,7 @@ def test_a_failed_report_process_says_so(tmp_path):
 def test_the_command_line_report_matches_one_built_in_process(tmp_path):
     import shutil
 
-    from reports.report import build
+    from reports.pages.report import build
 
     r = bench(tmp_path, "method=weak", "dataset=approach", "trials=3",
               f"hydra.run.dir={tmp_path / 'cli'}")

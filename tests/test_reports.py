@@ -11,7 +11,7 @@ from omegaconf import OmegaConf
 from bench.types import SCHEMA_VERSION, InputError
 from reports import stats
 from reports.__main__ import main
-from reports.report import build, combine
+from reports.pages.report import build, combine
 from reports.results import errors, load_results, metric_for
 from reports.tables import summary_markdown, summary_table, write_summary
 from reports.testing import COLUMNS, Cell, fixed_results, synthetic_results
@@ -253,7 +253,7 @@ def test_command_line(run_dir, tmp_path, capsys):
 
 
 def test_the_page_escapes_text_and_keeps_html():
-    from reports.html import STYLE, page
+    from reports.pages.html import STYLE, page
 
     text = page(title="a<b & 'c'", about="1 trial", note="n", failures="<table>f</table>",
                 sections=[{"anchor": "ds-x", "dataset": 'x"y', "metric": "fit_px",
@@ -272,7 +272,7 @@ def test_the_page_escapes_text_and_keeps_html():
 
 
 def test_the_reports_header_counts_in_the_singular_and_plural():
-    from reports.html import _about
+    from reports.pages.html import _about
 
     one = pd.DataFrame({"method": ["weak"], "dataset": ["approach"]})
     two = pd.DataFrame({"method": ["weak", "para"], "dataset": ["approach", "approach"]})

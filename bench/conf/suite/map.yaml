@@ -3,12 +3,12 @@
 # trials at every point of a grid over the generated sequences' parameters (the `grid`
 # dataset: motion, perspective strength, off-axis position, noise, missing entries,
 # completed by the affine completion for the methods that need complete tracks).
-# Writes map.csv (a verdict per grid point and method, reports.map) and map.html.
+# Writes map.csv (a verdict per grid point and method, reports.map.grid) and map.html.
 #   python -m bench suite=map                     the default grid (1008 points)
 #   python -m bench suite=map suite.grid=medium   168 points
 #   python -m bench suite=map suite.grid=small    8 points, a first look
 name: map
-map: true              # a map: map.csv and map.html (reports.map) instead of the cell report
+map: true              # a map: map.csv and map.html (reports.map.grid) instead of the cell report
 trials: 8
 grid: default      # default | medium | small (grids below)
 methods: [orthographic, weak, para, symmetric, affine_iterative]

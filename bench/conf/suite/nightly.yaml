@@ -1,7 +1,7 @@
 # The nightly regression matrix: every method on the generated sequences with enough trials
 # to be stable, COLMAP on two of them, and a small block of the recorded sequences (3-D,
 # image and pixel truth) from the data root. Compared trial by trial with
-# reports/baselines/nightly.csv (regression.csv and regression.md in the run folder; exit 1
+# reports/nightly/baselines/nightly.csv (regression.csv and regression.md in the run folder; exit 1
 # on a regression or a baseline cell that did not run) and recorded in the history store.
 # Rewrite the baseline on purpose with:
 #   python -m bench suite=nightly suite.update_baseline=true

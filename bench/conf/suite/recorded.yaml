@@ -2,7 +2,7 @@
 # suite, hopkins155), one trial each (they are not stochastic). The affine methods get the
 # affine completion where tracks are missing (missing=complete); COLMAP, the reference row,
 # takes the partial tracks as they are. Every reconstruction is saved (save=true), and the
-# suite ends with the leaderboard (reports.leaderboard): each method on its own support and
+# suite ends with the leaderboard (reports.leaderboard.board): each method on its own support and
 # on the support common to all the methods that ran, its coverage, completeness and auc, the
 # ranks and the performance profiles. A dataset missing from the data root is left out
 # (logged).

@@ -38,8 +38,8 @@ from matplotlib.figure import Figure
 from bench.types import InputError
 from reports import stats
 from reports.compare import paired_parts, verdict
-from reports.multiples import Multiples, cell_width
-from reports.plots import DPI, PNG
+from reports.map.multiples import Multiples, cell_width
+from reports.pages.plots import DPI, PNG
 from reports.results import load_results
 
 AXES = ("motion", "depth_ratio", "offset", "noise", "missing")
@@ -454,7 +454,7 @@ def write_map(df: pd.DataFrame, folder: str | Path, rel: float = RELATIVE,
              folder / HTML_FILE: _html(table, figures(table), rel, floor,
                                        f"Which camera model wins where: {folder.resolve().name}")}
     if doc is not None:
-        from reports.findings import page, run_grid
+        from reports.map.findings import page, run_grid
 
         texts[Path(doc)] = page(df, table, rel, floor, run_grid(folder))
     for path, text in texts.items():

@@ -149,7 +149,7 @@ class Baseline:
 
 def write_baseline(results: pd.DataFrame, path: str | Path, meta: dict | None = None) -> Path:
     """Write the baseline of results table `results` to `path`, with `meta` (e.g. commit,
-    dirty, versions, machine: reports.history.provenance) as '# key: value' lines."""
+    dirty, versions, machine: reports.nightly.history.provenance) as '# key: value' lines."""
     path = Path(path)
     lines = [f"# {k}: {' '.join(str(v).split())}\n" for k, v in (meta or {}).items()]
     text = baseline_table(results).to_csv(index=False, float_format=f"%.{DIGITS}g")

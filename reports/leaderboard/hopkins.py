@@ -1,5 +1,5 @@
 """The real-data table of Hopkins 155: the median fit per category (the recorded
-sequences' leaderboard is reports.leaderboard).
+sequences' leaderboard is reports.leaderboard.board).
 
 - `hopkins_table`: one row per category (checkerboard, traffic, articulated, then all),
   the number of motion groups and, per method, the median fit_px over them (a failed
@@ -16,7 +16,7 @@ import pandas as pd
 
 from bench.kernel import CATEGORIES
 from reports import stats
-from reports.plots import params_frame
+from reports.pages.plots import params_frame
 from reports.results import errors
 from reports.tables import number
 

@@ -12,7 +12,7 @@ Reruns: one of the good commit (does it still give its recorded values?), then a
 search of the N commits after it, tonight's known bad: at most ceil(log2 N) + 1 when the
 cells share one culprit (cells whose intervals part are searched on, each rerun serving
 every cell it splits). Then one more run of tonight's commit, of the worst trial of each
-cell only, for the forensics (reports.forensics); it must give tonight's value again.
+cell only, for the forensics (reports.nightly.forensics); it must give tonight's value again.
 
 Written: the culprit (first bad commit and its subject) into a `culprit` column of
 regression.csv, a section of regression.md, the history store (table `culprits`) and its
@@ -35,7 +35,7 @@ import pandas as pd
 import yaml
 
 from bench.types import InputError
-from reports import forensics, history, regression
+from reports.nightly import forensics, history, regression
 from reports.results import load_results
 
 #: The verdicts of the accuracy rows that are bisected.
@@ -145,7 +145,7 @@ def plan(folder: Path, store: Path | None = None, repo: Path | None = None) -> P
     """Everything a bisection of run folder `folder` needs, or InputError saying what is
     missing (no moved cell, no history, no good run, not a git checkout, a dirty run)."""
     from bench.kernel import cell_labels, suite_cells
-    from reports.regression import baseline_path
+    from reports.nightly.regression import baseline_path
     from omegaconf import OmegaConf
 
     folder = Path(folder)
@@ -342,8 +342,8 @@ def write(p: Plan, repo: Path, kept: Path) -> dict[str, str]:
     """The culprits into regression.csv, regression.md, the history store and its page,
     the forensics (folder `kept`) beside them, and report.html. Returns {cell name:
     "commit subject"}."""
-    from reports.regression import baseline_path
-    from reports.report import build
+    from reports.nightly.regression import baseline_path
+    from reports.pages.report import build
 
     named = {(c.method, c.dataset): p.commits[c.culprit] for c in p.cells}
     subjects = {c: subject(repo, c) for c in set(named.values())}

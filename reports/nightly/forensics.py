@@ -29,7 +29,7 @@ SIDES = ("good", "tonight")
 
 
 def keep(dest: Path, run: Path, cells: list, side: str, commit: str) -> None:
-    """Copy the worst trial of each of `cells` (reports.bisect.Cell) from the rerun folder
+    """Copy the worst trial of each of `cells` (reports.nightly.bisect.Cell) from the rerun folder
     `run` into `dest` as the `side` ("good" or "tonight") of its entry in forensics.json."""
     dest.mkdir(parents=True, exist_ok=True)
     index_path = dest / INDEX

@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 from omegaconf import OmegaConf
 
-from reports import map as grid_map
+from reports.map import grid as grid_map
 from reports.tables import markdown_table
 
 #: A claim holds where it holds at this share of a row's grid points, fails at 1 - this.
@@ -192,7 +192,7 @@ def page(df: pd.DataFrame, table: pd.DataFrame, rel: float, floor: float,
         "other method is `equivalent`, `worse` or `inconclusive` by the paired bootstrap "
         "of its difference to the best against a minimum effect of "
         f"{rel:g} x the best's mean + {floor:g}, or `failed` when it gave no shape "
-        "(`reports/map.py`).\n",
+        "(`reports/map/grid.py`).\n",
         f"This page is generated from a run of the `{grid}` grid by the second of these "
         "commands (the first is the map sharded over two local processes; on a Slurm "
         "cluster use `hydra/launcher=submitit_slurm`, see [clusters](clusters.md); "

@@ -12,7 +12,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from bench.types import InputError
-from reports.papers import KINDS
+from reports.papers.experiments import KINDS
 
 
 def marker(kind: str) -> str:

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pandas as pd
 
-from reports.plots import Plot
-from reports.regression import TIME_RATIO, anchor, coverage_line, headline
+from reports.pages.plots import Plot
+from reports.nightly.regression import TIME_RATIO, anchor, coverage_line, headline
 from reports.tables import NOTE, failures_table, formatted
 from reports.verdicts import notable
 
@@ -119,7 +119,7 @@ def _verdict(table: pd.DataFrame) -> dict:
             f": {r.difference:+.3g}")
         if r.new_failures > 0 or r.fixed_failures > 0:
             numbers += f", {r.new_failures:g} new / {r.fixed_failures:g} fixed failures"
-        if isinstance(getattr(r, "culprit", None), str) and r.culprit:  # reports.bisect
+        if isinstance(getattr(r, "culprit", None), str) and r.culprit:  # reports.nightly.bisect
             numbers += f"; culprit {r.culprit[:10]}{r.culprit[40:]}"
         if r.verdict in ("missing", "left out", "not comparable", "not judged"):
             numbers = f": {r.note}"
@@ -136,8 +136,8 @@ def _verdict(table: pd.DataFrame) -> dict:
 
 
 def _board(outputs: dict) -> dict:
-    """The leaderboard section's parts from reports.leaderboard.load_outputs."""
-    from reports.leaderboard import LEGEND, at_a_glance, full_table
+    """The leaderboard section's parts from reports.leaderboard.board.load_outputs."""
+    from reports.leaderboard.board import LEGEND, at_a_glance, full_table
 
     board, ranks = outputs["board"], outputs["ranks"]
     return {"legend": LEGEND.replace("`", ""), "plot": _image(Plot("", outputs["plot"]))["data"],
@@ -153,8 +153,8 @@ def report_html(df: pd.DataFrame, summary: pd.DataFrame, plots: list[Plot],
     """The page for results `df`, its summary table (tables.summary_table) and the plots
     of plots.write_plots (distribution plots with their dataset, the others under
     "Swept parameters"); first the regression verdict (a regression.csv table) and the
-    link to the history page, when given, then `forensics` (HTML, reports.forensics),
-    then the leaderboard (its tables and profile plot: reports.leaderboard.load_outputs),
+    link to the history page, when given, then `forensics` (HTML, reports.nightly.forensics),
+    then the leaderboard (its tables and profile plot: reports.leaderboard.board.load_outputs),
     when given."""
     sections = []
     for dataset, rows in summary.groupby("dataset", sort=False):

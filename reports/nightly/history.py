@@ -33,8 +33,8 @@ import pandas as pd
 
 from bench.kernel import git_output
 from bench.types import InputError
-from reports import regression
-from reports.regression import (ALL_DATASETS, TIME_RATIO, VERDICT_COLUMNS, Baseline,
+from reports.nightly import regression
+from reports.nightly.regression import (ALL_DATASETS, TIME_RATIO, VERDICT_COLUMNS, Baseline,
                                 SpeedReference, anchor, cell_mean, speed_rows, time_ratios,
                                 trial_table)
 from reports.results import SCORED
@@ -235,7 +235,7 @@ class History:
     cells: pd.DataFrame
     trials: pd.DataFrame
     verdicts: pd.DataFrame
-    #: The first bad commit per cell of a run, when bisected (reports.bisect).
+    #: The first bad commit per cell of a run, when bisected (reports.nightly.bisect).
     culprits: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(
         columns=["run", "method", "dataset", "metric", "commit_id", "subject"]))
 

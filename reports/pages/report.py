@@ -4,7 +4,7 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
-from reports.regression import load_verdict
+from reports.nightly.regression import load_verdict
 from reports.results import RESULTS_FILE, cell_tables, concat_tables, load_results, typed
 from reports.tables import summary_table, write_tables
 
@@ -17,7 +17,7 @@ def build(path: str | Path, out: str | Path | None = None,
           history: str | None = None) -> dict[str, Path]:
     """Rebuild summary.md, summary.csv, summary.tex, plots/*.png and report.html (with the
     verdict of the folder's regression.csv first, when there is one, and its forensics, then
-    its leaderboard, when it has a leaderboard.csv: reports.leaderboard).
+    its leaderboard, when it has a leaderboard.csv: reports.leaderboard.board).
 
     path: a results.csv, a run folder or a sweep folder (see results.find_tables);
     out: the folder to write into (default: the folder of the results); history: a link
@@ -25,10 +25,10 @@ def build(path: str | Path, out: str | Path | None = None,
     Returns {"md", "csv", "tex", "html": path, "plot:<title>": path, ...}.
     """
     # matplotlib loads only when a report is built, not for every import of reports
-    from reports.forensics import section
-    from reports.html import write_html
-    from reports.leaderboard import load_outputs
-    from reports.plots import write_plots
+    from reports.nightly.forensics import section
+    from reports.pages.html import write_html
+    from reports.leaderboard.board import load_outputs
+    from reports.pages.plots import write_plots
 
     path = Path(path)
     out = Path(out) if out is not None else (path if path.is_dir() else path.parent)
@@ -48,7 +48,7 @@ def build(path: str | Path, out: str | Path | None = None,
 def combine(sweep_dir: str | Path, report: bool = True) -> Path:
     """Combine the cells' results.csv below `sweep_dir` into `sweep_dir`/results.csv
     (rows copied as text, cells in natural order) and build its report there (unless not
-    `report`: a map's cells have their own, reports.map).
+    `report`: a map's cells have their own, reports.map.grid).
 
     Returns the path of the combined report.html (results.csv without the report).
     """

@@ -16,7 +16,7 @@ import pandas as pd
 from matplotlib.figure import Figure
 
 from reports import stats
-from reports.plots import base_name, params_frame
+from reports.pages.plots import base_name, params_frame
 from reports.results import errors
 
 METRIC = "shape_rms_mirror"
@@ -135,14 +135,14 @@ def christy_figure(table: pd.DataFrame, path: Path) -> Path:
 
 def write_paper(kind: str, df: pd.DataFrame, folder: Path) -> dict[str, Path]:
     """Write the tables (.md, .csv) and the figure (.png) of experiment `kind`; the real-data
-    suite hopkins155 (reports.realdata) has a table and no figure."""
-    from reports import realdata
+    suite hopkins155 (reports.leaderboard.hopkins) has a table and no figure."""
+    from reports.leaderboard import hopkins
 
     folder = Path(folder)
     fig = text = None
-    if kind in realdata.TABLES:
-        table = realdata.TABLES[kind](df)
-        text = realdata.markdown(table)
+    if kind in hopkins.TABLES:
+        table = hopkins.TABLES[kind](df)
+        text = hopkins.markdown(table)
     elif kind == "kanatani2007":
         table = kanatani_table(df)
         fig = kanatani_figure(df, folder / f"{kind}.png")
@@ -151,7 +151,7 @@ def write_paper(kind: str, df: pd.DataFrame, folder: Path) -> dict[str, Path]:
         fig = christy_figure(table, folder / f"{kind}.png")
     else:
         raise ValueError(f"unknown paper experiment {kind!r}; valid: "
-                         f"{', '.join(KINDS + tuple(realdata.TABLES))}")
+                         f"{', '.join(KINDS + tuple(hopkins.TABLES))}")
     md = folder / f"{kind}.md"
     md.write_text(text or table.to_markdown(index=False, floatfmt=".4g") + "\n",
                   encoding="utf-8")
