@@ -6,6 +6,7 @@ incomplete (bench.callbacks).
 """
 from __future__ import annotations
 
+import json
 import logging
 import sys
 from pathlib import Path
@@ -21,7 +22,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from bench import reportproc
 from bench.cache import SuiteCache
-from bench.kernel import cell_labels, label, suite_cells
+from bench.kernel import MACHINE_FILE, cell_labels, label, machine, suite_cells
 from bench.records import ResultsFile
 from bench.runner import run_cell
 from bench.types import ConfigError, HarnessError
@@ -256,6 +257,10 @@ def main(cfg: DictConfig) -> int:
     config = out_dir / "config.yaml"
     previous = config.read_bytes() if config.exists() else None  # a run being resumed
     config.write_text(OmegaConf.to_yaml(cfg, resolve=True))
+    made = out_dir / MACHINE_FILE
+    new_machine = not made.exists()  # a resumed run keeps the machine it started on
+    if new_machine:
+        made.write_text(json.dumps(machine(), sort_keys=True) + "\n")
     try:
         return run_suite(cfg, out_dir) if cfg.get("suite") else run_single(cfg, out_dir)
     except HarnessError as exc:
@@ -264,6 +269,8 @@ def main(cfg: DictConfig) -> int:
         elif not (out_dir / "results.csv").exists():
             # nothing was computed: leave no half-made run folder behind
             config.unlink(missing_ok=True)
+            if new_machine:
+                made.unlink(missing_ok=True)
             try:
                 out_dir.rmdir()
             except OSError:  # the folder holds other files: not ours to remove

@@ -1,7 +1,7 @@
 """What the harness and the reports both need besides the types (bench/types.py) and the
 scores (bench/scoring.py), the kernel's other two modules: the identity and file names of
-result rows, the cells of a suite and their labels, the Hopkins 155 categories, the git
-helper.
+result rows, the cells of a suite and their labels, the Hopkins 155 categories, the
+machine record, the git helper.
 
 Like them, it imports nothing else of the project and nothing heavy, so that
 `reports` can read results (and rerun a suite's cells) without importing the harness, a
@@ -10,6 +10,8 @@ method or a dataset.
 from __future__ import annotations
 
 import itertools
+import os
+import platform
 import re
 import subprocess
 from pathlib import Path
@@ -92,6 +94,30 @@ def cell_labels(overrides: list[str]) -> tuple[str, str]:
 #: category travels in its `run_params` (datasets/hopkins.py gives it, reports/realdata.py
 #: reads it).
 CATEGORIES = ("checkerboard", "traffic", "articulated")
+
+
+# --------------------------------------------------------------------------- machine
+#: The file in a run folder that says which machine made it (bench/app.py writes it; the
+#: merge of results tables keeps each row's machine with it).
+MACHINE_FILE = "machine.json"
+
+
+def machine() -> dict:
+    """What identifies this machine for speed: host name, architecture, CPU count and
+    model, memory (GB)."""
+    model = platform.processor()
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as fh:
+            model = next((ln.split(":", 1)[1] for ln in fh if ln.startswith("model name")),
+                         model)
+    except OSError:
+        pass
+    try:
+        memory = round(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2 ** 30)
+    except (ValueError, OSError, AttributeError):
+        memory = None
+    return {"node": platform.node(), "machine": platform.machine(), "cpus": os.cpu_count(),
+            "cpu": " ".join(str(model).split()), "memory_gb": memory}
 
 
 # --------------------------------------------------------------------------- source tree

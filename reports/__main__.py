@@ -11,6 +11,7 @@
     python -m reports map FOLDER [--doc docs/map.md]
     python -m reports bisect RUN_FOLDER [--history FILE] [--repo DIR]
     python -m reports leaderboard RESULTS [--out DIR]
+    python -m reports merge RESULTS RESULTS ... --out DIR
 
 RESULTS is a results.csv, a run folder or a sweep folder. Exit status 0 on success,
 2 on bad input (one-line message), 1 on an internal error or a failed check (a
@@ -86,6 +87,11 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("results", type=Path)
     p.add_argument("--out", type=Path, help="folder to write into (default: the results')")
 
+    p = sub.add_parser("merge", help="combine results tables of runs, shards or machines")
+    p.add_argument("sources", type=Path, nargs="+", help="results.csv files, run, sweep "
+                   "or merged folders")
+    p.add_argument("--out", type=Path, required=True, help="the new folder to write into")
+
     p = sub.add_parser("docs", help="put a paper suite's tables into a docs page")
     p.add_argument("folder", type=Path, help="the run folder of python -m bench suite=KIND")
     p.add_argument("--page", type=Path, default=Path("docs/papers.md"))
@@ -142,6 +148,8 @@ def run(args: argparse.Namespace) -> int:
         from reports.leaderboard import write_leaderboard  # loads matplotlib
         print(write_leaderboard(args.results, args.out)["md"].read_text())
         return 0
+    if args.command == "merge":
+        return show_merge(args)
     results = load_results(args.results)
     if args.write_baseline:
         print(regression.write_baseline(results, args.baseline, history.provenance(results)))
@@ -175,6 +183,18 @@ def show_history(args: argparse.Namespace) -> int:
           "No run checked against a baseline yet, so no speed spread: `python -m bench "
           "suite=nightly` records checked runs.")
     print(page)
+    return 0
+
+
+def show_merge(args: argparse.Namespace) -> int:
+    """Merge the sources into --out; print what was merged and what was kept apart."""
+    from reports.travel.merge import merge
+
+    done = merge(args.sources, args.out)
+    print(f"merged {done.rows} rows of {done.sources} sources into {done.folder / 'results.csv'}"
+          f" ({done.duplicates} duplicate rows kept once)")
+    for line in done.apart:
+        print(f"kept apart by machine: {line}")
     return 0
 
 

@@ -20,7 +20,6 @@ from __future__ import annotations
 import html
 import json
 import logging
-import os
 import platform
 import sqlite3
 from dataclasses import dataclass, field
@@ -31,7 +30,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from bench.kernel import git_output
+from bench.kernel import git_output, machine
 from bench.types import InputError
 from reports import regression
 from reports.regression import (ALL_DATASETS, TIME_RATIO, VERDICT_COLUMNS, Baseline,
@@ -80,24 +79,6 @@ CREATE TABLE IF NOT EXISTS culprits (run INTEGER NOT NULL REFERENCES runs(id),
     method TEXT, dataset TEXT, metric TEXT, commit_id TEXT, subject TEXT);
 UPDATE meta SET value = '2' WHERE key = 'schema'
 """
-
-
-def machine() -> dict:
-    """What identifies this machine for speed: host name, architecture, CPU count and
-    model, memory (GB)."""
-    model = platform.processor()
-    try:
-        with open("/proc/cpuinfo", encoding="utf-8") as fh:
-            model = next((ln.split(":", 1)[1] for ln in fh if ln.startswith("model name")),
-                         model)
-    except OSError:
-        pass
-    try:
-        memory = round(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2 ** 30)
-    except (ValueError, OSError, AttributeError):
-        memory = None
-    return {"node": platform.node(), "machine": platform.machine(), "cpus": os.cpu_count(),
-            "cpu": " ".join(str(model).split()), "memory_gb": memory}
 
 
 def same_machine(a: str | None, b: str | None) -> bool:
