@@ -6,7 +6,6 @@ turned into one line and exit status 2, like the harness's own input and config 
 from __future__ import annotations
 
 import os
-import re
 import sys
 
 # Raise Hydra's errors to us instead of printing them and exiting 1.
@@ -26,18 +25,13 @@ if __name__ == "__main__":  # before the imports below: the report's own start o
 
 import hydra  # noqa: E402
 from hydra.core.hydra_config import HydraConfig  # noqa: E402
-from hydra.errors import HydraException, MissingConfigException  # noqa: E402
+from hydra.errors import HydraException  # noqa: E402
 from hydra.types import RunMode  # noqa: E402
-from omegaconf import DictConfig, OmegaConf  # noqa: E402
+from omegaconf import DictConfig  # noqa: E402
 from omegaconf.errors import OmegaConfBaseException  # noqa: E402
 
 from bench.checks import check_own_packages  # noqa: E402
-
-
-# The run folder's name: the suite's, or the method's and the dataset's.
-OmegaConf.register_new_resolver(
-    "run_name", lambda method, dataset, suite=None: f"{suite}" if suite else f"{method}_{dataset}",
-    replace=True)
+from bench.hydraconf import one_line  # noqa: E402
 
 
 @hydra.main(version_base="1.3", config_path="conf", config_name="config")
@@ -50,21 +44,12 @@ def _task(cfg: DictConfig) -> int:
     return code
 
 
-def _one_line(exc: BaseException) -> str:
-    if isinstance(exc, MissingConfigException) and exc.missing_cfg_file:
-        group, _, name = exc.missing_cfg_file.rpartition("/")
-        if exc.options:
-            return f"unknown {group or 'config'} {name!r}; valid: {', '.join(exc.options)}"
-    text = " ".join(str(exc).split())
-    return re.sub(r"\s*Set the environment variable HYDRA_FULL_ERROR=1.*$", "", text)
-
-
 def cli() -> None:
     check_own_packages()
     try:
         _task()
     except (HydraException, OmegaConfBaseException) as exc:
-        print(f"error: {_one_line(exc)}", file=sys.stderr)
+        print(f"error: {one_line(exc)}", file=sys.stderr)
         sys.exit(2)
     except BrokenPipeError:  # the reader of stdout went away (`| head`): stop without a traceback
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())

@@ -251,7 +251,10 @@ def _no_recorded_data(root) -> str | None:
             "fetch all`, or point data_root=PATH or BENCH_DATA_ROOT at a copy")
 
 
-def main(cfg: DictConfig) -> int:
+def execute(cfg: DictConfig) -> int:
+    """Run the composed config (a cell or a suite) into Hydra's output folder; the exit
+    status. Raises HarnessError (bad input or configuration) with nothing half-made left
+    behind: a new run folder is removed, a resumed one keeps its own config."""
     out_dir = Path(HydraConfig.get().runtime.output_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     config = out_dir / "config.yaml"
@@ -263,7 +266,7 @@ def main(cfg: DictConfig) -> int:
         made.write_text(json.dumps(machine(), sort_keys=True) + "\n")
     try:
         return run_suite(cfg, out_dir) if cfg.get("suite") else run_single(cfg, out_dir)
-    except HarnessError as exc:
+    except HarnessError:
         if previous is not None:
             config.write_bytes(previous)  # e.g. a refused resume: the folder stays that run's
         elif not (out_dir / "results.csv").exists():
@@ -275,5 +278,13 @@ def main(cfg: DictConfig) -> int:
                 out_dir.rmdir()
             except OSError:  # the folder holds other files: not ours to remove
                 pass
+        raise
+
+
+def main(cfg: DictConfig) -> int:
+    """execute, with a HarnessError as one line on stderr and its exit status."""
+    try:
+        return execute(cfg)
+    except HarnessError as exc:
         print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
         return exc.exit_code  # in a sweep, the other cells go on
