@@ -10,9 +10,9 @@ are seeded, so a commit is judged exactly by rerunning only the trials that move
 each gives the good run's value again (to rounding, same status), bad otherwise.
 
 Reruns: one of tonight's commit, of the worst trial of each cell only, for the forensics
-(reports.forensics; it must give tonight's value again), one of the good commit (does it
-still give its recorded values?), then a search of the suspects as git bisect does it: a
-good commit clears itself and its ancestors, a bad one leaves only its own ancestors
+(reports.nightly.forensics; it must give tonight's value again), one of the good commit
+(does it still give its recorded values?), then a search of the suspects as git bisect does
+it: a good commit clears itself and its ancestors, a bad one leaves only its own ancestors
 suspect; each rerun is the commit that splits the suspects most evenly, ceil(log2 N) reruns
 for N commits in a line, and serves every cell whose suspects it splits. The culprit is the
 one suspect left: a bad commit whose parents are good. When it is a merge, each parent is
@@ -39,7 +39,7 @@ import pandas as pd
 import yaml
 
 from bench.types import InputError
-from reports import forensics, history, regression
+from reports.nightly import forensics, history, regression
 from reports.results import load_results
 
 #: The verdicts of the accuracy rows that are bisected.
@@ -168,7 +168,7 @@ def plan(folder: Path, store: Path | None = None, repo: Path | None = None) -> P
     """Everything a bisection of run folder `folder` needs, or InputError saying what is
     missing (no moved cell, no history, no good run, not a git checkout, a dirty run)."""
     from bench.kernel import cell_labels, suite_cells
-    from reports.regression import baseline_path
+    from reports.nightly.regression import baseline_path
     from omegaconf import OmegaConf
 
     folder = Path(folder)
@@ -395,8 +395,8 @@ def write(p: Plan, repo: Path, kept: Path) -> dict[str, str]:
     """The culprits into regression.csv, regression.md, the history store and its page,
     the forensics (folder `kept`) beside them, and report.html. Returns {cell name:
     "commit subject"}."""
-    from reports.regression import baseline_path
-    from reports.report import build
+    from reports.nightly.regression import baseline_path
+    from reports.pages.report import build
 
     named = {(c.method, c.dataset): p.commits[c.culprit] for c in p.cells}
     subjects = {c: subject(repo, c) for c in set(named.values())}
