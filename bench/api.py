@@ -135,7 +135,7 @@ def leaderboard(folder: str | Path) -> pd.DataFrame:
     """The leaderboard of a run, sweep or merged folder (`python -m reports leaderboard`,
     without writing its files): a row per dataset and method, scored on the common support
     where the folder has saved reconstructions, with its coverage and rank."""
-    from reports.leaderboard import leaderboard as board, saved_reconstructions
+    from reports.leaderboard.board import leaderboard as board, saved_reconstructions
     from reports.results import load_results
 
     folder = Path(folder)
@@ -147,7 +147,7 @@ def map(folder: str | Path) -> pd.DataFrame:  # noqa: A001 - the command's name
     """The map of a map run's folder (`python -m reports map`, without writing its files):
     a row per grid point and method with its mean, the difference to the point's best
     method with its interval, and the verdict."""
-    from reports.map import map_table
+    from reports.map.grid import map_table
     from reports.results import load_results
 
     return map_table(load_results(folder))
