@@ -12,6 +12,7 @@
     python -m reports bisect RUN_FOLDER [--history FILE] [--repo DIR]
     python -m reports leaderboard RESULTS [--out DIR]
     python -m reports merge RESULTS RESULTS ... --out DIR
+    python -m reports submit FOLDER --benchmark RUN_FOLDER
 
 RESULTS is a results.csv, a run folder or a sweep folder. Exit status 0 on success,
 2 on bad input (one-line message), 1 on an internal error or a failed check (a
@@ -92,6 +93,11 @@ def _parser() -> argparse.ArgumentParser:
                    "or merged folders")
     p.add_argument("--out", type=Path, required=True, help="the new folder to write into")
 
+    p = sub.add_parser("submit", help="enter a method that ran elsewhere, scored here")
+    p.add_argument("folder", type=Path, help="submission.yaml and one NPZ per sequence")
+    p.add_argument("--benchmark", type=Path, required=True,
+                   help="the run folder whose sequences it reconstructed (save=true)")
+
     p = sub.add_parser("docs", help="put a paper suite's tables into a docs page")
     p.add_argument("folder", type=Path, help="the run folder of python -m bench suite=KIND")
     p.add_argument("--page", type=Path, default=Path("docs/papers.md"))
@@ -150,6 +156,14 @@ def run(args: argparse.Namespace) -> int:
         return 0
     if args.command == "merge":
         return show_merge(args)
+    if args.command == "submit":
+        from reports.travel.submit import submit  # loads matplotlib
+
+        done = submit(args.folder, args.benchmark)
+        print(f"{done['method']}: {done['rows']} reconstructions scored and added; "
+              f"the leaderboard: {done['leaderboard']}")
+        print(done["leaderboard"].read_text())
+        return 0
     results = load_results(args.results)
     if args.write_baseline:
         print(regression.write_baseline(results, args.baseline, history.provenance(results)))

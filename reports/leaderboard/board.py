@@ -22,6 +22,7 @@ and on the common support, beside its coverage; and a ranking across the dataset
 """
 from __future__ import annotations
 
+import json
 import logging
 from pathlib import Path
 
@@ -41,16 +42,20 @@ FILES = {"csv": "leaderboard.csv", "md": "leaderboard.md", "profiles": "profiles
          "ranks": "ranks.csv", "plot": "profile.png"}
 COLUMNS = ("dataset", "method", "metric", "status", "reason", "score", "points",
            "points_total", "coverage", "frame_coverage", "common_score", "common_points",
-           "common_frames", "completeness", "auc", "mirror_ok", "rank")
+           "common_frames", "completeness", "auc", "mirror_ok", "submitted", "rank")
+#: The profile plot's line styles, one after another per method (with the colour cycle).
+LINE_STYLES = ("-", "--", "-.", ":")
 SHARES = ("coverage", "frame_coverage", "completeness", "auc")
-LEGEND = ("Lower is better. Each method is scored on the common support: the frames and "
+LEGEND = ("Lower is better; errors in the unit of the dataset's metric: shape_rms_mirror "
+          "in the object's RMS radii, truth_px and fit_px in pixels. Each method is scored on the common support: the frames and "
           "points that every method of the dataset which ran reconstructed "
           "(`common`: points scored of the dataset's); in brackets its coverage, the share of "
           "the dataset's points it reconstructed (under 100%: `partial`, it left frames or "
           "points out). `failed`: it ran and gave no result (the reason is in the full "
           "table); `-`: skipped (it cannot run on these data) or no score; `mirrored`: "
           "mirror_ok is false, the reversal was not resolved (shape_rms_mirror scores its "
-          "mirror image).")
+          "mirror image); `(submitted)`: a method that ran elsewhere, its reconstructions "
+          "scored here (python -m reports submit).")
 
 
 def saved_reconstructions(folder: str | Path) -> dict[str, list[Path]]:
@@ -180,10 +185,18 @@ def leaderboard(df: pd.DataFrame, saved: dict[str, list[Path]] | None = None) ->
                 "points_total": cell["points_total"].max(),
                 **{c: _mean_share(cell, c) for c in SHARES},
                 "common_score": value, "common_points": points, "common_frames": frames,
-                "mirror_ok": scored["mirror_ok"].mean() if len(scored) else np.nan})
+                "mirror_ok": scored["mirror_ok"].mean() if len(scored) else np.nan,
+                "submitted": bool(cell["run_params"].map(_submitted).any())})
     board = pd.DataFrame(rows, columns=list(COLUMNS))
     return board.assign(rank=ranked_values(board).groupby(board["dataset"], sort=False)
                         .rank(method="average"))
+
+
+def _submitted(run_params) -> bool:
+    """Whether a row's run_params (JSON text) mark it as a submission
+    (reports.travel.submit)."""
+    return isinstance(run_params, str) and '"submitted"' in run_params and bool(
+        json.loads(run_params).get("submitted"))
 
 
 def ranked_values(board: pd.DataFrame) -> pd.Series:
@@ -244,9 +257,12 @@ def profile_plot(table: pd.DataFrame, path: Path) -> Path:
     taus = table["tau"].to_numpy()
     right = taus.max() * 2 if len(taus) > 1 else 10.0
     x = np.append(taus, right)
-    for m in table.columns[1:]:
+    for i, m in enumerate(table.columns[1:]):
         y = table[m].to_numpy()
-        ax.step(x, np.append(y, y[-1]), where="post", label=m)
+        # a line style as well as a colour: profiles often run on top of each other, and
+        # the methods stay apart in grey print and for readers who do not tell colours apart
+        ax.step(x, np.append(y, y[-1]), where="post", label=m,
+                linestyle=LINE_STYLES[i % len(LINE_STYLES)], linewidth=1.6)
     ax.set_xscale("log")
     ax.set_xlim(1, right)
     ax.set_ylim(-0.02, 1.02)
@@ -279,7 +295,8 @@ def at_a_glance(board: pd.DataFrame) -> pd.DataFrame:
         total = drows["points_total"].max()
         rows.append({"dataset": dataset, "metric": drows["metric"].iloc[0],
                      "common": "-" if pd.isna(common) else f"{common:.0f}/{total:.0f}",
-                     **{r.method: _cell(r) for r in drows.itertuples()}})
+                     **{r.method + (" (submitted)" if r.submitted else ""): _cell(r)
+                        for r in drows.itertuples()}})
     return pd.DataFrame(rows).fillna("-")
 
 
