@@ -186,7 +186,8 @@ def leaderboard(df: pd.DataFrame, saved: dict[str, list[Path]] | None = None) ->
                 **{c: _mean_share(cell, c) for c in SHARES},
                 "common_score": value, "common_points": points, "common_frames": frames,
                 "mirror_ok": scored["mirror_ok"].mean() if len(scored) else np.nan,
-                "submitted": bool(cell["run_params"].map(_submitted).any())})
+                "submitted": "run_params" in cell and bool(cell["run_params"].map(
+                    _submitted).any())})
     board = pd.DataFrame(rows, columns=list(COLUMNS))
     return board.assign(rank=ranked_values(board).groupby(board["dataset"], sort=False)
                         .rank(method="average"))
@@ -285,6 +286,12 @@ def _cell(row) -> str:
     return f"{number(row.common_score)} ({row.coverage:.0%}{extra})"
 
 
+def shown_methods(board: pd.DataFrame) -> pd.Series:
+    """The methods' names as the tables show them: `NAME (submitted)` for a submission."""
+    return board["method"].where(~board["submitted"].astype(bool),
+                                 board["method"] + " (submitted)")
+
+
 def at_a_glance(board: pd.DataFrame) -> pd.DataFrame:
     """One row per dataset: its metric, the common points of its points and, per method,
     the common score with the coverage (_cell)."""
@@ -295,15 +302,15 @@ def at_a_glance(board: pd.DataFrame) -> pd.DataFrame:
         total = drows["points_total"].max()
         rows.append({"dataset": dataset, "metric": drows["metric"].iloc[0],
                      "common": "-" if pd.isna(common) else f"{common:.0f}/{total:.0f}",
-                     **{r.method + (" (submitted)" if r.submitted else ""): _cell(r)
-                        for r in drows.itertuples()}})
+                     **dict(zip(shown_methods(drows), map(_cell, drows.itertuples())))})
     return pd.DataFrame(rows).fillna("-")
 
 
 def full_table(board: pd.DataFrame) -> pd.DataFrame:
     """The leaderboard for reading: numbers to 4 digits, shares in percent, `failed` in the
     score of a failed method, `-` where nothing applies."""
-    out = board.drop(columns=["points_total", "common_frames"]).copy()
+    out = board.drop(columns=["points_total", "common_frames", "submitted"]).copy()
+    out["method"] = shown_methods(board)
     for col in ("score", "common_score", "mirror_ok"):
         out[col] = board[col].map(lambda v: "-" if pd.isna(v) else number(v))
     for col in ("points", "common_points", "rank"):
