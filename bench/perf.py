@@ -340,8 +340,8 @@ def suite_run(name: str, folder: Path, shards: int = 1, extra: list[str] = ()) -
     of its methods' `seconds` and of the harness's `prepare_seconds`; its exit status; and
     the seconds of building its report again in this process (the map's map.csv and
     map.html, or reports.report.build: tables, plots, report.html)."""
-    from reports.map import MAP_FILE, build_map
-    from reports.report import build as build_report
+    from reports.map.grid import MAP_FILE, build_map
+    from reports.pages.report import build as build_report
     from reports.results import load_results
 
     run = folder / f"suite-{name}"
