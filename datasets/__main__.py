@@ -1,18 +1,27 @@
-"""python -m datasets: fetch the recorded datasets, or list them (docs/fetching.md).
+"""python -m datasets: fetch the recorded datasets, list them (docs/fetching.md), or make
+a sequence file from images or a video (docs/datasets.md).
 
     python -m datasets fetch NAME ... | all  [--images] [--data-root PATH] [--retries N]
     python -m datasets list                   (or: python -m datasets fetch --list)
+    python -m datasets tracks FOLDER_OR_VIDEO --out SEQ.npz  [--matching ...] [--overlap N]
+                              [--min-views N] [--max-px PX] [--step K] [--max-frames N]
+                              [--cache DIR]
 
 Exit status 0 on success, 2 with one line on stderr for an unknown name, a failed or
-corrupted download, or an unwritable data root.
+corrupted download, an unwritable data root, or images that give no tracks.
 """
 from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import fields
+
+import numpy as np
 
 from bench.types import HarnessError
 from datasets.fetch import check_names, citations, data_root, fetch, files, missing, names
+from datasets.images import CACHE_ENV, MATCHING, Options, make_tracks
+from datasets.seqfile import save_sequence
 
 
 class _Parser(argparse.ArgumentParser):
@@ -35,7 +44,43 @@ def _parser() -> argparse.ArgumentParser:
     get.add_argument("--retries", type=int, default=2, help="retries per file (default 2)")
     for p in (get, sub.add_parser("list", help="name, size, fetched or not, citation")):
         p.add_argument("--data-root", help="default: BENCH_DATA_ROOT, else the per-user cache")
+    make = sub.add_parser("tracks", help="track points through a folder of images or a video "
+                          "and write the sequence file")
+    make.add_argument("source", metavar="FOLDER_OR_VIDEO")
+    make.add_argument("--out", required=True, help="the sequence file to write (.npz, or a "
+                      "CSV folder)")
+    default = Options()
+    make.add_argument("--matching", choices=MATCHING, default=default.matching,
+                      help="sequential: each frame with the next --overlap ones (ordered "
+                      "frames); exhaustive: every pair (small unordered sets)")
+    for flag, kind, text in (
+            ("--overlap", int, "frames matched after each frame (sequential)"),
+            ("--min-views", int, "frames a track must be seen in"),
+            ("--max-px", float, "distance in pixels within which the multi-view geometry "
+             "must explain an observation"),
+            ("--max-features", int, "SIFT keypoints per frame at most"),
+            ("--step", int, "a video: every step-th frame"),
+            ("--max-frames", int, "a video: at most this many frames"),
+            ("--seed", int, "seed of the geometric verification and the checks")):
+        key = flag[2:].replace("-", "_")
+        make.add_argument(flag, type=kind, default=getattr(default, key),
+                          help=f"{text} (default {getattr(default, key)})")
+    make.add_argument("--cache", help=f"cache folder (default: {CACHE_ENV}, else the "
+                      "per-user cache)")
+    make.add_argument("--no-progress", action="store_true", help="no progress bars")
     return parser
+
+
+def tracks(args) -> int:
+    options = Options(**{f.name: getattr(args, f.name) for f in fields(Options)})
+    seq = make_tracks(args.source, options, args.cache,
+                      progress=False if args.no_progress else None)
+    save_sequence(seq, args.out)
+    views = seq.observed().sum(axis=0)
+    print(f"{args.out}: {seq.frames} frames, {seq.points} tracks (seen in {np.median(views):g} "
+          f"frames on median, {views.max()} at most), image {seq.meta['image_size'][0]} x "
+          f"{seq.meta['image_size'][1]}; cached in {seq.meta['cache']}")
+    return 0
 
 
 def _size(entries) -> str:
@@ -61,8 +106,10 @@ def list_datasets(root) -> list[str]:
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    root = data_root(args.data_root)
     try:
+        if args.command == "tracks":
+            return tracks(args)
+        root = data_root(args.data_root)
         if args.command == "list" or args.list:
             print("\n".join(list_datasets(root)))
             return 0

@@ -8,6 +8,9 @@ NPZ (read with allow_pickle=False semantics; no pickle is ever unpickled): keys
 - `tracks_true` (M, N, 2): the noise-free true images of every point in every frame,
   seen or not (image truth, for `truth_px`);
 - `name`: a 0-d string;
+- `frame_names` (M,) strings: the image file of each frame, in frame order, and
+  `image_size` (2,): width and height in pixels (sequences made from images; they go to
+  `meta`);
 - `rec_points3d`, `rec_R`, `rec_t`, `rec_images`: the result part of a saved reconstruction
   (runner, `save=true`); accepted and ignored, so such files load as their sequence.
 
@@ -52,7 +55,9 @@ LIMIT_ENV = "BENCH_MAX_FILE_BYTES"
 CSV_ROW_BYTES = 320
 MAX_JSON_BYTES = 64 * 2**20
 
-NPZ_KEYS = ("tracks", "K", "principal_point", "points3d", "R", "t", "tracks_true", "name")
+NPZ_KEYS = ("tracks", "K", "principal_point", "points3d", "R", "t", "tracks_true", "name",
+            "frame_names", "image_size")
+TEXT_KEYS = {"name": (), "frame_names": (None,)}
 IGNORED_KEYS = ("rec_points3d", "rec_R", "rec_t", "rec_images")
 CAMERA_KEYS = ("K", "principal_point", "R", "t", "name")
 TRACKS_HEADER = ("frame", "point", "x", "y")
@@ -170,8 +175,20 @@ def _load_npz(path: str, limit: Budget) -> Sequence:
     if any(k in arrays for k in ("points3d", "R", "t", "tracks_true")):
         truth = Truth(arrays.get("points3d"), arrays.get("R"), arrays.get("t"),
                       arrays.get("tracks_true"))
-    return _sequence(path, name, arrays["tracks"], arrays.get("K"),
-                     arrays.get("principal_point"), truth, "npz")
+    seq = _sequence(path, name, arrays["tracks"], arrays.get("K"),
+                    arrays.get("principal_point"), truth, "npz")
+    if "frame_names" in arrays:
+        names = [str(n) for n in arrays["frame_names"]]
+        if len(names) != seq.frames:
+            raise _fail(path, f"frame_names: {len(names)} names for {seq.frames} frames")
+        seq.meta["frame_names"] = names
+    if "image_size" in arrays:
+        size = arrays["image_size"]
+        if size.shape != (2,) or not (size >= 1).all() or (size != np.round(size)).any():
+            raise _fail(path, f"image_size: expected (width, height), two positive integers, "
+                              f"found {size.tolist()}")
+        seq.meta["image_size"] = [int(v) for v in size]
+    return seq
 
 
 def read_npz(path: str, limit: Budget, keys: tuple[str, ...] = NPZ_KEYS,
@@ -225,9 +242,11 @@ def _read_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo, path: str, key: str
         if dtype.hasobject:
             raise _fail(path, f"{key}: holds Python objects (pickled data), which are never "
                               "loaded; store plain numeric arrays")
-        if key == "name":
-            if dtype.kind != "U" or shape != ():
-                raise _fail(path, f"name: expected a 0-d string, found dtype {dtype} shape {shape}")
+        if key in TEXT_KEYS:
+            want = TEXT_KEYS[key]
+            if dtype.kind != "U" or len(shape) != len(want):
+                what = "a 0-d string" if not want else "a 1-d array of strings"
+                raise _fail(path, f"{key}: expected {what}, found dtype {dtype} shape {shape}")
         elif dtype.kind not in "fiu":
             raise _fail(path, f"{key}: expected a numeric (float or integer) array, found dtype "
                               f"{dtype}")
@@ -236,7 +255,7 @@ def _read_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo, path: str, key: str
         count = math.prod(shape)
         nbytes = count * dtype.itemsize
         # as read, plus its float64 copy unless it is float64 already
-        need = nbytes + (0 if dtype == np.float64 or key == "name" else 8 * count)
+        need = nbytes + (0 if dtype == np.float64 or key in TEXT_KEYS else 8 * count)
         if need > limit.bytes:
             raise _fail(path, f"{key}: declared shape {shape} of {dtype} needs {_size(need)}, "
                               f"more than the {_size(max(limit.bytes, 0))} left under the limit "
@@ -258,7 +277,7 @@ def _read_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo, path: str, key: str
             raise _fail(path, f"{key}: unexpected data after the array")
     arr = np.frombuffer(data, dtype=dtype, count=count) if count else np.empty(0, dtype)
     arr = arr.reshape(shape, order="F" if fortran else "C")
-    return arr.copy() if key == "name" else arr.astype(np.float64, copy=False)
+    return arr.copy() if key in TEXT_KEYS else arr.astype(np.float64, copy=False)
 
 
 def _sequence(path: str, name: str, tracks, K, principal_point, truth: Truth | None,
@@ -522,6 +541,10 @@ def _arrays(sequence: Sequence) -> dict[str, np.ndarray]:
 def _save_npz(sequence: Sequence, path: str) -> None:
     arrays = _arrays(sequence)
     arrays["name"] = np.array(str(sequence.name))
+    if "frame_names" in sequence.meta:
+        arrays["frame_names"] = np.array([str(n) for n in sequence.meta["frame_names"]])
+    if "image_size" in sequence.meta:
+        arrays["image_size"] = np.asarray(sequence.meta["image_size"], dtype=np.float64)
     _write_atomic(path, "wb", lambda fh: np.savez(fh, **arrays))
 
 
@@ -568,6 +591,11 @@ def _track_rows(m: np.ndarray, n: np.ndarray, xy: np.ndarray) -> list[str]:
     rows = [",".join(TRACKS_HEADER)]
     rows += [f"{a},{b},{float(x)!r},{float(y)!r}" for a, b, (x, y) in zip(m, n, xy)]
     return rows
+
+
+def save_text(path: str | os.PathLike, text: str) -> None:
+    """Write a text file through a temporary file and a rename (nothing half-written)."""
+    _write_atomic(os.fspath(path), "w", lambda fh: fh.write(text))
 
 
 def _write_atomic(path: str, mode: str, write) -> None:

@@ -124,17 +124,20 @@ def triangulate(cameras: np.ndarray, tracks: np.ndarray) -> tuple[np.ndarray, np
     if len(few):
         raise InputError(f"track {int(few[0])} is seen in fewer than 2 views; it cannot be "
                          "triangulated")
-    N = tracks.shape[1]
-    X, err = np.empty((N, 3)), np.empty(N)
-    for n in range(N):
-        P, (x, y) = cameras[seen[:, n]], tracks[seen[:, n], n].T
-        A = np.concatenate([x[:, None] * P[:, 2] - P[:, 0], y[:, None] * P[:, 2] - P[:, 1]])
-        A /= np.linalg.norm(A, axis=1, keepdims=True)
-        h = np.linalg.svd(A)[2][-1]
-        X[n] = h[:3] / h[3]
-        proj = P @ h
-        d = proj[:, :2] / proj[:, 2:] - np.c_[x, y]
-        err[n] = np.sqrt((d * d).sum(axis=1).mean())
+    # all tracks at once: a track's rows of unseen views are zero, which leaves its null
+    # vector unchanged
+    x, y = (np.nan_to_num(tracks[..., i]).T[:, :, None] for i in (0, 1))
+    A = np.concatenate([x * cameras[None, :, 2] - cameras[None, :, 0],
+                        y * cameras[None, :, 2] - cameras[None, :, 1]], axis=1)  # (N, 2V, 4)
+    with np.errstate(invalid="ignore", divide="ignore"):  # the camera of an unseen view
+        A = np.where(np.tile(seen.T, 2)[..., None], A / np.linalg.norm(A, axis=2, keepdims=True),
+                     0.0)
+    h = np.linalg.svd(A, full_matrices=False)[2][:, -1]
+    X = h[:, :3] / h[:, 3:]
+    proj = np.einsum("vij,nj->vni", cameras, h)
+    with np.errstate(invalid="ignore"):
+        d = proj[..., :2] / proj[..., 2:] - tracks
+    err = np.sqrt(np.nanmean((d * d).sum(axis=2), axis=0))
     return X, err
 
 
