@@ -244,7 +244,7 @@ def _link(source: Path, entry: Path, stem: str, options: Options) -> None:
     seq = Sequence(source.stem if source.is_file() else source.name,
                    np.where(ok[..., None], tracks, np.nan)[:, keep],
                    principal_point=np.array([width / 2, height / 2]),
-                   meta={"frame_names": names, "image_size": [width, height]})
+                   meta={"frame_names": names}, image_size=(width, height))
     save_sequence(seq, entry / f"{stem}.npz")
     counts = {"keypoints": int(sum(len(k) for k in keypoints)), "verified_pairs": len(matches),
               "linked_tracks": int(tracks.shape[1]), "tracks": int(keep.sum()),
@@ -253,8 +253,9 @@ def _link(source: Path, entry: Path, stem: str, options: Options) -> None:
 
 
 def _sequence(source: Path, entry: Path, stem: str) -> Sequence:
-    """The cached sequence with its meta: `image_dir` (the frames as used: the folder, or for
-    a video the cached frames), `frame_names`, `image_size` [width, height],
+    """The cached sequence (its `image_size` set) with its meta: `image_dir` (the frames as
+    used: the folder, or for a video the cached frames), `frame_names`, `image_size`
+    [width, height],
     `colmap_database`, `cache` (the entry) and `made` (counts and times)."""
     seq = load_sequence(entry / f"{stem}.npz")
     made = json.loads((entry / "matched.json").read_text())
@@ -263,6 +264,7 @@ def _sequence(source: Path, entry: Path, stem: str) -> Sequence:
     for key in ("frame_names", "image_size"):
         made.pop(key)
     seq.meta.update(source=str(source), cache=str(entry), made=made,
+                    image_size=[int(v) for v in seq.image_size],
                     colmap_database=str(entry / "database.db"),
                     image_dir=str(source if image_dir is None else entry / image_dir))
     return seq

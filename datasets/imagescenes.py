@@ -141,10 +141,11 @@ class SceneImages(Tracking):
         if not scene.euclidean:
             images = np.stack([project(p, points) for p in P])
             return Sequence(self.scene, seq.tracks, principal_point=seq.principal_point,
-                            truth=Truth(images=images), meta=meta)
+                            truth=Truth(images=images), meta=meta, image_size=seq.image_size)
         K, R, t, points, reflected = metric_cameras(
             P, points, seq.observed(), [f"{scene.images}: frame {n}" for n in
                                         seq.meta["frame_names"]], folder)
         meta["world_reflected"] = reflected
         return Sequence(self.scene, seq.tracks, K, truth=Truth(
-            points, R, t, perspective_projection(points, R, t, K)), meta=meta)
+            points, R, t, perspective_projection(points, R, t, K)), meta=meta,
+            image_size=seq.image_size)

@@ -3,14 +3,15 @@
 NPZ (read with allow_pickle=False semantics; no pickle is ever unpickled): keys
 - `tracks` (M, N, 2) float pixels, NaN where a point is not seen (required);
 - `K` (3, 3) or (M, 3, 3) intrinsics; `principal_point` (2,) when only that is known;
+- `image_size` (2,): the images' width and height, px (true images outside them are
+  scored apart; without it every one counts as inside);
 - `points3d` (N, 3), `R` (M, 3, 3), `t` (M, 3): the truth, camera-from-world
   x_cam = R X + t;
 - `tracks_true` (M, N, 2): the noise-free true images of every point in every frame,
   seen or not (image truth, for `truth_px`);
 - `name`: a 0-d string;
-- `frame_names` (M,) strings: the image file of each frame, in frame order, and
-  `image_size` (2,): width and height in pixels (sequences made from images; they go to
-  `meta`);
+- `frame_names` (M,) strings: the image file of each frame, in frame order (sequences made
+  from images; read into `meta`);
 - `rec_points3d`, `rec_R`, `rec_t`, `rec_images`: the result part of a saved reconstruction
   (runner, `save=true`); accepted and ignored, so such files load as their sequence.
 
@@ -20,10 +21,10 @@ CSV: a folder (or its tracks file, any *.csv) holding
 - optional `tracks_true.csv`, header `frame,point,x,y`, one row per frame and point: the
   image truth;
 - optional `camera.json`, an object with `K`, and optionally `principal_point`, `R`,
-  `t`, `name` (arrays as nested lists).
+  `t`, `image_size`, `name` (arrays as nested lists).
 
-Saving then loading gives an identical sequence (tracks, K, principal point, truth and
-name, bit for bit; `meta` records where it was loaded from). Anything malformed raises
+Saving then loading gives an identical sequence (tracks, K, principal point, image size,
+truth and name, bit for bit; `meta` records where it was loaded from). Anything malformed raises
 bench.types.InputError with one line naming the file (and the line, for CSV) and what is
 wrong. Files are written to a temporary file in the same folder and then renamed, so a
 failure never leaves a half-written file.
@@ -55,11 +56,11 @@ LIMIT_ENV = "BENCH_MAX_FILE_BYTES"
 CSV_ROW_BYTES = 320
 MAX_JSON_BYTES = 64 * 2**20
 
-NPZ_KEYS = ("tracks", "K", "principal_point", "points3d", "R", "t", "tracks_true", "name",
-            "frame_names", "image_size")
+NPZ_KEYS = ("tracks", "K", "principal_point", "image_size", "points3d", "R", "t", "tracks_true",
+            "name", "frame_names")
 TEXT_KEYS = {"name": (), "frame_names": (None,)}
 IGNORED_KEYS = ("rec_points3d", "rec_R", "rec_t", "rec_images")
-CAMERA_KEYS = ("K", "principal_point", "R", "t", "name")
+CAMERA_KEYS = ("K", "principal_point", "image_size", "R", "t", "name")
 TRACKS_HEADER = ("frame", "point", "x", "y")
 POINTS_HEADER = ("point", "X", "Y", "Z")
 
@@ -176,18 +177,12 @@ def _load_npz(path: str, limit: Budget) -> Sequence:
         truth = Truth(arrays.get("points3d"), arrays.get("R"), arrays.get("t"),
                       arrays.get("tracks_true"))
     seq = _sequence(path, name, arrays["tracks"], arrays.get("K"),
-                    arrays.get("principal_point"), truth, "npz")
+                    arrays.get("principal_point"), truth, "npz", arrays.get("image_size"))
     if "frame_names" in arrays:
         names = [str(n) for n in arrays["frame_names"]]
         if len(names) != seq.frames:
             raise _fail(path, f"frame_names: {len(names)} names for {seq.frames} frames")
         seq.meta["frame_names"] = names
-    if "image_size" in arrays:
-        size = arrays["image_size"]
-        if size.shape != (2,) or not (size >= 1).all() or (size != np.round(size)).any():
-            raise _fail(path, f"image_size: expected (width, height), two positive integers, "
-                              f"found {size.tolist()}")
-        seq.meta["image_size"] = [int(v) for v in size]
     return seq
 
 
@@ -281,11 +276,11 @@ def _read_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo, path: str, key: str
 
 
 def _sequence(path: str, name: str, tracks, K, principal_point, truth: Truth | None,
-              fmt: str) -> Sequence:
+              fmt: str, image_size) -> Sequence:
     """Build and validate the Sequence; errors name the file."""
     try:
         seq = Sequence(name, tracks, K, principal_point, truth,
-                       meta={"source": path, "format": fmt})
+                       meta={"source": path, "format": fmt}, image_size=image_size)
     except InputError as exc:
         raise _fail(path, str(exc)) from None
     if seq.truth is not None and seq.truth.R is not None:
@@ -409,8 +404,8 @@ def _read_camera(path: str) -> dict:
     if "name" in cam and not isinstance(cam["name"], str):
         raise _fail(path, f"name must be a string, found {type(cam['name']).__name__}")
     out = {"name": cam.get("name")}
-    shapes = {"principal_point": (2,), "R": (None, 3, 3), "t": (None, 3)}
-    for key in ("K", "principal_point", "R", "t"):
+    shapes = {"principal_point": (2,), "image_size": (2,), "R": (None, 3, 3), "t": (None, 3)}
+    for key in ("K", "principal_point", "image_size", "R", "t"):
         if key in cam:
             shape = shapes.get(key) or ((None, 3, 3) if _depth(cam[key]) == 3 else (3, 3))
             try:
@@ -487,7 +482,7 @@ def _load_csv(tracks_path: str, limit: Budget) -> Sequence:
     if name is None:
         name = os.path.basename(os.path.abspath(folder))
     return _sequence(tracks_path, name, tracks, cam.get("K"), cam.get("principal_point"),
-                     truth, "csv")
+                     truth, "csv", cam.get("image_size"))
 
 
 def _read_images(path: str, M: int, N: int, limit: Budget) -> np.ndarray | None:
@@ -531,7 +526,7 @@ def _arrays(sequence: Sequence) -> dict[str, np.ndarray]:
     out = {"tracks": sequence.tracks}
     tr = sequence.truth or Truth()
     for key, value in (("K", sequence.K), ("principal_point", sequence.principal_point),
-                       ("points3d", tr.points), ("R", tr.R), ("t", tr.t),
+                       ("image_size", sequence.image_size), ("points3d", tr.points), ("R", tr.R), ("t", tr.t),
                        ("tracks_true", tr.images)):
         if value is not None:
             out[key] = np.asarray(value, dtype=np.float64)
@@ -543,8 +538,6 @@ def _save_npz(sequence: Sequence, path: str) -> None:
     arrays["name"] = np.array(str(sequence.name))
     if "frame_names" in sequence.meta:
         arrays["frame_names"] = np.array([str(n) for n in sequence.meta["frame_names"]])
-    if "image_size" in sequence.meta:
-        arrays["image_size"] = np.asarray(sequence.meta["image_size"], dtype=np.float64)
     _write_atomic(path, "wb", lambda fh: np.savez(fh, **arrays))
 
 

@@ -116,12 +116,12 @@ def test_the_sequence_file_keeps_frame_names_and_image_size(tmp_path):
     _, tracks = _scene(rng, M=4, N=10)
     from bench.types import Sequence
 
-    seq = Sequence("s", tracks, meta={"frame_names": ["b.png", "a.png", "c.png", "d.png"],
-                                      "image_size": [640, 480]})
+    seq = Sequence("s", tracks, meta={"frame_names": ["b.png", "a.png", "c.png", "d.png"]},
+                   image_size=(640, 480))
     save_sequence(seq, tmp_path / "s.npz")
     back = load_sequence(tmp_path / "s.npz")
     assert back.meta["frame_names"] == ["b.png", "a.png", "c.png", "d.png"]
-    assert back.meta["image_size"] == [640, 480]
+    assert back.image_size == (640, 480)
     np.testing.assert_array_equal(back.tracks, tracks)
 
 
@@ -159,6 +159,7 @@ def test_the_image_made_sequence_carries_what_the_mapper_needs(house, data_root)
     meta = house.meta
     names = [f"house.{k:03d}.pgm" for k in range(10)]
     assert meta["frame_names"] == names and meta["image_size"] == [768, 576]
+    assert house.image_size == (768, 576)
     assert Path(meta["image_dir"]) == (Path(data_root) / HOUSE).resolve()
     with pycolmap.Database.open(meta["colmap_database"]) as db:
         assert sorted(im.name for im in db.read_all_images()) == names
