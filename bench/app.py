@@ -24,6 +24,7 @@ from bench import reportproc
 from bench.cache import SuiteCache
 from bench.checks import import_target
 from bench.kernel import MACHINE_FILE, cell_labels, label, machine, suite_cells
+from bench.looks import Looks, looks_of
 from bench.records import ResultsFile
 from bench.runner import run_cell
 from bench.types import ConfigError, HarnessError
@@ -242,6 +243,7 @@ def run_suite(cfg: DictConfig, out_dir: Path) -> int:
     suite = cfg.suite
     thresholds(suite)
     allowed_missing(suite)
+    looks = looks_of(suite)
     results = ResultsFile(out_dir / "results.csv")
     # Command-line overrides apply to every cell, except the choices the cells make; the
     # search path too, for the configs it adds.
@@ -260,20 +262,34 @@ def run_suite(cfg: DictConfig, out_dir: Path) -> int:
             raise ConfigError(empty)
         log.warning("the recorded cells do not run: %s", empty)
     configs, cache = CellConfigs(base), SuiteCache()
-    for i, (overrides, trials, recorded) in enumerate(cells, 1):
+
+    def run(i: int, cell: tuple, trials: int, more: bool = False) -> list:
+        """Cell number i to `trials` trials (more: after those of an earlier look); its
+        new records."""
+        overrides, _, recorded = cell
         m, d = cell_labels(overrides)
         if recorded and empty:
             not_run[(m, d)] = empty
-            continue
-        log.info("[%d/%d] %s on %s", i, len(cells), m, d)
+            return []
+        log.info("[%d/%d] %s on %s%s", i, len(cells), m, d,
+                 f" (to {trials} trials)" if more else "")
         try:
-            run_cell(configs(overrides + [f"trials={trials}"]), m, d, results, out_dir,
-                     configs.method, cache)
+            return run_cell(configs(overrides + [f"trials={trials}"]
+                                    + (["resume=true"] if more else [])),
+                            m, d, results, out_dir, configs.method, cache)
         except ConfigError as exc:
             if not recorded:
                 raise
             not_run[(m, d)] = " ".join(str(exc).split())
             log.warning("%s on %s did not run: %s", m, d, not_run[(m, d)])
+            return []
+
+    if looks is None:
+        for i, cell in enumerate(cells, 1):
+            run(i, cell, cell[1])
+    else:
+        Looks(looks, results.path if cfg.resume else None).run_groups(
+            groups, run, lambda cell: cell_labels(cell[0]))
     ran = (out_dir / "results.csv").exists()
     if not ran and shard is None:
         raise ConfigError(f"no cell of suite {suite.get('name', '')} ran; the first said: "

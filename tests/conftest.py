@@ -31,7 +31,7 @@ def pytest_collection_modifyitems(items):
 
 
 #: The small map grid as the tests run it (tests/test_map.py, tests/test_slurm.py).
-SMALL_MAP = ["suite=map", "suite.grid=small", "suite.trials=4"]
+SMALL_MAP = ["suite=map", "suite.grid=small", "suite.trials=4", "suite.looks=null"]
 
 
 @pytest.fixture(scope="session")

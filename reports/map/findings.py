@@ -161,9 +161,10 @@ def page(df: pd.DataFrame, table: pd.DataFrame, rel: float, floor: float,
     command = COMMAND
     run = RUN if grid == "default" else RUN.replace("suite=map", f"suite=map suite.grid={grid}")
     points = table.drop_duplicates(list(grid_map.AXES))
-    trials = int(table["trials"].max())
+    looks = table.groupby(list(grid_map.AXES))["trials"].max().value_counts().sort_index()
+    open_pairs = int((table["verdict"] == "inconclusive").sum())
     axes = "\n".join(f"- `{a}`: {_values(grid_map._levels(points, a))}" for a in grid_map.AXES)
-    seconds = df["seconds"].sum()
+    seconds, prepared = df["seconds"].sum(), df["prepare_seconds"].sum()
     methods = ", ".join(dict.fromkeys(table["method"]))
     # the claims
     it, para, sym, weak, orth = "affine_iterative", "para", "symmetric", "weak", "orthographic"
@@ -190,8 +191,8 @@ def page(df: pd.DataFrame, table: pd.DataFrame, rel: float, floor: float,
         "(`missing=complete`). At each grid point the method with the lowest mean "
         "`shape_rms_mirror` is `best` (a failure counting as an infinite error), and every "
         "other method is `equivalent`, `worse` or `inconclusive` by the paired bootstrap "
-        "of its difference to the best against a minimum effect of "
-        f"{rel:g} x the best's mean + {floor:g}, or `failed` when it gave no shape "
+        f"interval ({grid_map.LEVEL:.1%}) of its difference to the best against a minimum "
+        f"effect of {rel:g} x the best's mean + {floor:g}, or `failed` when it gave no shape "
         "(`reports/map/grid.py`).\n",
         f"This page is generated from a run of the `{grid}` grid by the second of these "
         "commands (the first is the map sharded over two local processes; on a Slurm "
@@ -204,9 +205,13 @@ def page(df: pd.DataFrame, table: pd.DataFrame, rel: float, floor: float,
            "that made this page; for it, run the first command without "
            f"`suite.grid={grid}`.") + "\n",
         f"```\n{run}\n{command}\n```\n",
-        f"The grid: {len(points)} grid points, {trials} paired trials each, 11 frames of "
-        f"50 points, a 600 x 600 image; the methods' own time (`seconds`) summed to "
-        f"{seconds:.0f} s.\n",
+        f"The grid: {len(points)} grid points ("
+        + ", ".join(f"{n} with {int(k)} paired trials" for k, n in looks.items())
+        + "), 11 frames of 50 points, a 600 x 600 image; the methods' own time (`seconds`) "
+        f"summed to {seconds:.0f} s and the harness's per-trial preparation "
+        f"(`prepare_seconds`) to {prepared:.0f} s. {open_pairs} of the {len(table)} "
+        f"(grid point, method) pairs ({open_pairs / max(len(table), 1):.1%}) stayed "
+        "`inconclusive`; map.html shows where.\n",
         f"{axes}\n",
         "`depth_ratio` is the centroid's closest depth over the object's diameter (about 1: "
         "strong perspective; 80: the weak-perspective limit); the focal length grows with "
@@ -214,6 +219,21 @@ def page(df: pd.DataFrame, table: pd.DataFrame, rel: float, floor: float,
         "so only the perspective changes, not the noise against the image. `offset` is the "
         "centroid's image off the principal point in image half-widths; on approach and "
         "lateral it moves across by 0.8 half-widths, perpendicular to the offset.\n",
+        "## How many trials\n",
+        "A grid point runs its methods and the bound on 16 paired trials; where a method is "
+        "still `inconclusive` against the best, all of them run on to 32 trials, and from "
+        "there to 64 (`looks: [16, 32, 64]` in `bench/conf/suite/map.yaml`, `bench/looks.py`). "
+        "The verdicts of every look use intervals at "
+        f"1 - {grid_map.ALPHA:g} / {grid_map.LOOKS} = {grid_map.LEVEL:.1%}: the chance that "
+        "any of a point's three looks has an interval that misses the true difference is "
+        f"then at most {grid_map.ALPHA:g} (a union bound), and a verdict is wrong (`worse` "
+        "where the difference is within the minimum effect, `equivalent` where it is not) "
+        "only when its interval missed, whichever look the point stopped at. On seeded "
+        "cases with a known answer (`tests/test_looks.py`: 300 points each, differences of "
+        "0, 1, 1.2 and 2 minimum effects) the wrong verdicts stay within that rate: 3.7% "
+        "`worse` at a difference of exactly one minimum effect, 1% `equivalent` at 1.2. A "
+        "difference right at the minimum effect stays `inconclusive` at any number of "
+        "trials; those are the pairs left open below.\n",
         "## Where each model wins\n",
         "Grid points per method and verdict, and the method's median and 90th-percentile "
         "`ml_ratio` (its error over the bound's on the same trial):\n",
@@ -266,11 +286,13 @@ def page(df: pd.DataFrame, table: pd.DataFrame, rel: float, floor: float,
         "## map.csv and map.html\n",
         "`map.csv` has one row per grid point and method: the axes, `trials`, `failed`, "
         "`mean`, `ci_low`, `ci_high` (its bootstrap 95% interval), `diff`, `diff_low`, "
-        "`diff_high` (the paired difference to the best and its interval), `min_effect`, "
+        f"`diff_high` (the paired difference to the best and its {grid_map.LEVEL:.1%} "
+        "interval), `min_effect`, "
         "`ml_ratio` and `verdict`. `map.html` has the winner maps (the best method over two "
         "axes at a time, small multiples over the others; lighter and hatched where "
         "another method is equivalent, whose lower-case letters follow the best's), and "
-        "heat maps of each method's `ml_ratio` and failure rate. `python -m reports map "
+        "heat maps of each method's `ml_ratio`, failure rate and share of grid points left "
+        "`inconclusive`. `python -m reports map "
         "FOLDER` rebuilds both from the results of a run or sweep folder.\n",
     ]
     return "\n".join(_wrapped(text) for text in sections)

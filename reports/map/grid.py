@@ -13,15 +13,16 @@ point and method (map.csv, COLUMNS):
   runs once per trial, as its own cells, instead of once per method);
 - verdict: `best` for the method with the lowest mean (fewest failures first, then the
   lowest mean), exactly one per grid point where any method gave a shape; every other
-  method by the paired bootstrap of its difference to the best on the shared trials
-  (reports.compare) against the minimum effect e = RELATIVE x the best's mean + FLOOR:
-  `equivalent` (the interval within +-e), `worse` (above +e), `inconclusive` (neither);
-  `failed` when no trial of the method gave a shape.
+  method by the paired bootstrap interval (at LEVEL) of its difference to the best on
+  the shared trials (reports.compare) against the minimum effect e = RELATIVE x the
+  best's mean + FLOOR: `equivalent` (the interval within +-e), `worse` (above +e),
+  `inconclusive` (neither); `failed` when no trial of the method gave a shape. A map run
+  adds trials to a grid point while a verdict there is open (bench.looks, open_verdicts).
 
 The pictures (map.html): the winner maps (the best method per grid point over two axes,
 small multiples over the others; lighter and hatched where another method is
-equivalent, the letters naming them), and heat maps of each method's ml_ratio and
-failure rate.
+equivalent, the letters naming them), and heat maps of each method's ml_ratio, failure
+rate and share of grid points left inconclusive.
 """
 from __future__ import annotations
 
@@ -48,6 +49,13 @@ COLUMNS = [*AXES, "method", "trials", "failed", "mean", "ci_low", "ci_high", "di
 METRIC = "shape_rms_mirror"
 RELATIVE = 0.05
 FLOOR = 0.0002
+#: The error rate of a verdict (worse or equivalent where it is not so) that the map keeps:
+#: a run may look at a grid point's trials up to LOOKS times (suite.looks, bench.looks),
+#: so each difference interval is at LEVEL = 1 - ALPHA / LOOKS (a union bound: the chance
+#: that any of the looks' intervals misses the true difference is at most ALPHA).
+ALPHA = 0.05
+LOOKS = 3
+LEVEL = 1 - ALPHA / LOOKS
 #: The bootstrap draws this many values at a time (samples x trials x resamples).
 CHUNK = 4_000_000
 MAP_FILE = "map.csv"
@@ -76,9 +84,14 @@ def bound_rows(df: pd.DataFrame) -> pd.Series:
     out = pd.Series(False, index=df.index)
     for m, text, p in zip(first["method"].tolist(), first["method_params"].tolist(),
                           _params(first, "method_params")):
-        if p.get("mode") == "bound" and m.split("[", 1)[0] == "colmap":
+        if is_bound(m, p):
             out |= (df["method"] == m) & (df["method_params"] == text)
     return out
+
+
+def is_bound(method: str, params: dict) -> bool:
+    """Whether a method label and its parameters are COLMAP's bound (colmap, mode=bound)."""
+    return params.get("mode") == "bound" and method.split("[", 1)[0] == "colmap"
 
 
 def grid_points(df: pd.DataFrame) -> pd.DataFrame:
@@ -116,9 +129,10 @@ def pair(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _intervals(samples: list[tuple[np.ndarray, np.ndarray]], resamples: int,
-               seed: int) -> list[tuple[float, float]]:
-    """The bootstrap 95% interval of the mean of each (c, f) sample, each as stats.mean_ci
-    of it alone; the samples of one length are drawn together, CHUNK values at a time."""
+               seed: int, level: float = 0.95) -> list[tuple[float, float]]:
+    """The bootstrap interval (at `level`) of the mean of each (c, f) sample, each as
+    stats.mean_ci of it alone; the samples of one length are drawn together, CHUNK values
+    at a time."""
     out = [(np.nan, np.nan)] * len(samples)
     lengths = np.array([len(c) for c, _ in samples], dtype=int)
     for n in np.unique(lengths[lengths > 0]):
@@ -127,19 +141,21 @@ def _intervals(samples: list[tuple[np.ndarray, np.ndarray]], resamples: int,
         for chunk in (ks[i:i + size] for i in range(0, len(ks), size)):
             c = np.stack([samples[k][0] for k in chunk])
             f = np.stack([samples[k][1] for k in chunk])
-            low, high = stats.mean_ci([(c, f)], 0.95, resamples, seed)
+            low, high = stats.mean_ci([(c, f)], level, resamples, seed)
             for k, lo, hi in zip(chunk, low, high):
                 out[k] = (float(lo), float(hi))
     return out
 
 
 def differences(pairs: list[tuple[np.ndarray, np.ndarray]], min_effects: list[float],
-                resamples: int = stats.RESAMPLES, seed: int = stats.SEED) -> list[dict]:
-    """Per paired difference a - b ((c, f) parts, from `pair`): its mean, bootstrap 95%
-    interval and verdict (reports.compare: better, worse, equivalent, inconclusive)
-    against its minimum effect."""
+                resamples: int = stats.RESAMPLES, seed: int = stats.SEED,
+                level: float = LEVEL) -> list[dict]:
+    """Per paired difference a - b ((c, f) parts, from `pair`): its mean, bootstrap
+    interval (at `level`) and verdict (reports.compare: better, worse, equivalent,
+    inconclusive) against its minimum effect."""
     out = []
-    for (c, f), (low, high), e in zip(pairs, _intervals(pairs, resamples, seed), min_effects):
+    for (c, f), (low, high), e in zip(pairs, _intervals(pairs, resamples, seed, level),
+                                      min_effects):
         out.append({"diff": float(stats.limit(c.sum(), f.mean())) if len(c) else np.nan,
                     "diff_low": low, "diff_high": high, "verdict": verdict(low, high, e)})
     return out
@@ -179,6 +195,24 @@ def _point(values: np.ndarray, methods: list[str], bound: np.ndarray, rel: float
         r["min_effect"] = e
     return rows, parts, [(rows[j], pair(values[:, j], values[:, best])) for j in ran
                          if j != best]
+
+
+def point_verdicts(values: np.ndarray, rel: float = RELATIVE, floor: float = FLOOR,
+                   resamples: int = stats.RESAMPLES, seed: int = stats.SEED) -> list[str]:
+    """The verdict of each method of one grid point, as map_table gives it: values
+    (trials, methods) of METRIC, inf for a failed trial, NaN where a method has no trial."""
+    rows, _, against = _point(values, list(range(values.shape[1])),
+                              np.full(len(values), np.nan), rel, floor)
+    found = differences([d for _, d in against], [r["min_effect"] for r, _ in against],
+                        resamples, seed)
+    for (r, _), d in zip(against, found):
+        r["verdict"] = d["verdict"] if d["verdict"] in ("equivalent", "worse") else "inconclusive"
+    return [r["verdict"] for r in rows]
+
+
+def open_verdicts(values: np.ndarray, rel: float = RELATIVE, floor: float = FLOOR) -> int:
+    """How many methods of one grid point are `inconclusive` (point_verdicts)."""
+    return point_verdicts(values, rel, floor).count("inconclusive")
 
 
 def point_values(df: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame, pd.Series]:
@@ -332,20 +366,23 @@ def winner_figure(table: pd.DataFrame, x: str, y: str) -> Multiples:
 
 def _heat_values(table: pd.DataFrame, column: str, x: str, y: str) -> pd.Series:
     """Each method's `column` per (method, motion, y, x), pooled over the other axes:
-    ml_ratio's geometric mean over its positive values, or the failure rate (failed
-    trials over trials)."""
+    ml_ratio's geometric mean over its positive values, the failure rate (failed trials
+    over trials), or (inconclusive) the share of the grid points where it is inconclusive."""
     keys = [table[k] for k in ("method", "motion", y, x)]
     if column == "ml_ratio":
         v = table["ml_ratio"]
         return np.exp(np.log(v.where(np.isfinite(v) & (v > 0))).groupby(keys).mean())
+    if column == "inconclusive":
+        return (table["verdict"] == "inconclusive").groupby(keys).mean()
     sums = table[["failed", "trials"]].groupby(keys).sum()
     return (sums["failed"] / sums["trials"]).where(sums["trials"] > 0)
 
 
 def heat_figure(table: pd.DataFrame, column: str, x: str = "depth_ratio",
                 y: str = "noise") -> Multiples:
-    """Each method's `column` (ml_ratio: geometric mean; failure rate: mean) over axes x
-    and y, a panel per method (columns) and motion (rows), pooled over the other axes."""
+    """Each method's `column` (ml_ratio: geometric mean; failed: the failure rate;
+    inconclusive: the share of grid points with that verdict) over axes x and y, a panel
+    per method (columns) and motion (rows), pooled over the other axes."""
     from matplotlib.colors import LogNorm, Normalize
 
     methods = list(dict.fromkeys(table["method"]))
@@ -376,8 +413,9 @@ def heat_figure(table: pd.DataFrame, column: str, x: str = "depth_ratio",
     grid.frames(titles, [_tick(v) for v in xs], [_tick(v) for v in ys], x, y)
     width, height = grid.fig.get_size_inches()
     bar = grid.fig.add_axes((1 - (right - 0.35) / width, 0.2, 0.15 / width, 0.6))
-    grid.fig.colorbar(faces, cax=bar,
-                      label="ml_ratio (geometric mean)" if ratio else "failure rate")
+    grid.fig.colorbar(faces, cax=bar, label={"ml_ratio": "ml_ratio (geometric mean)",
+                                             "failed": "failure rate"}.get(
+                                                 column, "share of grid points inconclusive"))
     return grid
 
 
@@ -441,6 +479,8 @@ def figures(table: pd.DataFrame) -> list[tuple[str, bytes]]:
     out.append(("ml_ratio: each method's error over the ML bound's",
                 _png(heat_figure(table, "ml_ratio").fig)))
     out.append(("Failure rate", _png(heat_figure(table, "failed").fig)))
+    out.append(("Where a verdict stayed inconclusive (after the last look)",
+                _png(heat_figure(table, "inconclusive").fig)))
     return out
 
 

@@ -9,7 +9,9 @@
 #   python -m bench suite=map suite.grid=small    8 points, a first look
 name: map
 map: true              # a map: map.csv and map.html (reports.map.grid) instead of the cell report
-trials: 8
+trials: 16
+looks: [16, 32, 64]  # a grid point with a verdict still open runs on to the next
+                     # (bench.looks); null: `trials` trials at every grid point
 grid: default      # default | medium | small (grids below)
 methods: [orthographic, weak, para, symmetric, affine_iterative]
 grids:

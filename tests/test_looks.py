@@ -1,0 +1,100 @@
+"""The map's stopping rule (bench.looks): more trials only where a verdict is open, and
+a wrong verdict at most as often as reports.map.ALPHA, on seeded cases whose answer is known."""
+import csv
+
+import numpy as np
+import pytest
+
+from bench.looks import Looks, looks_of
+from bench.records import Record, ResultsFile
+from bench.types import ConfigError
+from reports.map.grid import ALPHA, point_verdicts
+
+LOOKS = [16, 32, 64]
+NOISE = 0.08  # of a trial's paired difference; the best's errors are about 1
+EFFECT = 0.05 * 1.0 + 0.0002  # the minimum effect against a best of mean 1 (reports.map)
+REPEATS = 300
+
+
+def draws(diff: float, rng: np.random.Generator) -> dict:
+    """64 trials of the best `a` (mean 1) and of `b`, b - a = diff + noise per trial."""
+    a = 1.0 + 0.1 * rng.standard_normal(64)
+    return {"a": a, "b": a + diff + NOISE * rng.standard_normal(64)}
+
+
+def run_point(values: dict) -> tuple[list[str], int]:
+    """The verdicts of one grid point run by Looks, and the trials it stopped at."""
+    made = {m: 0 for m in values}
+
+    def run(i, cell, trials, more):
+        m = cell[0][0].split("=")[1]
+        new = [Record(method=m, dataset="g", trial=k, seed=0, shape_rms_mirror=values[m][k])
+               for k in range(made[m], trials)]
+        made[m] = max(made[m], trials)
+        return new
+
+    cells = [([f"method={m}", "dataset=g"], LOOKS[0], False) for m in values]
+    Looks(LOOKS).run_groups([cells], run, lambda c: (c[0][0].split("=")[1], "g"))
+    n = made["a"]
+    return point_verdicts(np.column_stack([values[m][:n] for m in values])), n
+
+
+@pytest.mark.parametrize("diff, wrong", [(0.0, "worse"), (EFFECT, "worse"),
+                                         (2 * EFFECT, "equivalent"),
+                                         (1.2 * EFFECT, "equivalent")])
+def test_a_wrong_verdict_is_at_most_as_frequent_as_the_stated_error_rate(diff, wrong):
+    rng = np.random.default_rng(7)
+    # the verdict of the method that is not `best` (b, but for a few draws of small diff)
+    verdicts = [next(v for v in run_point(draws(diff, rng))[0] if v != "best")
+                for _ in range(REPEATS)]
+    rate = verdicts.count(wrong) / REPEATS
+    # ALPHA plus two binomial standard errors of a 300-draw estimate
+    assert rate <= ALPHA + 2 * np.sqrt(ALPHA * (1 - ALPHA) / REPEATS), rate
+
+
+def test_more_trials_run_only_where_a_verdict_is_open_and_settle_most_of_them():
+    rng = np.random.default_rng(11)
+    points = [draws(2 * EFFECT, rng) for _ in range(100)]
+    runs = [run_point(d) for d in points]
+    stops = [n for _, n in runs]
+    assert set(stops) <= set(LOOKS) and stops.count(16) > 0 and max(stops) > 16
+    # a point stops early only when nothing is open there
+    assert all(v[1] != "inconclusive" for v, n in runs if n < LOOKS[-1])
+    first = [point_verdicts(np.column_stack([d["a"][:16], d["b"][:16]]))[1] for d in points]
+    assert sum(v[1] == "inconclusive" for v, _ in runs) < first.count("inconclusive")
+
+
+def test_looks_must_be_up_to_three_increasing_trial_counts():
+    assert looks_of({"looks": [16, 32, 64]}) == [16, 32, 64] and looks_of({}) is None
+    for bad in ([32, 16], [1, 8], [8, 16, 32, 64], [], [8, 8]):
+        with pytest.raises(ConfigError, match="suite.looks="):
+            looks_of({"looks": bad})
+
+
+def test_a_resumed_map_judges_its_stored_rows_as_the_run_that_made_them(tmp_path):
+    values = draws(1.5 * EFFECT, np.random.default_rng(3))
+    results = ResultsFile(tmp_path / "results.csv")
+    asked = []
+
+    def run(i, cell, trials, more, stored=()):
+        """run_cell's resume: only the trials not in results.csv yet are made."""
+        m = cell[0][0].split("=")[1]
+        asked.append((m, trials))
+        new = [Record(method=m, dataset="g", trial=k, seed=0,
+                      shape_rms_mirror=float(values[m][k]))
+               for k in range(trials) if (m, k) not in stored]
+        for r in new:
+            results.append(r)
+        return new
+
+    cells = [([f"method={m}", "dataset=g"], LOOKS[0], False) for m in values]
+    keys = lambda c: (c[0][0].split("=")[1], "g")  # noqa: E731
+    Looks(LOOKS).run_groups([cells], run, keys)
+    with open(results.path, newline="") as fh:
+        made = {(r["method"], int(r["trial"])) for r in csv.DictReader(fh)}
+    first = list(asked)
+    assert first[-1][1] > LOOKS[0]  # this point needed more than one look
+    asked.clear()
+    Looks(LOOKS, results.path).run_groups(
+        [cells], lambda i, c, t, more: run(i, c, t, more, made), keys)
+    assert asked == first  # the same looks, decided from the stored rows
