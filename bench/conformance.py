@@ -6,6 +6,12 @@ message when the method misbehaves, or CheckSkipped when it does not apply. The 
 
 - check_output: a Reconstruction with points (N, 3), R (M, 3, 3) proper rotations where
   finite, t (M, 3), fitted (M, N, 2), info a dict;
+- check_fitted: the model images that fit_px and truth_px score (`fitted`, or the
+  perspective reprojection) are images of the returned `points` under the method's camera:
+  for a perspective reconstruction the projection of the points with its (R, t) and the
+  sequence's K, otherwise an affine image of them (a least-squares affine map of the points
+  per frame), to rounding; a method that reshapes its points and keeps the images fitted to
+  the old ones fails (an affine reshape cannot be told from an affine camera);
 - check_exact: noise-free images from the method's own camera model (`exact_model`:
   orthographic, weak or para images of a generic moving object, datasets.synthetic.Approach;
   "perspective": far perspective images, Christy-Horaud's scene at D = 20) are
@@ -41,8 +47,9 @@ from typing import Callable, Iterable, Mapping
 
 import numpy as np
 
-from bench.scoring import align_rms, pixel_rms, score
-from bench.types import DegenerateError, InputError, Method, Reconstruction, Sequence, Truth
+from bench.scoring import align_rms, model_images, pixel_rms, score
+from bench.types import (DegenerateError, InputError, Method, Reconstruction, Sequence, Truth,
+                         perspective_projection)
 from datasets.projection import MODELS, project
 from datasets.synthetic import Approach, Christy
 
@@ -166,6 +173,39 @@ def check_output(method: Method, rng: np.random.Generator) -> None:
                                    f"{np.linalg.det(R).min(initial=1.0):.3f})")
 
 
+def affine_images(points: np.ndarray, images: np.ndarray) -> np.ndarray:
+    """The affine images (M, N, 2) of `points` (N, 3) nearest to `images` (M, N, 2): per
+    frame the least-squares map x = A X + b over the entries where both are finite; NaN
+    where a point is."""
+    X = np.column_stack([points, np.ones(len(points))])
+    out = np.full(images.shape, np.nan)
+    for f, frame in enumerate(images):
+        use = np.isfinite(X).all(axis=1) & np.isfinite(frame).all(axis=1)
+        if use.any():
+            out[f] = X @ np.linalg.lstsq(X[use], frame[use], rcond=None)[0]
+    return out
+
+
+def check_fitted(method: Method, rng: np.random.Generator) -> None:
+    seq = model_sequence(method.exact_model, rng, NOISE_PX)
+    rec = _run(method, seq, "noisy data")
+    images = model_images(seq, rec)
+    if images is None:
+        raise CheckSkipped("no model images: no fitted, and no perspective camera")
+    points = np.asarray(rec.points, dtype=np.float64)
+    images = np.asarray(images, dtype=np.float64)
+    if rec.perspective and rec.R is not None and rec.t is not None and seq.K is not None:
+        want, camera = perspective_projection(points, rec.R, rec.t, seq.intrinsics()), \
+            "the perspective images of points with (R, t) and K"
+    else:
+        want, camera = affine_images(points, images), "an affine image of points"
+    off = pixel_rms(images, want)
+    if not off < FIT_TOL_PX:
+        raise ConformanceError(f"fitted: the model images are not {camera}: off by "
+                               f"{off:.2e} px RMS >= {FIT_TOL_PX:g} (fit_px and truth_px "
+                               "would score another shape)")
+
+
 def check_exact(method: Method, rng: np.random.Generator) -> None:
     model = method.exact_model
     seq = model_sequence(model, rng)
@@ -250,7 +290,7 @@ def check_too_few(method: Method, rng: np.random.Generator) -> None:
 
 
 CHECKS: tuple[Check, ...] = tuple(Check(f.__name__, f) for f in (
-    check_output, check_exact, check_point_order, check_determinism, check_rejects_nan,
+    check_output, check_fitted, check_exact, check_point_order, check_determinism, check_rejects_nan,
     check_rejects_inf, check_too_few))
 
 
@@ -326,10 +366,26 @@ def from_overrides(overrides: list[str]) -> Method:
     """The method that `python -m bench OVERRIDES` runs, e.g. method=command
     'method.command="./prog {input} {output}"' method.exact_model=orthographic."""
     from hydra import compose, initialize_config_module
-    from hydra.utils import instantiate
 
     with initialize_config_module("bench.conf", version_base="1.3"):
-        return instantiate(compose("config", overrides=overrides).method, _convert_="all")
+        return build_method(compose("config", overrides=overrides).method)
+
+
+def build_method(config):
+    """The method a config with `_target_` describes; ConfigError in one line when its
+    module cannot be imported (naming where Python looked) or its constructor refuses."""
+    from hydra.errors import InstantiationException
+    from hydra.utils import instantiate
+
+    from bench.checks import import_target
+    from bench.records import one_line
+    from bench.types import ConfigError
+
+    import_target(config.get("_target_"))
+    try:
+        return instantiate(config, _convert_="all")
+    except InstantiationException as exc:
+        raise ConfigError(one_line(exc.__cause__ or exc)) from None
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -339,12 +395,13 @@ def main(argv: list[str] | None = None) -> int:
     and print one line per check. Exit 0 when nothing failed, 1 when a check failed, 2 on
     bad arguments."""
     import argparse
-    import importlib
     import sys
     from pathlib import Path
 
-    from hydra.utils import instantiate
     from omegaconf import OmegaConf
+
+    from bench.checks import import_target
+    from bench.types import HarnessError
 
     parser = argparse.ArgumentParser(
         prog="python -m bench.conformance",
@@ -369,13 +426,13 @@ def main(argv: list[str] | None = None) -> int:
             if "=" in arg:
                 method = from_overrides(overrides)
             elif arg.endswith((".yaml", ".yml")):
-                method = instantiate(OmegaConf.load(Path(arg)), _convert_="all")
+                method = build_method(OmegaConf.load(Path(arg)))
             else:
-                module, _, name = arg.rpartition(".")
-                method = getattr(importlib.import_module(module), name)()
+                method = import_target(arg)()
         except Exception as exc:  # noqa: BLE001 - reported as a bad argument
-            print(f"error: {arg}: {type(exc).__name__}: {' '.join(str(exc).split())}",
-                  file=sys.stderr)
+            text = " ".join(str(exc).split())
+            print(f"error: {arg}: " + (text if isinstance(exc, HarnessError) else
+                                      f"{type(exc).__name__}: {text}"), file=sys.stderr)
             return 2
         for check, status, message in check_method(method):
             failed |= status in ("failed", "xpassed")

@@ -15,7 +15,7 @@ import pandas as pd
 import pytest
 
 from bench.command import Command
-from bench.conformance import check_method, main as conformance_main, model_sequence
+from bench.conformance import CHECKS, check_method, main as conformance_main, model_sequence
 from bench.runner import run_trial
 from bench.scoring import align_rms
 from bench.types import ConfigError, InputError
@@ -74,14 +74,14 @@ def test_c_program_matches_the_python_orthographic_method_on_noisy_images(tk):
 
 def test_c_program_passes_the_conformance_kit(tk):
     results = check_method(Command(f"{tk} {{input}} {{output}}", exact_model="orthographic"))
-    assert [s for _, s, _ in results] == ["passed"] * 7, results
+    assert [s for _, s, _ in results] == ["passed"] * len(CHECKS), results
 
 
 def test_the_conformance_command_takes_a_command_method_as_overrides(tk, capsys):
     code = conformance_main(["method=command", f'method.command="{tk} {{input}} {{output}}"',
                              "method.exact_model=orthographic"])
     lines = capsys.readouterr().out.splitlines()
-    assert code == 0 and len(lines) == 7
+    assert code == 0 and len(lines) == len(CHECKS)
     assert all(ln.startswith("method=command method.command=") and ln.endswith(": passed")
                for ln in lines), lines
 
@@ -282,7 +282,7 @@ def test_the_documented_c_example_builds_checks_and_compares(tmp_path, tk):
         assert r.returncode == 0, (cmd, r.stdout[-2000:], r.stderr[-2000:])
         outs.append(r.stdout)
     kit, compare = outs[1], outs[-1]
-    assert kit.count(": passed") == 7 and "failed" not in kit
+    assert kit.count(": passed") == len(CHECKS) and "failed" not in kit
     row = next(line for line in compare.splitlines() if line.startswith("| lateral"))
     assert row.rstrip(" |").endswith("equivalent"), compare
     rows = pd.read_csv(next(tmp_path.glob("outputs/*/results.csv")))

@@ -1,6 +1,9 @@
 """The conformance kit over every method config, and the kit's own ability to fail."""
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import ClassVar
@@ -11,8 +14,8 @@ import pytest
 from omegaconf import OmegaConf
 
 import bench
-from bench.conformance import (CHECKS, ConformanceError, check_method, model_sequence,
-                               parametrize_with_checks)
+from bench.conformance import (CHECKS, ConformanceError, affine_images, check_method,
+                               model_sequence, parametrize_with_checks)
 from bench.types import Sequence
 from methods.affine_iterative import AffineIterative
 from methods.weak import Weak
@@ -103,6 +106,25 @@ class AnswersAnything(Weak):
             return rec
 
 
+class Bent(Weak):
+    """Bends Weak's shape and keeps Weak's fitted images: they no longer image its points."""
+
+    def reconstruct(self, sequence):
+        rec = super().reconstruct(sequence)
+        x = rec.points[:, 0]
+        rec.points[:, 2] += 0.2 * x * x / np.abs(x).max()
+        return rec
+
+
+class FittedTracks(AffineIterative):
+    """A perspective method that hands back the tracks as its model images."""
+
+    def reconstruct(self, sequence):
+        rec = super().reconstruct(sequence)
+        rec.fitted = sequence.tracks.copy()
+        return rec
+
+
 def statuses(method) -> dict:
     return {name: (status, msg) for name, status, msg in check_method(method)}
 
@@ -116,6 +138,8 @@ def statuses(method) -> dict:
     (Mirrored(), "check_exact", "mirror image is not accepted"),
     (LooseTolerance(), "check_exact", "shape error"),
     (AnswersAnything(), "check_too_few", "identical frames"),
+    (Bent(), "check_fitted", "the model images are not an affine image of points"),
+    (FittedTracks(), "check_fitted", "not the perspective images of points with (R, t) and K"),
 ])
 def test_kit_catches_broken_methods(method, check, words):
     status, msg = statuses(method)[check]
@@ -169,4 +193,36 @@ def test_the_command_line_helps_and_names_every_check(capsys):
     assert "CONFIG.yaml|package.module.Class" in text and "expected_failures" in text
     assert all(c.name in text for c in CHECKS)
     assert main(["methods.weak.Nothing"]) == 2
-    assert "methods.weak.Nothing: AttributeError" in capsys.readouterr().err
+    assert capsys.readouterr().err.startswith(
+        "error: methods.weak.Nothing: module 'methods.weak' (")
+
+
+def test_the_fitted_check_is_exact_for_affine_images():
+    """affine_images recovers images made by known affine maps (to rounding), and leaves the
+    residual of images that are not affine."""
+    rng = np.random.default_rng(3)
+    X = rng.standard_normal((12, 3))
+    A, b = rng.standard_normal((4, 2, 3)), rng.standard_normal((4, 2))
+    images = X @ A.transpose(0, 2, 1) + b[:, None, :]
+    np.testing.assert_allclose(affine_images(X, images), images, atol=1e-12)
+    bent = images + 0.01 * (X[:, :1] ** 2)[None]
+    assert np.abs(affine_images(X, bent) - bent).max() > 1e-4
+
+
+def test_a_module_that_cannot_be_imported_is_named_with_where_python_looked(tmp_path):
+    """Run from the wrong folder, the kit names the module and the folders it looked in."""
+    (tmp_path / "mine.py").write_text("from methods.weak import Weak as Mine\n")
+    (tmp_path / "mine.yaml").write_text("_target_: mine.Mine\n")
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    r = subprocess.run([sys.executable, "-m", "bench.conformance", "../mine.yaml"],
+                       cwd=elsewhere, env=env, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and r.stdout == ""
+    assert r.stderr.strip() == (
+        f"error: ../mine.yaml: cannot import module 'mine' (_target_ mine.Mine): Python "
+        f"looked in {elsewhere}, the installed packages; run from the folder that holds "
+        "mine.py (or its package), or add that folder to PYTHONPATH")
+    r = subprocess.run([sys.executable, "-m", "bench.conformance", "mine.yaml"],
+                       cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0 and "mine.yaml check_fitted: passed" in r.stdout, r.stderr

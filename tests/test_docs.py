@@ -12,6 +12,7 @@ from typing import NamedTuple
 
 import pytest
 
+from bench.conformance import CHECKS
 from bench.types import InputError
 from reports.papers.docs import include_tables, marker, replace_table
 from reports.papers.experiments import KINDS
@@ -208,7 +209,7 @@ def test_the_method_example_passes_the_kit_and_compares(documented):
     for command, result in zip(block.commands, results):
         assert failure(command, result) is None, failure(command, result)
     kit, _, compare = (r.stdout for r in results[:3])
-    assert kit.count(": passed") == 7 and "failed" not in kit
+    assert kit.count(": passed") == len(CHECKS) and "failed" not in kit  # every check
     assert any(line.startswith("| lateral") for line in compare.splitlines()), compare
 
 
