@@ -6,6 +6,7 @@ incomplete (bench.callbacks).
 """
 from __future__ import annotations
 
+import copy
 import json
 import logging
 import sys
@@ -62,6 +63,7 @@ class CellConfigs:
         self._parser = OverridesParser.create()
         self._parsed = dict(zip(self.base, parsed))
         self._groups: dict[str, dict | None] = {}
+        self._templates: dict[tuple, DictConfig] = {}  # per (method, dataset) choice
         self._root = None  # the root config without method and dataset, as a container
         if not any(self._is_group(o) for o in parsed if not o.is_hydra_override()):
             root = compose(config_name="config", overrides=[
@@ -98,8 +100,12 @@ class CellConfigs:
                                          for o in own)):
             return compose(config_name="config", overrides=self.base + overrides)
         ConfigLoaderImpl.validate_sweep_overrides_legal(values, RunMode.RUN, from_shell=False)
-        cfg = OmegaConf.create({**self._root, "method": groups[0], "dataset": groups[1]})
-        OmegaConf.set_struct(cfg, True)
+        key = tuple(o.input_line for o in choices)
+        if key not in self._templates:  # a copy costs half of a create
+            self._templates[key] = OmegaConf.create({**self._root, "method": groups[0],
+                                                     "dataset": groups[1]})
+            OmegaConf.set_struct(self._templates[key], True)
+        cfg = copy.deepcopy(self._templates[key])
         ConfigLoaderImpl._apply_overrides_to_config(values, cfg)
         return cfg
 
