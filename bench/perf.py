@@ -37,7 +37,7 @@ perf.md (tables, machine, library versions) and perf.png (log-log warm time vs M
 - affine_iterative within (iterations + 1) x 10 passes at 1000 x 20000 (warm);
 - those four within 10 SVDs at 11 x 50, warm and cold (the median trial);
 - the runner's overhead per trial below the method's own time at 11 x 50;
-- the harness's own cost per cell of a suite at most 10 ms;
+- the harness's own cost per cell of a suite at most 10 ms, its config's CPU at most 2 ms;
 - the main job within 1.1 times the wall of the import-only process (medians of
   --main-job interleaved runs);
 - a suite's CPU seconds within 1.3 times its methods' and preparation's seconds, and its
@@ -89,6 +89,7 @@ MAIN_JOB = ("method=symmetric", "dataset=approach")
 MAIN_JOB_RATIO = 1.1  # of the wall of a process that only imports what it needs
 IMPORTS = "import hydra, numpy, pandas, matplotlib.pyplot"
 CELL_LIMIT = 0.010  # seconds of the harness's own per cell of a suite
+CONFIG_LIMIT = 0.002  # CPU seconds of deriving a suite cell's config (bench.app.CellConfigs)
 SUITE_RATIO = 1.3  # a suite's CPU seconds over its methods' and preparation's seconds
 REPORT_LIMIT = 5.0  # seconds to build a suite's report (of up to REPORT_CELLS cells)
 REPORT_CELLS = 58
@@ -284,10 +285,13 @@ def cell_overhead(repeats: int, folder: Path, trials: int = 5) -> dict:
     from bench.cache import SuiteCache
     from bench.runner import run_cell
 
+    derived = []  # CPU seconds of each cell's config alone
+
     def cell(n: int, i: int) -> tuple[float, float]:
         t0, c0 = time.perf_counter(), time.process_time()
         cfg = configs(["method=orthographic", "dataset=approach", f"trials={n}",
                        f"dataset.noise={1 + (n * repeats + i) / 1000}", "progress=false"])
+        derived.append(time.process_time() - c0)
         run_cell(cfg, "orthographic", "approach", ResultsFile(folder / f"cell-{n}-{i}.csv"),
                  folder, configs.method, cache)
         return time.perf_counter() - t0, time.process_time() - c0
@@ -312,6 +316,7 @@ def cell_overhead(repeats: int, folder: Path, trials: int = 5) -> dict:
         out.update({f"{what}cell": a - trial, f"{what}trial": trial,
                     f"{what}one-trial cell": a})
     out["cpu compose"] = statistics.median(composed)
+    out["cpu config"] = statistics.median(derived[1:])  # after the first, which loads
     return out
 
 
@@ -472,6 +477,7 @@ def targets(res: Result, small, large) -> list[tuple[str, float, float, bool]]:
     if res.cell:
         add("harness seconds per suite cell", res.cell["cell"], CELL_LIMIT)
         add("harness CPU seconds per suite cell", res.cell["cpu cell"], CELL_LIMIT)
+        add("CPU seconds of a suite cell's config", res.cell["cpu config"], CONFIG_LIMIT)
     if res.main_job:
         add(f"main job wall / import-only wall (medians of {len(res.main_job)})",
             statistics.median(res.main_job) / statistics.median(res.imports), MAIN_JOB_RATIO)
