@@ -17,12 +17,13 @@ from pathlib import Path
 
 import numpy as np
 from hydra.errors import InstantiationException
-from hydra.utils import get_object, instantiate
+from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import MissingMandatoryValue
 from tqdm import tqdm
 
 from bench import guard, scoring
+from bench.checks import import_target
 from bench.cache import SuiteCache, timed_completion
 from bench.kernel import file_name
 from bench.records import (Record, ResultsFile, identity, one_line, scalar_info,
@@ -43,9 +44,9 @@ def build(node: DictConfig, what: str, params: dict | None = None):
     when the caller has it); bad parameters become a ConfigError.
 
     A config of a `_target_` and plain values is called directly with them, as Hydra's
-    instantiate (with _convert_="all") would call it, for a fraction of its cost; anything
-    else (a nested `_target_`, `_partial_`, a target that cannot be found) goes through
-    instantiate."""
+    instantiate (with _convert_="all") would call it, for a fraction of its cost (a target
+    whose module cannot be imported: ConfigError naming where Python looked); anything
+    else (a nested `_target_`, `_partial_`) goes through instantiate."""
     try:
         if params is None:
             params = OmegaConf.to_container(node, resolve=True, throw_on_missing=True)
@@ -70,17 +71,14 @@ def build(node: DictConfig, what: str, params: dict | None = None):
 
 def _direct_target(params) -> type | None:
     """The class or function that `params` names, when instantiate would only call it with
-    the other keys; None otherwise."""
+    the other keys; None otherwise; ConfigError when it cannot be imported."""
     if not isinstance(params, dict) or not isinstance(params.get("_target_"), str):
         return None
     if any(k.startswith("_") and k != "_target_" for k in params) or \
             "_target_" in json.dumps([v for k, v in params.items() if k != "_target_"],
                                      default=str):
         return None
-    try:
-        return get_object(params["_target_"])
-    except Exception:  # noqa: BLE001 - instantiate says what is wrong with it
-        return None
+    return import_target(params["_target_"])
 
 
 def build_once(node: DictConfig, what: str, built: dict | None, *context):

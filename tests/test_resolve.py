@@ -131,3 +131,15 @@ def test_a_sweep_names_an_unknown_method_and_the_search_path_before_any_job(tmp_
                            "stretch, symmetric, weak (config search path: ")
     assert line.endswith(f"file://{tmp_path / 'conf'})")
     assert not any((tmp_path / "out").rglob("results.csv"))
+
+
+def test_one_cell_whose_module_does_not_import_says_where_python_looked(tmp_path, own):
+    r = bench(tmp_path, own, "method=ghost", "dataset=approach", "trials=2")
+    assert r.returncode == 2
+    (line,) = r.stderr.strip().splitlines()
+    assert line.startswith("error: cannot import module 'ghost_module' (_target_ "
+                           f"ghost_module.Ghost): Python looked in {tmp_path}, ")
+    assert line.endswith("the installed packages; run from the folder that holds "
+                         "ghost_module.py (or its package), or add that folder to PYTHONPATH")
+    assert not (tmp_path / "out" / "runs").exists() or not any(
+        (tmp_path / "out" / "runs").iterdir())
