@@ -120,15 +120,16 @@ def run(method: str | None = None, dataset: str | None = None, trials: int | Non
 
 
 def compare(df: pd.DataFrame, a: str, b: str, metric: str = "shape_rms_mirror",
-            min_effect: float = 0.005, datasets: list[str] | None = None,
+            min_effect: float | None = None, datasets: list[str] | None = None,
             df_b: pd.DataFrame | None = None) -> pd.DataFrame:
     """The paired comparison of methods `a` and `b` (`python -m reports compare`): a row
     per dataset with the mean paired difference, its bootstrap 95% interval and the
-    verdict (better, worse, equivalent, inconclusive); `df_b`: another table for b."""
-    from reports.compare import compare as paired
+    verdict (better, worse, equivalent, inconclusive) against `min_effect` (default: the
+    command line's); `df_b`: another table for b."""
+    from reports.compare import MIN_EFFECT, compare as paired
 
-    return paired(df, a, b, results_b=df_b, metric=metric, min_effect=min_effect,
-                  datasets=datasets)
+    return paired(df, a, b, results_b=df_b, metric=metric, datasets=datasets,
+                  min_effect=MIN_EFFECT if min_effect is None else min_effect)
 
 
 def leaderboard(folder: str | Path) -> pd.DataFrame:

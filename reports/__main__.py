@@ -13,6 +13,7 @@
     python -m reports leaderboard RESULTS [--out DIR]
     python -m reports merge RESULTS RESULTS ... --out DIR
     python -m reports submit FOLDER --benchmark RUN_FOLDER
+    python -m reports publish FOLDER ... --out SITE [--history FILE]
 
 RESULTS is a results.csv, a run folder or a sweep folder. Exit status 0 on success,
 2 on bad input (one-line message), 1 on an internal error or a failed check (a
@@ -27,7 +28,7 @@ from pathlib import Path
 
 from bench.types import ConfigError, InputError
 from reports import stats
-from reports.compare import comparison_markdown, compare
+from reports.compare import MIN_EFFECT, comparison_markdown, compare
 from reports.nightly import history, regression
 from reports.pages.report import build
 from reports.results import METRICS, load_results
@@ -51,7 +52,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--a", required=True, help="method A (label as in the table)")
     p.add_argument("--b", help="method B (default: the same as A, for two tables)")
     p.add_argument("--metric", default="shape_rms_mirror", choices=METRICS)
-    p.add_argument("--min-effect", type=float, default=0.005)
+    p.add_argument("--min-effect", type=float, default=MIN_EFFECT)
     p.add_argument("--dataset", action="append", help="only this dataset (repeatable)")
     p.add_argument("--resamples", type=int, default=stats.RESAMPLES)
     p.add_argument("--seed", type=int, default=stats.SEED)
@@ -97,6 +98,15 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("folder", type=Path, help="submission.yaml and one NPZ per sequence")
     p.add_argument("--benchmark", type=Path, required=True,
                    help="the run folder whose sequences it reconstructed (save=true)")
+
+    p = sub.add_parser("publish", help="a static site of runs: an index, their pages, the "
+                       "nightly history")
+    p.add_argument("folders", type=Path, nargs="+", help="run or sweep folders")
+    p.add_argument("--out", type=Path, required=True, help="the site's folder (new, or an "
+                   "earlier site to add to)")
+    p.add_argument("--history", type=Path, default=Path("outputs") / "history.sqlite",
+                   help="the history store to publish (default: outputs/history.sqlite; "
+                   "none there: no history page)")
 
     p = sub.add_parser("docs", help="put a paper suite's tables into a docs page")
     p.add_argument("folder", type=Path, help="the run folder of python -m bench suite=KIND")
@@ -156,6 +166,14 @@ def run(args: argparse.Namespace) -> int:
         return 0
     if args.command == "merge":
         return show_merge(args)
+    if args.command == "publish":
+        from reports.travel.publish import publish  # loads matplotlib
+
+        done = publish(args.folders, args.out, args.history)
+        for run_id in done["kept"]:
+            print(f"already published, kept as it was: {run_id}")
+        print(f"published {len(done['added'])} runs: {done['index']}")
+        return 0
     if args.command == "submit":
         from reports.travel.submit import submit  # loads matplotlib
 

@@ -21,13 +21,14 @@ import pandas as pd
 
 from bench.types import InputError
 from reports import stats
-from reports.results import METRICS
+from reports.results import METRICS, metric_for
 from reports.tables import markdown_table
 from reports.verdicts import TRIAL_KEY, pair_trials
 
 log = logging.getLogger(__name__)
 
 KEY = ["dataset", *TRIAL_KEY]
+MIN_EFFECT = 0.005  # the default minimum effect (python -m reports compare --min-effect)
 OVERALL = "overall"
 COLUMNS = ["dataset", "pairs", "failed_a", "failed_b", "mean_a", "mean_b", "diff",
            "ci95_low", "ci95_high", "verdict"]
@@ -112,7 +113,7 @@ def _row(name: str, groups: list[pd.DataFrame], min_effect: float, resamples: in
 
 
 def compare(results: pd.DataFrame, a: str, b: str, *, results_b: pd.DataFrame | None = None,
-            metric: str = "shape_rms_mirror", min_effect: float = 0.005,
+            metric: str = "shape_rms_mirror", min_effect: float = MIN_EFFECT,
             datasets: list[str] | None = None, resamples: int = stats.RESAMPLES,
             seed: int = stats.SEED) -> pd.DataFrame:
     """Compare method `a` of `results` with method `b` of `results_b` (default: the same
@@ -135,3 +136,20 @@ def comparison_markdown(result: pd.DataFrame, a: str, b: str, metric: str,
             f"paired trials, failures count as inf; 95% bootstrap interval; "
             f"minimum effect {min_effect:g}")
     return head + "\n\n" + markdown_table(result) + "\n"
+
+
+def of_two_methods(results: pd.DataFrame) -> dict | None:
+    """The comparison `python -m reports compare` gives for a table of exactly two methods
+    (a comparison sweep, `-m method=A,B`), on the table's main metric (results.metric_for)
+    with the default minimum effect: {"a", "b", "metric", "table"}; None for another
+    number of methods, or when no trials pair."""
+    methods = list(dict.fromkeys(results["method"]))
+    if len(methods) != 2:
+        return None
+    metric = metric_for(results)
+    try:
+        table = compare(results, *methods, metric=metric)
+    except InputError as exc:
+        log.info("no paired comparison in the report: %s", exc)
+        return None
+    return {"a": methods[0], "b": methods[1], "metric": metric, "table": table}

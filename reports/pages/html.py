@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from reports.compare import MIN_EFFECT
 from reports.pages.plots import Plot
 from reports.nightly.regression import TIME_RATIO, anchor, coverage_line, headline
 from reports.tables import NOTE, failures_table, formatted
@@ -25,6 +26,10 @@ img { max-width: 100%; }
 .missing, .not-comparable { color: #b00; } .changed, .not-judged { color: #a60; }
 .new, .left-out { color: #04a; }
 </style>"""
+#: The unit of each error metric, as the pages state it.
+UNITS = {"shape_rms": "the object's RMS radii", "shape_rms_mirror": "the object's RMS radii",
+         "rot_err_deg": "degrees", "fit_px": "pixels", "reproj_px": "pixels",
+         "truth_px": "pixels"}
 #: What HTML gives special meaning, as jinja2's autoescape writes it (this page was a
 #: jinja2 template; writing it here spares the report process importing jinja2, 0.03 s).
 ESCAPES = str.maketrans({"&": "&amp;", "<": "&lt;", ">": "&gt;", "'": "&#39;", '"': "&#34;"})
@@ -68,19 +73,35 @@ def _board_html(board: dict) -> str:
             f"Every score (leaderboard.csv)</summary>{board['full']}</details></section>\n")
 
 
+def _comparison_html(comparison: dict) -> str:
+    """The paired comparison of a two-method table (reports.compare.of_two_methods)."""
+    a, b, metric = (escape(comparison[k]) for k in ("a", "b", "metric"))
+    table = formatted(comparison["table"]).to_html(index=False, border=0)
+    return (f'<section id="comparison"><h2>Paired comparison: {a} vs {b}</h2>\n'
+            f'<p class="note">{metric} ({UNITS.get(comparison["metric"], "")}), lower is '
+            "better; diff = mean of (a - b) over the trials paired by dataset, trial and "
+            "seed, failures counting as inf; 95% bootstrap interval; verdict against the "
+            f"minimum effect {MIN_EFFECT:g}: as <code>python -m reports compare FOLDER --a "
+            f"'{a}' --b '{b}' --metric {metric}</code> gives it.</p>\n{table}"
+            "</section>\n")
+
+
 def page(title: str, about: str, note: str, sections: list[dict], sweeps: list[dict],
          failures: str, verdict: dict | None = None, history: str | None = None,
-         forensics: str = "", board: dict | None = None) -> str:
+         forensics: str = "", board: dict | None = None,
+         comparison: dict | None = None) -> str:
     """The whole page; `failures`, `forensics` and the tables of `sections` and `board`
     are HTML already, every other text is escaped here."""
     parts = ['<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8"><title>',
              escape(title), "</title>\n", STYLE, "</head><body>\n<h1>", escape(title),
              "</h1>\n", _verdict_html(verdict, history) if verdict else "", forensics,
              f'<p class="note">{escape(about)}</p>\n', _board_html(board) if board else "",
+             _comparison_html(comparison) if comparison else "",
              f'<p class="note">{escape(note)}</p>\n']
     for s in sections:
         parts += [f'\n<h2 id="{escape(s["anchor"])}">{escape(s["dataset"])}</h2>\n'
-                  f'<p>metric: {escape(s["metric"])}</p>\n{s["table"]}\n',
+                  f'<p>metric: {escape(s["metric"])} '
+                  f'({escape(UNITS.get(s["metric"], ""))})</p>\n{s["table"]}\n',
                   *map(_figure, s["images"])]
     parts += ["\n", "<h2>Swept parameters</h2>\n" if sweeps else "", *map(_figure, sweeps),
               "\n", f"<h2>Failed, skipped and partial trials</h2>\n{failures}" if failures
@@ -149,7 +170,7 @@ def _board(outputs: dict) -> dict:
 def report_html(df: pd.DataFrame, summary: pd.DataFrame, plots: list[Plot],
                 title: str, verdict: pd.DataFrame | None = None,
                 history: str | None = None, forensics: str = "",
-                leaderboard: dict | None = None) -> str:
+                leaderboard: dict | None = None, comparison: dict | None = None) -> str:
     """The page for results `df`, its summary table (tables.summary_table) and the plots
     of plots.write_plots (distribution plots with their dataset, the others under
     "Swept parameters"); first the regression verdict (a regression.csv table) and the
@@ -169,16 +190,17 @@ def report_html(df: pd.DataFrame, summary: pd.DataFrame, plots: list[Plot],
         title=title, about=_about(df), note=NOTE, sections=sections, sweeps=sweeps,
         failures=failures.to_html(index=False, border=0) if len(failures) else "",
         verdict=None if verdict is None else _verdict(verdict), history=history,
-        forensics=forensics, board=None if leaderboard is None else _board(leaderboard))
+        forensics=forensics, board=None if leaderboard is None else _board(leaderboard),
+        comparison=comparison)
 
 
 def write_html(df: pd.DataFrame, summary: pd.DataFrame, plots: list[Plot],
                path: str | Path, title: str, verdict: pd.DataFrame | None = None,
                history: str | None = None, forensics: str = "",
-               leaderboard: dict | None = None) -> Path:
+               leaderboard: dict | None = None, comparison: dict | None = None) -> Path:
     """Write report_html(...) to `path`."""
     path = Path(path)
     path.write_text(report_html(df, summary, plots, title, verdict, history, forensics,
-                                leaderboard),
+                                leaderboard, comparison),
                     encoding="utf-8")
     return path

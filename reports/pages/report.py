@@ -4,6 +4,7 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
+from reports.compare import of_two_methods
 from reports.nightly.regression import load_verdict
 from reports.results import RESULTS_FILE, cell_tables, concat_tables, load_results, typed
 from reports.tables import summary_table, write_tables
@@ -17,7 +18,8 @@ def build(path: str | Path, out: str | Path | None = None,
           history: str | None = None) -> dict[str, Path]:
     """Rebuild summary.md, summary.csv, summary.tex, plots/*.png and report.html (with the
     verdict of the folder's regression.csv first, when there is one, and its forensics, then
-    its leaderboard, when it has a leaderboard.csv: reports.leaderboard.board).
+    its leaderboard, when it has a leaderboard.csv: reports.leaderboard.board; for a
+    table of two methods, their paired comparison: reports.compare.of_two_methods).
 
     path: a results.csv, a run folder or a sweep folder (see results.find_tables);
     out: the folder to write into (default: the folder of the results); history: a link
@@ -40,7 +42,8 @@ def build(path: str | Path, out: str | Path | None = None,
     paths["html"] = write_html(df, summary, plots, out / REPORT_FILE,
                                title=f"Benchmark report: {path.resolve().name}",
                                verdict=load_verdict(out), history=history,
-                               forensics=section(out), leaderboard=load_outputs(out))
+                               forensics=section(out), leaderboard=load_outputs(out),
+                               comparison=of_two_methods(df))
     log.debug("report written to %s", paths["html"])
     return paths
 
