@@ -5,17 +5,18 @@
         [--metric shape_rms_mirror] [--min-effect 0.005] [--dataset NAME ...]
     python -m reports check RESULTS --baseline FILE [--relative X] [--floor X] [--speed X]
         [--speed-long X] [--allow-missing PATTERN ...] [--out DIR] [--write-baseline]
-    python -m reports history [--history FILE] [--out FILE] [--baseline FILE]
+    python -m reports history [--history FILE] [--out DIR] [--baseline FILE]
         [--add RESULTS ...]
     python -m reports docs RUN_FOLDER [--page docs/papers.md]
-    python -m reports map FOLDER [--doc docs/map.md]
+    python -m reports map FOLDER [--out DIR] [--doc docs/map.md]
     python -m reports bisect RUN_FOLDER [--history FILE] [--repo DIR]
     python -m reports leaderboard RESULTS [--out DIR]
     python -m reports merge RESULTS RESULTS ... --out DIR
     python -m reports submit FOLDER --benchmark RUN_FOLDER
     python -m reports publish FOLDER ... --out SITE [--history FILE]
 
-RESULTS is a results.csv, a run folder or a sweep folder. Exit status 0 on success,
+RESULTS is a results.csv, a run folder or a sweep folder. Every command that writes files
+takes --out as the folder to write them into. Exit status 0 on success,
 2 on bad input (one-line message), 1 on an internal error or a failed check (a
 regression, or a baseline cell that is missing or could not be paired).
 """
@@ -78,8 +79,8 @@ def _parser() -> argparse.ArgumentParser:
     p = sub.add_parser("history", help="the history page (and --add: record runs first)")
     p.add_argument("--history", type=Path, default=Path("outputs") / "history.sqlite",
                    help="the history store (default: outputs/history.sqlite)")
-    p.add_argument("--out", type=Path, help=f"the page (default: {history.PAGE_FILE} "
-                   "beside the store)")
+    p.add_argument("--out", type=Path, help=f"folder to write {history.PAGE_FILE} into "
+                   "(default: the store's)")
     p.add_argument("--baseline", type=Path, default=regression.BASELINES / "nightly.csv",
                    help="the baseline to mark (default: the nightly's)")
     p.add_argument("--add", type=Path, action="append", default=[],
@@ -115,6 +116,7 @@ def _parser() -> argparse.ArgumentParser:
     p = sub.add_parser("map", help="rebuild map.csv and map.html of a map run (suite=map)")
     p.add_argument("folder", type=Path, help="the run or sweep folder of python -m bench "
                    "suite=map")
+    p.add_argument("--out", type=Path, help="folder to write into (default: the results')")
     p.add_argument("--doc", type=Path, help="also write this findings page (docs/map.md)")
 
     p = sub.add_parser("bisect", help="find the commit that moved a nightly's cells")
@@ -150,7 +152,7 @@ def run(args: argparse.Namespace) -> int:
         return 0
     if args.command == "map":
         from reports.map.grid import build_map  # loads matplotlib
-        paths = build_map(args.folder, doc=args.doc)
+        paths = build_map(args.folder, doc=args.doc, out=args.out)
         print("\n".join(str(p) for p in paths.values()))
         return 0
     if args.command == "history":
@@ -208,7 +210,10 @@ def show_history(args: argparse.Namespace) -> int:
         print(f"recorded run {run}")
     baseline = regression.read_baseline(args.baseline) if args.baseline.is_file() else None
     hist = history.load(args.history)
-    page = history.write_page(args.history, args.out, baseline, hist)
+    if args.out is not None:
+        args.out.mkdir(parents=True, exist_ok=True)
+    page = history.write_page(args.history, None if args.out is None else
+                              args.out / history.PAGE_FILE, baseline, hist)
     spread = history.speed_spread(hist)
     print(history.holdings(hist))
     print(markdown_table(spread) if len(spread) else

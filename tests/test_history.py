@@ -245,6 +245,10 @@ def test_command_line_records_a_folder_and_writes_the_page(tmp_path, capsys):
     assert "recorded run 1" in out and str(tmp_path / "history.html") in out
     assert history.load(store).verdicts["verdict"].eq("unchanged").all()
     assert main(["history", "--history", str(tmp_path / "none.sqlite")]) == 2
+    # --out is a folder, as for every command that writes files
+    assert main(args + ["--out", str(tmp_path / "hist")]) == 0
+    assert (tmp_path / "hist" / "history.html").is_file()
+    assert str(tmp_path / "hist" / "history.html") in capsys.readouterr().out
 
 
 def test_command_line_after_an_ad_hoc_run_says_what_the_store_holds(tmp_path, capsys):

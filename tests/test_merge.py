@@ -112,7 +112,7 @@ def test_timing_twice_on_one_machine_is_refused(sweeps, tmp_path):
 
 def test_comparison_of_merged_runs_is_the_comparison_of_the_two(sweeps, tmp_path):
     out = tmp_path / "merged"
-    weak, para = sweeps / "seed0" / "0_weak_lateral", sweeps / "seed0" / "1_para_lateral"  # the sweep's two cells
+    weak, para = (sweeps / "seed0" / cell for cell in ("0_weak_lateral", "1_para_lateral"))
     assert _run([*REPORTS, "merge", str(weak), str(para), "--out", str(out)]).returncode == 0
     merged = _run([*REPORTS, "compare", str(out), "--a", "weak", "--b", "para"])
     whole = _run([*REPORTS, "compare", str(sweeps / "seed0"), "--a", "weak", "--b", "para"])

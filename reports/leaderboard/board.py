@@ -47,8 +47,9 @@ COLUMNS = ("dataset", "method", "metric", "status", "reason", "score", "points",
 LINE_STYLES = ("-", "--", "-.", ":")
 SHARES = ("coverage", "frame_coverage", "completeness", "auc")
 LEGEND = ("Lower is better; errors in the unit of the dataset's metric: shape_rms_mirror "
-          "in the object's RMS radii, truth_px and fit_px in pixels. Each method is scored on the common support: the frames and "
-          "points that every method of the dataset which ran reconstructed "
+          "in the object's RMS radii, truth_px and fit_px in pixels. Each method is scored on "
+          "the common support: the frames and points that every method of the dataset which "
+          "ran reconstructed "
           "(`common`: points scored of the dataset's); in brackets its coverage, the share of "
           "the dataset's points it reconstructed (under 100%: `partial`, it left frames or "
           "points out). `failed`: it ran and gave no result (the reason is in the full "

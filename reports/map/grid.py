@@ -465,11 +465,13 @@ def write_map(df: pd.DataFrame, folder: str | Path, rel: float = RELATIVE,
             **({} if doc is None else {"doc": Path(doc)})}
 
 
-def build_map(path: str | Path, doc: str | Path | None = None) -> dict[str, Path]:
+def build_map(path: str | Path, doc: str | Path | None = None,
+              out: str | Path | None = None) -> dict[str, Path]:
     """map.csv and map.html (and the page `doc`) rebuilt from the results of a run or
-    sweep folder."""
+    sweep folder, into `out` (default: that folder)."""
     path = Path(path)
-    folder = path if path.is_dir() else path.parent
+    folder = Path(out) if out is not None else path if path.is_dir() else path.parent
+    folder.mkdir(parents=True, exist_ok=True)
     return write_map(load_results(path), folder, doc=doc)
 
 
