@@ -128,3 +128,25 @@ def test_command_line(tmp_path, capsys):
     assert "| approach  |" in out and "better" in out and "overall" not in out
     assert main(["compare", str(tmp_path), "--a", "a", "--b", "zz"]) == 2
     assert "no method 'zz'" in capsys.readouterr().err
+
+
+def test_a_two_method_report_shows_the_paired_verdict_of_the_command_line(tmp_path, capsys):
+    # a's typical error is b's + 0.05, ten times the minimum effect; b comes first in the table,
+    # so the page compares b with a: better on each dataset
+    two_methods(0.05).to_csv(tmp_path / "results.csv", index=False)
+    assert main(["build", str(tmp_path)]) == 0
+    page = (tmp_path / "report.html").read_text()
+    section = page.split('<section id="comparison">')[1].split("</section>")[0]
+    assert "Paired comparison: b vs a" in section and "the object&#39;s RMS radii" in section
+    assert main(["compare", str(tmp_path), "--a", "b", "--b", "a"]) == 0
+    shown = capsys.readouterr().out
+    rows = [line.split("|")[1:-1] for line in shown.splitlines() if line.startswith("| ")][1:]
+    assert [(r[0].strip(), r[-1].strip()) for r in rows] == [
+        ("approach", "better"), ("christy[D=3]", "better"), ("overall", "better")]
+    for dataset, word in ((r[0].strip(), r[-1].strip()) for r in rows):
+        assert f"<td>{dataset}</td>" in section and f"<td>{word}</td>" in section
+    # a third method: no comparison (which pair would it be?)
+    third = synthetic_results([Cell("c", "approach")], 30, np.random.default_rng(1))
+    pd.concat([two_methods(0.05), third]).to_csv(tmp_path / "results.csv", index=False)
+    assert main(["build", str(tmp_path)]) == 0
+    assert 'id="comparison"' not in (tmp_path / "report.html").read_text()

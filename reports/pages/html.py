@@ -78,7 +78,7 @@ def _comparison_html(comparison: dict) -> str:
     a, b, metric = (escape(comparison[k]) for k in ("a", "b", "metric"))
     table = formatted(comparison["table"]).to_html(index=False, border=0)
     return (f'<section id="comparison"><h2>Paired comparison: {a} vs {b}</h2>\n'
-            f'<p class="note">{metric} ({UNITS.get(comparison["metric"], "")}), lower is '
+            f'<p class="note">{metric} ({escape(UNITS.get(comparison["metric"], ""))}), lower is '
             "better; diff = mean of (a - b) over the trials paired by dataset, trial and "
             "seed, failures counting as inf; 95% bootstrap interval; verdict against the "
             f"minimum effect {MIN_EFFECT:g}: as <code>python -m reports compare FOLDER --a "
