@@ -92,8 +92,9 @@ def test_one_site_whose_index_links_every_page_and_no_link_is_broken(runs, tmp_p
     pages = set(site.rglob("*.html"))
     assert {p.resolve() for p in pages} == reached  # every page is reached from the index
     names = {p.relative_to(site).as_posix() for p in pages}
+    grid = runs["map"].name  # a run's pages are under its folder's name
     assert names == {"index.html", "history.html", "runs/nightly/report.html",
-                     "runs/recorded/report.html", "runs/map/map.html"}
+                     "runs/recorded/report.html", f"runs/{grid}/map.html"}
     index = parsed(site / "index.html").links
     assert "runs/recorded/report.html#leaderboard" in index and "history.html" in index
     # the nightly's report links the published history page
@@ -105,14 +106,15 @@ def test_one_site_whose_index_links_every_page_and_no_link_is_broken(runs, tmp_p
 def test_publishing_again_adds_runs_and_keeps_the_pages_there(runs, tmp_path):
     site = tmp_path / "site"
     assert _publish(runs, site, "map").returncode == 0
-    page = site / "runs" / "map" / "map.html"
+    grid = runs["map"].name
+    page = site / "runs" / grid / "map.html"
     before = (page.read_bytes(), page.stat().st_mtime_ns)
     r = _publish(runs, site, "map", "recorded")
     assert r.returncode == 0, r.stderr
-    assert "already published, kept as it was: map" in r.stdout
+    assert f"already published, kept as it was: {grid}" in r.stdout
     assert (page.read_bytes(), page.stat().st_mtime_ns) == before
     ids = [e["id"] for e in json.loads((site / "site.json").read_text())]
-    assert ids == ["map", "recorded"]
+    assert ids == [grid, "recorded"]
     assert broken_links(site)[0] == []
 
 

@@ -422,7 +422,7 @@ def _html(table: pd.DataFrame, figures: list[tuple[str, bytes]], rel: float, flo
              "th{background:#f0f0f0}img{max-width:100%}.note{color:#555}</style></head><body>",
              f"<h1>{escape(title)}</h1>",
              f"<p class='note'>{points} grid points, up to {trials} paired trials each; "
-             f"shape_rms_mirror, lower is better; verdicts against the best by paired "
+             f"shape_rms_mirror (in the object's RMS radii), lower is better; verdicts against the best by paired "
              f"bootstrap with a minimum effect of {rel:g} x the best's mean + {floor:g} "
              f"(see map.csv, one row per grid point and method).</p>",
              "<h2>Where each method wins</h2>",

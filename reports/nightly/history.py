@@ -521,7 +521,8 @@ else the recent runs'), and the runs that judged it regressed.</p>
 <h2 id="runs">Runs</h2>
 {runs}
 <h2 id="cells">Cells</h2>
-<p class="note">Per series, the mean error (failures as inf) and time ratio (lower
+<p class="note">Per series, the mean error (failures as inf; in the cell's metric:
+shape_rms_mirror in the object's RMS radii, truth_px and fit_px in pixels) and time ratio (lower
 quartile of the trials' seconds over that of the reference computation timed after each
 trial) per run; the baseline dashed, change points in red.</p>
 {cells}
