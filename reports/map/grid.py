@@ -423,8 +423,8 @@ def _html(table: pd.DataFrame, figures: list[tuple[str, bytes]], rel: float, flo
              f"<h1>{escape(title)}</h1>",
              f"<p class='note'>{points} grid points, up to {trials} paired trials each; "
              f"shape_rms_mirror (in the object's RMS radii), lower is better; verdicts against "
-             f"the best by paired bootstrap with a minimum effect of {rel:g} x the best's mean + {floor:g} "
-             f"(see map.csv, one row per grid point and method).</p>",
+             f"the best by paired bootstrap with a minimum effect of {rel:g} x the best's mean "
+             f"+ {floor:g} (see map.csv, one row per grid point and method).</p>",
              "<h2>Where each method wins</h2>",
              wins(table).to_html(index=False, border=0, float_format=lambda v: f"{v:.3g}")]
     for name, png in figures:
