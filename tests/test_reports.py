@@ -267,7 +267,7 @@ def test_the_page_escapes_text_and_keeps_html():
         "</h2>\n<ul><li>every cell unchanged, no method slower</li></ul>\n<p>1 unchanged rows; "
         "details in regression.md and regression.csv</p></section>\n"
         '<p class="note">1 trial</p>\n<p class="note">n</p>\n'
-        '\n<h2 id="ds-x">x&#34;y</h2>\n<p>metric: fit_px</p>\n<table>t</table>\n'
+        '\n<h2 id="ds-x">x&#34;y</h2>\n<p>metric: fit_px (pixels)</p>\n<table>t</table>\n'
         "\n\n<h2>Failed, skipped and partial trials</h2>\n<table>f</table>\n</body></html>")
 
 
