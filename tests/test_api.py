@@ -11,11 +11,12 @@ from hydra import compose, initialize_config_module
 from hydra.core.global_hydra import GlobalHydra
 
 from bench import api
+from bench.records import TIMINGS
 from bench.types import ConfigError
 from reports.compare import comparison_markdown
 from reports.results import load_results
 
-TIMING = ["seconds", "ref_seconds"]  # a measurement of the moment, not a result
+TIMING = list(TIMINGS)  # measurements of the moment, not results
 CELL = {"method": "para", "dataset": "lateral", "trials": 4, "seed": 3,
         "dataset.noise": 2.0}
 

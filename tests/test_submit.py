@@ -62,6 +62,7 @@ def test_a_copy_of_a_runs_files_scores_exactly_as_the_method(run, tmp_path):
     mine, para = _rows(run, "mine"), _rows(run, "para")
     assert len(mine) == 3
     pd.testing.assert_frame_equal(mine[SCORES], para[SCORES])  # exact: the same arithmetic
+    assert mine.filter(like="seconds").isna().all().all()  # nothing timed here
     board = pd.read_csv(run / "leaderboard.csv").set_index("method")
     assert board.loc["mine", "common_score"] == board.loc["para", "common_score"]
     assert board.loc["mine", "submitted"] and not board.loc["para", "submitted"]

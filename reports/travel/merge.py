@@ -7,7 +7,7 @@ and the trial) and the machine that made it (the `machine` column of C's results
 key of C's machines.json; read from each run folder's machine.json, empty where a run
 predates it). Rows of one identity that agree are one row. Rows of one identity that
 differ are refused, naming both sources, with one exception: rows that differ only in
-their timing (TIMING) and come from two known machines are the same trial timed on each,
+their timing (the columns named *seconds) and come from two known machines are the same trial timed on each,
 and both are kept, apart by machine. The saved reconstructions of every source come along
 (C/reconstructions/; a file of the same name but other content goes under
 C/sources/<n>/reconstructions/, as a sweep's cells keep theirs apart).
@@ -34,9 +34,10 @@ from reports.results import RESULTS_FILE, cell_tables, find_tables, read_table, 
 
 log = logging.getLogger(__name__)
 
-#: The columns of a row that are time measurements: the same trial on another machine
-#: (or another moment) differs there and nowhere else.
-TIMING = ("seconds", "ref_seconds")
+#: What names a row's time measurements (bench.records.TIMINGS: seconds, ref_seconds, ...;
+#: the keys of `info` too): the same trial on another machine (or at another moment)
+#: differs there and nowhere else.
+TIMING = "seconds"
 #: The key of a row: two rows with the same key are results of the same trial.
 KEY = ("method", "dataset", *IDENTITY, "run_params", "trial")
 MACHINE = "machine"
@@ -121,7 +122,7 @@ def _without_timing(info: str) -> str:
         parsed = json.loads(info or "{}")
     except json.JSONDecodeError:
         return info
-    return json.dumps({k: v for k, v in parsed.items() if not k.endswith("seconds")},
+    return json.dumps({k: v for k, v in parsed.items() if not k.endswith(TIMING)},
                       sort_keys=True)
 
 
@@ -145,11 +146,12 @@ def combine(tables: list[pd.DataFrame]) -> tuple[pd.DataFrame, int, list[str]]:
     machine) of the stacked `tables` (each with `machine` and `_source`).
 
     Raises InputError, naming both sources, for two rows of one identity (KEY) that differ
-    in anything but TIMING, or only in TIMING on the same (or an unknown) machine."""
+    in anything but their timing, or only in their timing on the same (or an unknown)
+    machine."""
     df = _stack(tables)
     values = [c for c in df.columns if c not in (*KEY, MACHINE, "_source")]
     plain = df.assign(info=df["info"].map(_without_timing)) if "info" in df else df
-    untimed = [c for c in values if c not in TIMING]
+    untimed = [c for c in values if not c.endswith(TIMING)]
     # exact duplicates (the same row from two sources, or twice from one) are one row
     exact = df.duplicated(subset=[*KEY, *values, MACHINE], keep="first")
     df, plain = df[~exact], plain[~exact]

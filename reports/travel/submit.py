@@ -51,10 +51,9 @@ FIELDS = ("name", "description", "link")
 #: The reconstruction's keys in a saved reconstruction, and in a method=command output.
 SAVED_KEYS = ("rec_points3d", "rec_R", "rec_t", "rec_images")
 COMMAND_KEYS = ("points3d", "R", "t", "images")
-#: What a results row of a submission holds besides its scores: nothing the harness did
-#: not measure (no timing, no iterations).
-EMPTY = ("error", "iterations", "converged", "seconds", "ref_seconds", "ml_ratio",
-         "completion_px", "reproj_px")
+#: What a results row of a submission leaves empty besides its time measurements (the
+#: columns named *seconds): nothing the harness did not measure.
+EMPTY = ("error", "iterations", "converged", "ml_ratio", "completion_px", "reproj_px")
 
 
 @dataclass
@@ -180,7 +179,7 @@ def _row(target: Target, meta: dict, scores: dict) -> dict:
     run_params = dict(json.loads(row["run_params"] or "{}"), **{"method._target_": None,
                                                                 "submitted": meta["link"]})
     status = "partial" if scores["coverage"] < 1 else "ok"
-    row.update({c: "" for c in EMPTY if c in row})
+    row.update({c: "" for c in row if c in EMPTY or c.endswith("seconds")})
     row.update(method=meta["name"], status=status, info="{}",
                method_params=json.dumps({"description": meta["description"]}, sort_keys=True),
                run_params=json.dumps(run_params, sort_keys=True),
