@@ -5,16 +5,18 @@
         [--metric shape_rms_mirror] [--min-effect 0.005] [--dataset NAME ...]
     python -m reports check RESULTS --baseline FILE [--relative X] [--floor X] [--speed X]
         [--speed-long X] [--allow-missing PATTERN ...] [--out DIR] [--write-baseline]
-    python -m reports history [--history FILE] [--out FILE] [--baseline FILE]
+    python -m reports history [--history FILE] [--out DIR] [--baseline FILE]
         [--add RESULTS ...]
     python -m reports docs RUN_FOLDER [--page docs/papers.md]
-    python -m reports map FOLDER [--doc docs/map.md]
+    python -m reports map FOLDER [--out DIR] [--doc docs/map.md]
     python -m reports bisect RUN_FOLDER [--history FILE] [--repo DIR]
     python -m reports leaderboard RESULTS [--out DIR]
     python -m reports merge RESULTS RESULTS ... --out DIR
     python -m reports submit FOLDER --benchmark RUN_FOLDER
+    python -m reports publish FOLDER ... --out SITE [--history FILE]
 
-RESULTS is a results.csv, a run folder or a sweep folder. Exit status 0 on success,
+RESULTS is a results.csv, a run folder or a sweep folder. Every command that writes files
+takes --out as the folder to write them into. Exit status 0 on success,
 2 on bad input (one-line message), 1 on an internal error or a failed check (a
 regression, or a baseline cell that is missing or could not be paired).
 """
@@ -27,7 +29,7 @@ from pathlib import Path
 
 from bench.types import ConfigError, InputError
 from reports import stats
-from reports.compare import comparison_markdown, compare
+from reports.compare import MIN_EFFECT, comparison_markdown, compare
 from reports.nightly import history, regression
 from reports.pages.report import build
 from reports.results import METRICS, load_results
@@ -51,7 +53,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--a", required=True, help="method A (label as in the table)")
     p.add_argument("--b", help="method B (default: the same as A, for two tables)")
     p.add_argument("--metric", default="shape_rms_mirror", choices=METRICS)
-    p.add_argument("--min-effect", type=float, default=0.005)
+    p.add_argument("--min-effect", type=float, default=MIN_EFFECT)
     p.add_argument("--dataset", action="append", help="only this dataset (repeatable)")
     p.add_argument("--resamples", type=int, default=stats.RESAMPLES)
     p.add_argument("--seed", type=int, default=stats.SEED)
@@ -77,8 +79,8 @@ def _parser() -> argparse.ArgumentParser:
     p = sub.add_parser("history", help="the history page (and --add: record runs first)")
     p.add_argument("--history", type=Path, default=Path("outputs") / "history.sqlite",
                    help="the history store (default: outputs/history.sqlite)")
-    p.add_argument("--out", type=Path, help=f"the page (default: {history.PAGE_FILE} "
-                   "beside the store)")
+    p.add_argument("--out", type=Path, help=f"folder to write {history.PAGE_FILE} into "
+                   "(default: the store's)")
     p.add_argument("--baseline", type=Path, default=regression.BASELINES / "nightly.csv",
                    help="the baseline to mark (default: the nightly's)")
     p.add_argument("--add", type=Path, action="append", default=[],
@@ -98,6 +100,15 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--benchmark", type=Path, required=True,
                    help="the run folder whose sequences it reconstructed (save=true)")
 
+    p = sub.add_parser("publish", help="a static site of runs: an index, their pages, the "
+                       "nightly history")
+    p.add_argument("folders", type=Path, nargs="+", help="run or sweep folders")
+    p.add_argument("--out", type=Path, required=True, help="the site's folder (new, or an "
+                   "earlier site to add to)")
+    p.add_argument("--history", type=Path, default=Path("outputs") / "history.sqlite",
+                   help="the history store to publish (default: outputs/history.sqlite; "
+                   "none there: no history page)")
+
     p = sub.add_parser("docs", help="put a paper suite's tables into a docs page")
     p.add_argument("folder", type=Path, help="the run folder of python -m bench suite=KIND")
     p.add_argument("--page", type=Path, default=Path("docs/papers.md"))
@@ -105,6 +116,7 @@ def _parser() -> argparse.ArgumentParser:
     p = sub.add_parser("map", help="rebuild map.csv and map.html of a map run (suite=map)")
     p.add_argument("folder", type=Path, help="the run or sweep folder of python -m bench "
                    "suite=map")
+    p.add_argument("--out", type=Path, help="folder to write into (default: the results')")
     p.add_argument("--doc", type=Path, help="also write this findings page (docs/map.md)")
 
     p = sub.add_parser("bisect", help="find the commit that moved a nightly's cells")
@@ -140,7 +152,7 @@ def run(args: argparse.Namespace) -> int:
         return 0
     if args.command == "map":
         from reports.map.grid import build_map  # loads matplotlib
-        paths = build_map(args.folder, doc=args.doc)
+        paths = build_map(args.folder, doc=args.doc, out=args.out)
         print("\n".join(str(p) for p in paths.values()))
         return 0
     if args.command == "history":
@@ -156,6 +168,14 @@ def run(args: argparse.Namespace) -> int:
         return 0
     if args.command == "merge":
         return show_merge(args)
+    if args.command == "publish":
+        from reports.travel.publish import publish  # loads matplotlib
+
+        done = publish(args.folders, args.out, args.history)
+        for run_id in done["kept"]:
+            print(f"already published, kept as it was: {run_id}")
+        print(f"published {len(done['added'])} runs: {done['index']}")
+        return 0
     if args.command == "submit":
         from reports.travel.submit import submit  # loads matplotlib
 
@@ -190,7 +210,10 @@ def show_history(args: argparse.Namespace) -> int:
         print(f"recorded run {run}")
     baseline = regression.read_baseline(args.baseline) if args.baseline.is_file() else None
     hist = history.load(args.history)
-    page = history.write_page(args.history, args.out, baseline, hist)
+    if args.out is not None:
+        args.out.mkdir(parents=True, exist_ok=True)
+    page = history.write_page(args.history, None if args.out is None else
+                              args.out / history.PAGE_FILE, baseline, hist)
     spread = history.speed_spread(hist)
     print(history.holdings(hist))
     print(markdown_table(spread) if len(spread) else
