@@ -8,14 +8,9 @@ import pandas as pd
 import pytest
 
 from bench.types import RESULT_COLUMNS, SCHEMA_VERSION
+from helpers import bench
 
 pytestmark = pytest.mark.slow
-
-
-def bench(tmp_path, *args):
-    return subprocess.run([sys.executable, "-m", "bench", *args, "progress=false",
-                           f"out_root={tmp_path / 'out'}"], cwd=tmp_path, capture_output=True,
-                          text=True, timeout=300)
 
 
 def run_dirs(tmp_path, kind="runs"):

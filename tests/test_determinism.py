@@ -2,27 +2,19 @@
 processes, for a single run and for a multirun, and whichever launcher runs the cells."""
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
 import pandas as pd
 import pytest
 
+from helpers import bench, table
+
 pytestmark = pytest.mark.slow
 
-TIMING = ["seconds", "ref_seconds"]
 
-
-def bench(cwd: Path, *args: str) -> None:
-    proc = subprocess.run([sys.executable, "-m", "bench", *args, "progress=false"], cwd=cwd,
-                          capture_output=True, text=True, timeout=300)
+def run(cwd: Path, *args: str) -> None:
+    proc = bench(cwd, *args)
     assert proc.returncode == 0, proc.stderr[-2000:]
-
-
-def table(path: Path) -> pd.DataFrame:
-    """results.csv as text, timing columns dropped: equal tables are equal bit for bit."""
-    return pd.read_csv(path, dtype=str, keep_default_na=False).drop(columns=TIMING)
 
 
 def cell_tables(sweep: Path) -> dict[str, pd.DataFrame]:
@@ -32,8 +24,8 @@ def cell_tables(sweep: Path) -> dict[str, pd.DataFrame]:
 
 def test_single_run_twice(tmp_path):
     for name in ("a", "b"):
-        bench(tmp_path, "method=weak", "dataset=approach", "trials=4",
-              f"hydra.run.dir={tmp_path / name}")
+        run(tmp_path, "method=weak", "dataset=approach", "trials=4",
+            f"hydra.run.dir={tmp_path / name}")
     a, b = table(tmp_path / "a" / "results.csv"), table(tmp_path / "b" / "results.csv")
     assert len(a) == 4 and (a["status"] == "ok").all()
     pd.testing.assert_frame_equal(a, b)
@@ -44,9 +36,9 @@ def test_multirun_twice_with_two_launchers(tmp_path):
     with the joblib launcher (cells in two worker processes)."""
     sweep = ["-m", "method=weak,para", "dataset=approach,lateral", "trials=3",
              "dataset.frames=5", "dataset.points=10"]
-    bench(tmp_path, *sweep, f"hydra.sweep.dir={tmp_path / 'basic'}")
-    bench(tmp_path, *sweep, "hydra/launcher=joblib", "hydra.launcher.n_jobs=2",
-          f"hydra.sweep.dir={tmp_path / 'joblib'}")
+    run(tmp_path, *sweep, f"hydra.sweep.dir={tmp_path / 'basic'}")
+    run(tmp_path, *sweep, "hydra/launcher=joblib", "hydra.launcher.n_jobs=2",
+        f"hydra.sweep.dir={tmp_path / 'joblib'}")
     first, second = cell_tables(tmp_path / "basic"), cell_tables(tmp_path / "joblib")
     assert len(first) == 4
     assert first.keys() == second.keys()

@@ -18,12 +18,12 @@ import pandas as pd
 import pytest
 
 from bench.records import COLUMNS
+from helpers import bench, table
 from procs import is_running
 
 pytestmark = pytest.mark.slow
 
 TRIALS = 120
-TIMING = ["seconds", "ref_seconds"]
 
 METHODS = '''
 import os, time
@@ -84,12 +84,6 @@ def wait_for(predicate, seconds: float = 60.0) -> None:
 
 def calls(log: Path) -> list[int]:
     return [int(x) for x in log.read_text().split()] if log.exists() else []
-
-
-def table(path: Path) -> pd.DataFrame:
-    df = pd.read_csv(path, dtype=str, keep_default_na=False)
-    return df.drop(columns=TIMING).sort_values("trial", key=lambda s: s.astype(int)) \
-        .reset_index(drop=True)
 
 
 def whole_rows(path: Path) -> list[dict]:
@@ -158,10 +152,10 @@ def test_killed_run_leaves_no_method_process(tmp_path):
 
 
 # --------------------------------------------------------------------------- run identity
-def bench(cwd: Path, run_dir: Path, *args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "bench", "method=weak", "trials=4",
-                           "progress=false", f"hydra.run.dir={run_dir}", *args], cwd=cwd,
-                          capture_output=True, text=True, timeout=120)
+def weak(cwd: Path, run_dir: Path, *args: str) -> subprocess.CompletedProcess:
+    """`python -m bench method=weak trials=4 ARGS` into `run_dir`."""
+    return bench(cwd, "method=weak", "trials=4", f"hydra.run.dir={run_dir}", *args,
+                 timeout=120)
 
 
 def refused(proc: subprocess.CompletedProcess, *needles: str) -> None:
@@ -186,21 +180,21 @@ def mine(tmp_path):
 def test_resume_refuses_another_seed_or_an_edited_parameter(tmp_path, mine):
     config, args = mine
     run = tmp_path / "run"
-    assert bench(tmp_path, run, *args).returncode == 0
+    assert weak(tmp_path, run, *args).returncode == 0
     before = {p.name: p.read_bytes() for p in run.iterdir() if p.is_file()}
 
-    refused(bench(tmp_path, run, *args, "trials=6", "seed=7", "resume=true"),
+    refused(weak(tmp_path, run, *args, "trials=6", "seed=7", "resume=true"),
             "weak on mine", "seed 0 (this run: 7)")
-    refused(bench(tmp_path, run, *args), "already holds rows of weak on mine")  # no resume
+    refused(weak(tmp_path, run, *args), "already holds rows of weak on mine")  # no resume
     config.write_text(config.read_text() + "noise: 2.0\n")  # the config file edited
-    refused(bench(tmp_path, run, *args, "trials=6", "resume=true"),
+    refused(weak(tmp_path, run, *args, "trials=6", "resume=true"),
             "dataset.noise unset (this run: 2.0)")
     after = {p.name: p.read_bytes() for p in run.iterdir() if p.is_file()}
     assert after == before, "a refused resume changed the run folder"
 
     # the same edited config in a fresh folder: fresh rows, not the old ones
     fresh = tmp_path / "fresh"
-    assert bench(tmp_path, fresh, *args).returncode == 0
+    assert weak(tmp_path, fresh, *args).returncode == 0
     old, new = table(run / "results.csv"), table(fresh / "results.csv")
     assert (old["config_digest"] != new["config_digest"]).all()
     assert (old["shape_rms"] != new["shape_rms"]).all()
@@ -208,11 +202,11 @@ def test_resume_refuses_another_seed_or_an_edited_parameter(tmp_path, mine):
 
 def test_resume_refuses_rows_of_another_code_version(tmp_path):
     run = tmp_path / "run"
-    assert bench(tmp_path, run, "dataset=approach").returncode == 0
+    assert weak(tmp_path, run, "dataset=approach").returncode == 0
     df = pd.read_csv(run / "results.csv", dtype=str, keep_default_na=False)
     df["commit"] = "0123abc"
     df.to_csv(run / "results.csv", index=False)
-    refused(bench(tmp_path, run, "dataset=approach", "resume=true"),
+    refused(weak(tmp_path, run, "dataset=approach", "resume=true"),
             "the code version", "0123abc (this run:")
 
 
@@ -223,12 +217,12 @@ def test_resume_refuses_an_edited_sequence_file(tmp_path):
     seq = Approach(frames=5, points=8).sequence(np.random.default_rng(0))
     save_sequence(seq, tmp_path / "s.npz")
     run, args = tmp_path / "run", ("dataset=file", "dataset.path=s.npz")
-    assert bench(tmp_path, run, *args).returncode == 0
-    assert bench(tmp_path, run, *args, "resume=true").returncode == 0  # same file: done
+    assert weak(tmp_path, run, *args).returncode == 0
+    assert weak(tmp_path, run, *args, "resume=true").returncode == 0  # same file: done
     assert data_lines(run / "results.csv") == 1
     seq.tracks[0, 0] += 0.5
     save_sequence(seq, tmp_path / "s.npz")
-    refused(bench(tmp_path, run, *args, "resume=true"), "the input data")
+    refused(weak(tmp_path, run, *args, "resume=true"), "the input data")
 
 
 def test_resume_keeps_rows_of_its_identity_and_of_other_cells(tmp_path, mine):
@@ -236,13 +230,13 @@ def test_resume_keeps_rows_of_its_identity_and_of_other_cells(tmp_path, mine):
     trials of this cell are computed."""
     _, args = mine
     run = tmp_path / "run"
-    assert bench(tmp_path, run, "dataset=approach", "trials=2").returncode == 0
-    assert bench(tmp_path, run, *args, "trials=2", "resume=true").returncode == 0
-    assert bench(tmp_path, run, *args, "trials=5", "resume=true").returncode == 0
+    assert weak(tmp_path, run, "dataset=approach", "trials=2").returncode == 0
+    assert weak(tmp_path, run, *args, "trials=2", "resume=true").returncode == 0
+    assert weak(tmp_path, run, *args, "trials=5", "resume=true").returncode == 0
     rows = whole_rows(run / "results.csv")
     assert [(r["dataset"], int(r["trial"])) for r in rows] == \
         [("approach", 0), ("approach", 1)] + [("mine", k) for k in range(5)]
     reference = tmp_path / "reference"
-    assert bench(tmp_path, reference, *args, "trials=5").returncode == 0
+    assert weak(tmp_path, reference, *args, "trials=5").returncode == 0
     mine_rows = table(run / "results.csv").query("dataset == 'mine'").reset_index(drop=True)
     pd.testing.assert_frame_equal(mine_rows, table(reference / "results.csv"))

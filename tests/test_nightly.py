@@ -1,8 +1,8 @@
 """End to end through `python -m bench suite=...` on a copy of the project in its own git
 repository: the unchanged copy passes its own baseline with every accuracy row unchanged;
-a commit whose `weak` stretches depth by 3% and whose `para` is 1.6x slower (a busy-wait
-after its real work) exits 1 with exactly those regressions in regression.csv and in the
-report's verdict; the history names that commit (and the one before it) as the change
+a commit whose `weak` stretches depth by 3% and whose `para` is 5x slower (on a clock that
+moves only when bench reads it: the machine's load cannot decide) exits 1 with exactly
+those regressions in regression.csv and in the report's verdict; the history names that commit (and the one before it) as the change
 point of weak's cells. A tiny suite with a recorded cell: an empty data root fails the
 check naming the cell, suite.recorded=false and suite.allow_missing leave it out on
 purpose; on a machine other than the baseline's, speed is judged against the history."""
@@ -17,6 +17,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from helpers import fake_clock
 from reports import history
 
 pytestmark = pytest.mark.slow
@@ -49,19 +50,18 @@ def _stretched(self, sequence):
 
 Weak.reconstruct = _stretched
 """
-BUSY = """
+# On the tests' clock (helpers.FAKE_CLOCK: a trial lasts one tick) para's trials last five:
+# a slowdown of 5x against the threshold of 1.3x, whatever the machine's load.
+SLOW = """
 
-import time as _time
+import bench.guard as _guard
 
 _reconstruct = Para.reconstruct
 
 
 def _slower(self, sequence):
-    start = _time.perf_counter()
     rec = _reconstruct(self, sequence)
-    until = _time.perf_counter() + 0.6 * (_time.perf_counter() - start)
-    while _time.perf_counter() < until:
-        pass
+    _guard.time.spend(4)
     return rec
 
 
@@ -114,6 +114,7 @@ def test_nightly_catches_injected_changes_and_remembers_them(tmp_path):
     repo, env = mini_project(tmp_path, SUITE.format(
         name="mini", trials=20, baseline=tmp_path / "baseline.csv",
         methods="orthographic, weak, para", datasets=", ".join(DATASETS)))
+    env = fake_clock(tmp_path / "clock", env)  # speed decided by the rule, not the load
 
     def nightly(*extra):
         r, folder = run_mini(env, tmp_path, out, *extra)
@@ -128,13 +129,14 @@ def test_nightly_catches_injected_changes_and_remembers_them(tmp_path):
     assert r.returncode == 0, r.stdout[-3000:]
     accuracy = table[table["metric"] != "time_ratio"]
     assert len(accuracy) == 3 * len(DATASETS) and set(accuracy["verdict"]) == {"unchanged"}
-    assert "regressed" not in set(table["verdict"])
+    speed = table[table["metric"] == "time_ratio"]  # one tick a trial, one a reference call
+    assert set(speed["verdict"]) == {"unchanged"} and (speed["difference"] == 0).all()
 
     with open(repo / "methods" / "weak.py", "a") as fh:
         fh.write(STRETCH)
     with open(repo / "methods" / "para.py", "a") as fh:
-        fh.write(BUSY)
-    git(repo, "commit", "-q", "-am", "weak stretches depth, para busy-waits")
+        fh.write(SLOW)
+    git(repo, "commit", "-q", "-am", "weak stretches depth, para is slower")
     changed = git(repo, "rev-parse", "HEAD")
     r, table, folder = nightly()
     assert r.returncode == 1, r.stdout[-3000:]
@@ -144,6 +146,9 @@ def test_nightly_catches_injected_changes_and_remembers_them(tmp_path):
     assert len(rose) >= 1 and set(rose["verdict"]) == {"regressed"}
     assert set(regressed["method"]) == {"weak", "para"}
     assert regressed.loc[regressed["method"] == "para", "metric"].tolist() == ["time_ratio"]
+    # 5 ticks a trial over the baseline's 1 (its reference calls still last one tick each)
+    (growth,) = regressed.loc[regressed["method"] == "para", "difference"]
+    assert growth == pytest.approx(4.0, abs=1e-9)  # exp of a median of logs: to rounding
     assert set(regressed.loc[regressed["method"] == "weak", "metric"]) == {"shape_rms_mirror"}
     report = (folder / "report.html").read_text()
     banner = report.split('id="verdict"')[1].split("</section>")[0]

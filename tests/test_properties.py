@@ -1,6 +1,7 @@
 """Property-based tests: whatever bytes or arrays arrive, the harness answers with its own
 errors (bench.types.InputError; ConfigError where a dataset documents it), never with an
-unhandled exception, and what it saves it reads back identically."""
+unhandled exception; valid inputs drawn among them load (a loader that refused everything
+would fail), and what it saves it reads back identically."""
 from __future__ import annotations
 
 import io
@@ -22,22 +23,11 @@ from datasets.projection import project
 from datasets.recorded import Dino, House
 from datasets.seqfile import load_sequence, save_sequence
 from datasets.vgg import read_camera, read_matches
+from helpers import fuzz
 
 SETTINGS = settings(max_examples=120, deadline=None,
                     suppress_health_check=[HealthCheck.too_slow])
 FEW = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-
-
-def harness_errors_only(call, allowed=(InputError,)):
-    """Run `call`: it may return, or raise one of `allowed` with a one-line message."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # numpy's overflow warnings on absurd values
-        try:
-            return call()
-        except allowed as exc:
-            assert "\n" not in str(exc), repr(str(exc))
-            assert str(exc), "empty message"
-    return None
 
 
 # --------------------------------------------------------------------------- strategies
@@ -53,6 +43,38 @@ def text_file(rows, sep=" ") -> bytes:
 
 
 ANY_BYTES = st.binary(max_size=600) | TEXT_FILES.map(text_file)
+#: Valid tracks (M >= 3 frames, N >= 4 points, every point seen) with pixel-like values.
+VALID_TRACKS = st.tuples(st.integers(3, 6), st.integers(4, 8)).flatmap(
+    lambda mn: hnp.arrays(np.float64, (*mn, 2), elements=st.floats(-1e4, 1e4, width=64)))
+
+
+def npy(array: np.ndarray) -> bytes:
+    buf = io.BytesIO()
+    np.save(buf, array)
+    return buf.getvalue()
+
+
+def npz_file(tracks: np.ndarray) -> bytes:
+    return zip_of([("tracks.npy", npy(tracks))])
+
+
+def csv_file(tracks: np.ndarray) -> bytes:
+    """tracks.csv of `tracks` (M, N, 2): the header, then `frame,point,x,y` per entry."""
+    rows = [f"{m},{n},{x!r},{y!r}" for m, frame in enumerate(tracks)
+            for n, (x, y) in enumerate(frame.tolist())]
+    return ("frame,point,x,y\n" + "\n".join(rows) + "\n").encode()
+
+
+def either(fuzzed, valid):
+    """(input, whether it is valid): a fuzzed input, or a valid one."""
+    return fuzzed.map(lambda x: (x, False)) | valid.map(lambda x: (x, True))
+
+
+def loaded_tracks(seq, tracks: np.ndarray) -> None:
+    """A valid input loaded as what it holds."""
+    np.testing.assert_array_equal(seq.tracks, tracks)
+
+
 ANY_DTYPE = (hnp.floating_dtypes() | hnp.integer_dtypes() | hnp.unsigned_integer_dtypes()
              | hnp.complex_number_dtypes() | hnp.boolean_dtypes()
              | hnp.unicode_string_dtypes(max_len=4) | hnp.byte_string_dtypes(max_len=4)
@@ -101,29 +123,43 @@ JSON = st.recursive(st.none() | st.booleans() | st.integers() | st.floats() | st
 
 # --------------------------------------------------------------------------- sequence files
 @SETTINGS
-@given(data=ANY_BYTES, name=st.sampled_from(["s.npz", "s.csv", "s.NPZ", "s.txt"]))
-def test_random_bytes_as_sequence_file(data, name):
+@given(drawn=either(ANY_BYTES, VALID_TRACKS),
+       name=st.sampled_from(["s.npz", "s.csv", "s.NPZ", "s.txt"]))
+def test_random_bytes_as_sequence_file(drawn, name):
+    data, valid = drawn
+    if valid:  # what is not .csv is read as .npz
+        data = csv_file(data) if name.endswith(".csv") else npz_file(data)
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / name
         path.write_bytes(data)
-        harness_errors_only(lambda: load_sequence(path))
+        seq = fuzz(lambda: load_sequence(path), valid)
+        if valid:
+            loaded_tracks(seq, drawn[0])
 
 
 @SETTINGS
-@given(members=st.lists(MEMBERS, max_size=4))
-def test_random_npz_members(members):
+@given(drawn=either(st.lists(MEMBERS, max_size=4), VALID_TRACKS))
+def test_random_npz_members(drawn):
+    members, valid = drawn
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "s.npz"
-        path.write_bytes(zip_of(members))
-        harness_errors_only(lambda: load_sequence(path))
+        path.write_bytes(npz_file(members) if valid else zip_of(members))
+        seq = fuzz(lambda: load_sequence(path), valid)
+        if valid:
+            loaded_tracks(seq, members)
 
 
 @SETTINGS
-@given(rows=TEXT_FILES, header=st.booleans(), points=st.none() | TEXT_FILES,
-       camera=st.none() | JSON | st.binary(max_size=60))
+@given(rows=either(TEXT_FILES, VALID_TRACKS), header=st.booleans(),
+       points=st.none() | TEXT_FILES, camera=st.none() | JSON | st.binary(max_size=60))
 def test_random_csv_folder(rows, header, points, camera):
+    rows, valid = rows
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
+        if valid:  # a valid tracks.csv alone
+            (folder / "tracks.csv").write_bytes(csv_file(rows))
+            seq = fuzz(lambda: load_sequence(folder), valid)
+            return loaded_tracks(seq, rows)
         head = "frame,point,x,y\n" if header else ""
         (folder / "tracks.csv").write_bytes(head.encode() + text_file(rows, ","))
         if points is not None:
@@ -131,22 +167,31 @@ def test_random_csv_folder(rows, header, points, camera):
         if camera is not None:
             data = camera if isinstance(camera, bytes) else json.dumps(camera).encode()
             (folder / "camera.json").write_bytes(data)
-        harness_errors_only(lambda: load_sequence(folder))
+        fuzz(lambda: load_sequence(folder), valid)
 
 
 # --------------------------------------------------------------------------- arrays
+#: A valid value of each part of a sequence of 4 frames and 5 points.
+VALID_PARTS = {"tracks": np.arange(40.0).reshape(4, 5, 2),
+               "K": np.array([[500.0, 0, 320], [0, 500, 240], [0, 0, 1]]),
+               "principal_point": np.array([320.0, 240.0]), "points3d": np.ones((5, 3)),
+               "R": np.stack([np.eye(3)] * 4), "t": np.zeros((4, 3))}
+
+
 @SETTINGS
-@given(key=st.sampled_from(["tracks", "K", "principal_point", "points3d", "R", "t"]),
-       value=ANY_ARRAY | st.lists(st.floats() | st.text(max_size=2), max_size=5))
+@given(key=st.sampled_from(sorted(VALID_PARTS)),
+       value=either(ANY_ARRAY | st.lists(st.floats() | st.text(max_size=2), max_size=5),
+                    st.just(None)))
 def test_random_arrays_to_sequence(key, value):
+    value, valid = value
     parts = {"tracks": np.zeros((4, 5, 2)), "K": None, "principal_point": None,
              "points3d": None, "R": None, "t": None}
-    parts[key] = value
+    parts[key] = VALID_PARTS[key] if valid else value
     if key in ("R", "t"):
-        parts["R" if key == "t" else "t"] = np.zeros((4, 3, 3) if key == "t" else (4, 3))
+        parts["R" if key == "t" else "t"] = VALID_PARTS["R" if key == "t" else "t"]
     truth = Truth(parts["points3d"], parts["R"], parts["t"])
-    seq = harness_errors_only(lambda: Sequence("s", parts["tracks"], parts["K"],
-                                               parts["principal_point"], truth))
+    seq = fuzz(lambda: Sequence("s", parts["tracks"], parts["K"], parts["principal_point"],
+                                truth), valid)
     if seq is not None:
         assert seq.tracks.dtype == np.float64 and seq.tracks.shape[2] == 2
         assert not np.isinf(seq.tracks).any()
@@ -213,49 +258,58 @@ def write_house(folder: Path) -> None:
     np.savetxt(folder / "house.p3d", X)
 
 
-def test_the_house_fixture_loads():
-    """The valid folder the next test damages must load, or that test proves nothing."""
-    with tempfile.TemporaryDirectory() as tmp:
-        (Path(tmp) / "model-house").mkdir()
-        write_house(Path(tmp) / "model-house")
-        seq = House(tmp, frames=None).sequence(None)
-        assert (seq.frames, seq.points) == (3, 6)
-
-
 @SETTINGS
 @given(name=st.sampled_from(["house.nview-corners", "house.000.P", "house.002.P",
                              "house.001.corners", "house.p3d"]),
-       data=ANY_BYTES, frames=st.sampled_from([None, "0-2", [0, 1, 2]]))
+       data=st.none() | ANY_BYTES, frames=st.sampled_from([None, "0-2", [0, 1, 2]]))
 def test_random_recorded_files(name, data, frames):
+    """`data` replaces one file of a valid layout; None leaves it valid."""
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp) / "model-house"
         folder.mkdir()
         write_house(folder)
-        (folder / name).write_bytes(data)
-        harness_errors_only(lambda: House(tmp, frames=frames).sequence(None),
-                            (InputError, ConfigError))
+        if data is not None:
+            (folder / name).write_bytes(data)
+        seq = fuzz(lambda: House(tmp, frames=frames).sequence(None), data is None,
+                   (InputError, ConfigError))
+        if data is None:
+            assert (seq.frames, seq.points) == (3, 6)
+
+
+#: Valid for every text loader below: 6 rows (3 frames of x, y) of 4 corner numbers, none
+#: of them a missing-entry marker; read_camera reads the first 3 rows.
+VALID_TABLE = st.lists(st.lists(st.integers(1, 999).map(str), min_size=4, max_size=4),
+                       min_size=6, max_size=6)
 
 
 @SETTINGS
-@given(data=ANY_BYTES, missing=st.sampled_from([0.0, float("nan"), -1.0]))
-def test_random_text_tables(data, missing):
+@given(drawn=either(ANY_BYTES, VALID_TABLE), missing=st.sampled_from([0.0, float("nan"), -1.0]))
+def test_random_text_tables(drawn, missing):
+    data, valid = drawn
     with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "f.txt"
-        path.write_bytes(data)
+        path, camera = Path(tmp) / "f.txt", Path(tmp) / "P.txt"
+        path.write_bytes(text_file(data) if valid else data)
+        camera.write_bytes(text_file(data[:3]) if valid else data)
         for load in (lambda: load_measurement_matrix(path, missing), lambda: read_matches(path),
-                     lambda: read_camera(path), lambda: read_numbers(path)):
-            harness_errors_only(load)
+                     lambda: read_camera(camera), lambda: read_numbers(path)):
+            fuzz(load, valid)
+        if valid:
+            np.testing.assert_array_equal(read_numbers(path)[0], np.array(data, dtype=float))
 
 
 @FEW
-@given(rows=st.lists(st.lists(st.sampled_from(["0", "0.0", "1", "2.5", "300", "nan", "-7"]),
-                              min_size=4, max_size=4), min_size=0, max_size=12))
+@given(rows=either(st.lists(st.lists(st.sampled_from(["0", "0.0", "1", "2.5", "300", "nan",
+                                                      "-7"]), min_size=4, max_size=4),
+                            min_size=0, max_size=12), VALID_TABLE))
 def test_random_measurement_matrix_dataset(rows):
+    rows, valid = rows
     with tempfile.TemporaryDirectory() as tmp:
         (Path(tmp) / "rotdino").mkdir()
         (Path(tmp) / "rotdino" / "m.txt").write_bytes(text_file(rows))
-        harness_errors_only(lambda: Dino(tmp, file="m.txt", cameras=None).sequence(None),
-                            (InputError, ConfigError))
+        seq = fuzz(lambda: Dino(tmp, file="m.txt", cameras=None).sequence(None), valid,
+                   (InputError, ConfigError))
+        if valid:
+            assert seq.tracks.shape == (3, 4, 2)
 
 
 # --------------------------------------------------------------------------- edge cases

@@ -17,6 +17,7 @@ from datasets.matrix import load_measurement_matrix
 from datasets.projection import depths, project
 from datasets.recorded import Dino, House, Merton, frame_indices
 from datasets.vgg import HOUSE, REFLECTION, load_vgg, read_matches
+from helpers import fuzz
 
 CONF = Path(__file__).resolve().parents[1] / "bench" / "conf" / "dataset"
 
@@ -270,33 +271,42 @@ TOKENS = st.sampled_from(["0", "1", "7", "12.5", "-3", "*", "nan", "1e999", "x",
                           "\n\n", "-", "9" * 25, "\xff"])
 
 
-def only_input_errors(call) -> None:
-    """Run `call`; a loader may return or raise InputError, nothing else."""
-    try:
-        call()
-    except InputError as exc:
-        assert "\n" not in str(exc)
+#: Valid for both loaders below: 2 frames (x, y rows) of 3 points, corner numbers 1..99.
+VALID_TABLE = st.lists(st.lists(st.integers(1, 99).map(str), min_size=3, max_size=3),
+                       min_size=4, max_size=4).map(
+    lambda rows: "\n".join(" ".join(r) for r in rows).encode())
 
 
 @settings(max_examples=150, deadline=None)
-@given(st.binary(max_size=300) | st.lists(TOKENS, max_size=60).map(lambda t: " ".join(t).encode("latin-1")))
-def test_loaders_survive_any_bytes(data):
+@given(st.binary(max_size=300).map(lambda d: (d, False))
+       | st.lists(TOKENS, max_size=60).map(lambda t: (" ".join(t).encode("latin-1"), False))
+       | VALID_TABLE.map(lambda d: (d, True)))
+def test_loaders_survive_any_bytes(drawn):
+    data, valid = drawn
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "f.txt"
         path.write_bytes(data)
-        only_input_errors(lambda: load_measurement_matrix(path))
-        only_input_errors(lambda: read_matches(path))
+        tracks = fuzz(lambda: load_measurement_matrix(path), valid)
+        fuzz(lambda: read_matches(path), valid)
+        if valid:
+            rows = np.array(data.decode().split(), dtype=float).reshape(4, 3)
+            np.testing.assert_array_equal(tracks[:, :, 0], rows[0::2])  # x rows, then y
+            np.testing.assert_array_equal(tracks[:, :, 1], rows[1::2])
 
 
 @settings(max_examples=60, deadline=None)
-@given(name=st.sampled_from(["house.nview-corners", "house.000.P", "house.001.corners", "house.p3d"]),
-       data=st.lists(TOKENS, max_size=40).map(lambda t: " ".join(t).encode("latin-1")))
+@given(name=st.sampled_from(["house.nview-corners", "house.000.P", "house.001.corners",
+                             "house.p3d"]),
+       data=st.none() | st.lists(TOKENS, max_size=40).map(
+           lambda t: " ".join(t).encode("latin-1")))
 def test_vgg_loader_survives_any_file(name, data):
+    """`data` replaces one file of a valid layout; None leaves it valid."""
     K, R, t, X = scene(np.random.default_rng(13))
     with tempfile.TemporaryDirectory() as tmp:
         write_vgg(Path(tmp), K, R, t, X)
-        (Path(tmp) / name).write_bytes(data)
-        only_input_errors(lambda: load_vgg(tmp, HOUSE, "toy"))
+        if data is not None:
+            (Path(tmp) / name).write_bytes(data)
+        fuzz(lambda: load_vgg(tmp, HOUSE, "toy"), data is None)
 
 
 @pytest.mark.recorded

@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 
 from bench import reportproc
+from helpers import bench
 
 
 @pytest.mark.parametrize("argv, wanted", [
@@ -27,12 +28,6 @@ from bench import reportproc
 ])
 def test_only_a_single_run_wants_the_report_process(argv, wanted):
     assert reportproc.wants_report(argv) is wanted
-
-
-def bench(tmp_path: Path, *args: str, **kw):
-    return subprocess.run([sys.executable, "-m", "bench", *args, "progress=false",
-                           f"out_root={tmp_path / 'out'}"], cwd=tmp_path, capture_output=True,
-                          text=True, timeout=300, **kw)
 
 
 def report_processes(parent: int) -> list[int]:

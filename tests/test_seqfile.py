@@ -16,6 +16,7 @@ from hypothesis.extra import numpy as hnp
 from bench.types import ConfigError, InputError, Sequence, Truth
 from datasets.seqfile import FileDataset, load_sequence, save_sequence
 from datasets.synthetic import Approach
+from helpers import fuzz
 
 
 def sample(missing=True, per_frame_K=False, truth=True, name="approach") -> Sequence:
@@ -350,52 +351,66 @@ PROPS = settings(max_examples=40, deadline=None,
                  suppress_health_check=[HealthCheck.function_scoped_fixture])
 
 
-def load_or_input_error(path):
-    try:
-        return load_sequence(path)
-    except InputError as exc:
-        assert "\n" not in str(exc)
-        return None
+def valid_file(path) -> None:
+    """A valid sequence file at `path`: .npz, or tracks .csv (3 frames of 4 points)."""
+    if path.suffix == ".csv":
+        path.write_text(HEADER + csv_rows())
+    else:
+        np.savez(path, **good())
 
 
 @PROPS
-@given(data=st.binary(max_size=2000), suffix=st.sampled_from([".npz", ".csv"]))
+@given(data=st.none() | st.binary(max_size=2000), suffix=st.sampled_from([".npz", ".csv"]))
 def test_random_bytes_never_crash(tmp_path, data, suffix):
+    """Random bytes, or (None) a valid file."""
     path = tmp_path / f"r{suffix}"
-    path.write_bytes(data)
-    load_or_input_error(path)
+    if data is None:
+        valid_file(path)
+    else:
+        path.write_bytes(data)
+    fuzz(lambda: load_sequence(path), data is None)
 
 
 @PROPS
 @given(data=st.binary(max_size=400), cut=st.integers(0, 3000))
 def test_corrupted_npz_never_crashes(tmp_path, data, cut):
+    """Bytes of a valid file overwritten at `cut`: none (empty data) leaves it valid."""
     path = tmp_path / "c.npz"
     np.savez(path, **good())
     whole = path.read_bytes()
     cut = min(cut, len(whole))
     path.write_bytes(whole[:cut] + data + whole[cut + len(data):])
-    load_or_input_error(path)
+    seq = fuzz(lambda: load_sequence(path), not data)
+    if not data:
+        np.testing.assert_array_equal(seq.tracks, good()["tracks"])
 
 
 @PROPS
-@given(tracks=hnp.arrays(dtype=st.sampled_from([np.float64, np.float32, np.int16, np.uint8]),
-                         shape=hnp.array_shapes(min_dims=0, max_dims=4, max_side=6)),
+@given(tracks=st.none() | hnp.arrays(dtype=st.sampled_from([np.float64, np.float32, np.int16,
+                                                             np.uint8]),
+                                     shape=hnp.array_shapes(min_dims=0, max_dims=4,
+                                                            max_side=6)),
        key=st.sampled_from(["tracks", "K", "points3d", "R", "t", "principal_point"]))
 def test_random_arrays_never_crash(tmp_path, tracks, key):
-    arrays = {"tracks": np.zeros((4, 5, 2)), key: tracks}
+    """A random array under `key` beside valid tracks; None: the valid file's own array."""
+    arrays = good() if tracks is None else {"tracks": np.zeros((4, 5, 2)), key: tracks}
     path = tmp_path / "a.npz"
     np.savez(path, **arrays)
-    seq = load_or_input_error(path)
+    seq = fuzz(lambda: load_sequence(path), tracks is None)
     if seq is not None:
         assert seq.tracks.dtype == np.float64 and seq.tracks.ndim == 3
 
 
 @PROPS
-@given(lines=st.lists(st.lists(st.one_of(st.integers(-5, 12).map(str),
-                                         st.floats(allow_nan=True).map(repr),
-                                         st.text(max_size=4)), min_size=0, max_size=5),
-                      max_size=20))
+@given(lines=st.none() | st.lists(st.lists(st.one_of(st.integers(-5, 12).map(str),
+                                                     st.floats(allow_nan=True).map(repr),
+                                                     st.text(max_size=4)),
+                                           min_size=0, max_size=5), max_size=20))
 def test_random_csv_never_crashes(tmp_path, lines):
-    body = HEADER + "".join(",".join(row) + "\n" for row in lines)
+    """Random rows under the header; None: the rows of 3 frames of 4 points."""
+    body = HEADER + (csv_rows() if lines is None else
+                     "".join(",".join(row) + "\n" for row in lines))
     (tmp_path / "tracks.csv").write_text(body, encoding="utf-8", errors="surrogatepass")
-    load_or_input_error(tmp_path / "tracks.csv")
+    seq = fuzz(lambda: load_sequence(tmp_path / "tracks.csv"), lines is None)
+    if lines is None:
+        assert seq.tracks.shape == (3, 4, 2)

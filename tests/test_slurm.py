@@ -10,8 +10,9 @@ import time
 import pandas as pd
 import pytest
 from conftest import SMALL_MAP
+from helpers import bench, table
 from needs import need, slurm_missing
-from test_sweeps import bench, combined, resume_words, sharded_suite, table
+from test_sweeps import combined, resume_words, sharded_suite
 
 pytestmark = pytest.mark.slow
 # The README's sharded nightly with few trials per cell (COLMAP's cells keep their 10).

@@ -1,5 +1,4 @@
 """Sweeps: identical results whichever launcher ran them; the regression check of a suite."""
-import os
 import shlex
 import subprocess
 import sys
@@ -7,21 +6,9 @@ import sys
 import pandas as pd
 import pytest
 
+from helpers import bench, fake_clock, table
+
 pytestmark = pytest.mark.slow
-TIMING = ["seconds", "ref_seconds"]
-
-
-def bench(cwd, *args, env=None):
-    return subprocess.run([sys.executable, "-m", "bench", *args, "progress=false",
-                           f"out_root={cwd / 'out'}"], cwd=cwd, capture_output=True,
-                          text=True, timeout=600, env=env)
-
-
-def table(path):
-    """A results.csv without its timings, in a fixed row order."""
-    df = pd.read_csv(path)
-    return df.sort_values(["method", "dataset", "trial"]).drop(columns=TIMING).reset_index(
-        drop=True)
 
 
 def combined(cwd):
@@ -74,11 +61,13 @@ methods.weak.Weak.reconstruct = _squashed
 
 
 def test_suite_passes_its_own_baseline_and_catches_an_injected_regression(tmp_path):
+    """On the tests' clock (every trial one tick, helpers.FAKE_CLOCK) speed is unchanged by
+    construction, so the verdicts below are decided by the rule, not by the machine's load."""
     conf = tmp_path / "conf" / "suite"
     conf.mkdir(parents=True)
     baseline = tmp_path / "baseline.csv"
     (conf / "mini.yaml").write_text(MINI_SUITE.format(baseline=baseline))
-    env = dict(os.environ)
+    env = fake_clock(tmp_path / "clock")
     base = ["suite=mini", f"hydra.searchpath=[file://{tmp_path / 'conf'}]"]
 
     r = bench(tmp_path, *base, "suite.update_baseline=true", env=env)
@@ -87,10 +76,7 @@ def test_suite_passes_its_own_baseline_and_catches_an_injected_regression(tmp_pa
     assert r.returncode == 0, r.stdout[-3000:]
     assert "Regression check: passed" in r.stdout
     # the same command, but `weak` is now the worsened variant
-    (tmp_path / "inject").mkdir()
-    (tmp_path / "inject" / "sitecustomize.py").write_text(WORSE)
-    env["PYTHONPATH"] = str(tmp_path / "inject")
-    r = bench(tmp_path, *base, env=env)
+    r = bench(tmp_path, *base, env=fake_clock(tmp_path / "inject", None, WORSE))
     assert r.returncode == 1, r.stdout[-3000:]
     assert "Regression check: REGRESSED" in r.stdout
     assert "accuracy: weak on approach" in r.stdout
