@@ -6,6 +6,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import time
 import warnings
 from pathlib import Path
 
@@ -48,43 +49,45 @@ def fuzz(call, valid: bool, allowed: tuple = (InputError,)):
     return None
 
 
-#: sitecustomize for a `python -m bench` whose timings are decided by the test: bench's
-#: clock (bench.guard, bench.runner) moves one tick per reading, so that a trial lasts one
-#: tick and its reference computation one tick per call, whatever the machine's load;
-#: `bench.guard.time.spend(n)` inside a method makes its trial last n ticks more.
-FAKE_CLOCK = '''
-import time as _time
+class TickClock:
+    """A stand-in for the `time` module of bench's timings: perf_counter moves one TICK per
+    reading (and `spend(n)` ticks more), whatever the machine's load; the rest is `time`'s."""
 
-import bench.guard
-import bench.runner
-
-
-class _Clock:
     TICK = 2.0 ** -10  # a power of two: differences of readings are exact
 
     def __init__(self):
         self.ticks = 0
 
-    def perf_counter(self):
+    def perf_counter(self) -> float:
         self.ticks += 1
         return self.ticks * self.TICK
 
-    def spend(self, ticks):
+    def spend(self, ticks: int) -> None:
         self.ticks += ticks
 
     def __getattr__(self, name):
-        return getattr(_time, name)
+        return getattr(time, name)
 
 
-bench.guard.time = bench.runner.time = _Clock()
-'''
+#: sitecustomize for a `python -m bench` whose timings are decided by the test: bench's
+#: clock (bench.guard, bench.runner) is a TickClock, so that a trial lasts one tick and its
+#: reference computation one tick per call; `bench.guard.time.spend(n)` inside a method
+#: makes its trial last n ticks more.
+FAKE_CLOCK = """
+import bench.guard
+import bench.runner
+from helpers import TickClock
+
+bench.guard.time = bench.runner.time = TickClock()
+"""
 
 
 def fake_clock(folder: Path, env: dict | None = None, *more: str) -> dict:
     """`env` (default: this process's) with FAKE_CLOCK, and then the sources `more`, as the
-    sitecustomize of `folder`, put first on PYTHONPATH."""
+    sitecustomize of `folder`, put first on PYTHONPATH (with this folder, for helpers)."""
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "sitecustomize.py").write_text("\n\n".join((FAKE_CLOCK, *more)))
     env = dict(os.environ if env is None else env)
-    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(folder), env.get("PYTHONPATH")) if p)
+    env["PYTHONPATH"] = os.pathsep.join(
+        p for p in (str(folder), str(Path(__file__).parent), env.get("PYTHONPATH")) if p)
     return env

@@ -168,9 +168,13 @@ def test_blocked_reprojection_error_is_the_perspective_one(monkeypatch):
     rec = AffineIterative().reconstruct(seq)
     K = np.asarray(seq.intrinsics())
     pixels = perspective_projection(rec.points, rec.R, rec.t, K)
-    assert rec.fitted is None and score(seq, rec)["fit_px"] == score(seq, rec)["reproj_px"]
     branch = ai.Branch(rec.R, rec.t, rec.points, rec.info["eps"], 0.0)
     rms = np.sqrt(np.mean((pixels - seq.tracks) ** 2))
+    # no fitted images: what fits the tracks is the perspective projection of the result
+    scores = score(seq, rec)
+    assert rec.fitted is None
+    assert scores["fit_px"] == pytest.approx(rms, rel=1e-12)
+    assert scores["reproj_px"] == pytest.approx(rms, rel=1e-12)
     homogeneous = np.concatenate([seq.tracks, np.ones((*seq.tracks.shape[:2], 1))], axis=2)
     xt = np.linalg.solve(K, homogeneous.transpose(0, 2, 1))[:, :2]  # K^-1 u, (F, 2, N)
     assert ai.reprojection_rms(branch, K, xt) == pytest.approx(rms, rel=1e-12)

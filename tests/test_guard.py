@@ -14,6 +14,7 @@ import pytest
 
 from bench import guard
 from bench.types import ConfigError, HarnessError, InputError, Reconstruction
+from helpers import TickClock, bench
 from procs import child_pids, is_running
 
 pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists(),
@@ -88,10 +89,14 @@ def wait_dead(pid: int, seconds: float = 10.0) -> bool:
 
 
 # --------------------------------------------------------------------------- no limit
-def test_no_timeout_calls_in_process():
+def test_no_timeout_calls_in_process(monkeypatch):
+    clock = TickClock()
+    monkeypatch.setattr(guard, "time", clock)
     value, seconds = guard.call(os.getpid, timeout=None)
     assert value == os.getpid()
-    assert seconds >= 0
+    assert seconds == clock.TICK  # the two readings around the call, one tick apart
+    value, seconds = guard.call(lambda: clock.spend(3) or "done")
+    assert value == "done" and seconds == 4 * clock.TICK  # what the call spent is timed
 
 
 def test_no_timeout_exception_passes_through():
@@ -105,12 +110,14 @@ def test_no_timeout_sys_exit_becomes_harness_error():
 
 
 # --------------------------------------------------------------------------- with a limit
-def test_result_comes_back_from_the_child(no_leftovers):
+def test_result_comes_back_from_the_child(no_leftovers, monkeypatch):
+    clock = TickClock()  # the forked child times the call on its copy of this clock
+    monkeypatch.setattr(guard, "time", clock)
     value, seconds = guard.call(reconstruction, 5, timeout=30)
     want = reconstruction(5)
     np.testing.assert_array_equal(value.points, want.points)
     assert value.info == want.info
-    assert 0 <= seconds
+    assert seconds == clock.TICK  # the child's time of the call alone, sent back
 
 
 def test_runs_in_another_process(no_leftovers):
@@ -255,10 +262,8 @@ def bench_cli(tmp_path, *args):
     env = dict(os.environ, PYTHONPATH=str(tmp_path / "mods"))
     head = [a for a in args if a == "-m"]  # Hydra wants -m before the overrides
     rest = [a for a in args if a != "-m"]
-    return subprocess.run([sys.executable, "-m", "bench", *head, "method=weak",
-                           "dataset=approach", "dataset.frames=5", "dataset.points=8",
-                           "progress=false", *rest],
-                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+    return bench(tmp_path, *head, "method=weak", "dataset=approach", "dataset.frames=5",
+                 "dataset.points=8", *rest, env=env, timeout=300)
 
 
 @pytest.mark.slow

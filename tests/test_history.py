@@ -48,10 +48,16 @@ def test_a_run_is_recorded_whole(tmp_path):
     assert h.cells["time_ratio"].to_numpy() == pytest.approx(0.2, rel=0.2)
 
 
-def test_provenance_names_commit_versions_and_machine():
+@pytest.mark.parametrize("status, dirty", [(b"", False), (b" M bench/runner.py\n", True),
+                                           (None, None)], ids=["clean", "changed", "no-git"])
+def test_provenance_names_commit_versions_and_machine(monkeypatch, status, dirty):
+    """dirty: what `git status --porcelain` says of the tracked files (None: git failed)."""
+    asked = []
+    monkeypatch.setattr(history, "git_output", lambda *args: asked.append(args) or status)
     meta = history.provenance(run("abc123"))
+    assert asked == [("status", "--porcelain", "--untracked-files=no")]
     assert meta["commit"] == "abc123"
-    assert meta["dirty"] in (True, False, None)
+    assert meta["dirty"] is dirty
     assert '"numpy"' in meta["versions"] and '"cpus"' in meta["machine"]
 
 

@@ -21,6 +21,7 @@ from methods.orthographic import Orthographic
 from methods.weak import Weak
 from reports.leaderboard import leaderboard, profiles, ranks, saved_reconstructions
 from reports.testing import COLUMNS, record
+from test_reports import exact_bootstrap_interval
 
 
 def _rows(cells) -> pd.DataFrame:
@@ -127,9 +128,11 @@ def test_common_support_scores_every_method_on_the_points_all_reconstructed(tmp_
     broken = board.loc["broken"]
     assert broken["status"] == "failed" and broken["reason"] == "boom"
     assert np.isnan(broken["common_score"]) and broken["coverage"] == 0.0
-    # ranked on the common score, the failure last
-    expected = sorted(["full", "half"], key=lambda m: board.loc[m, "common_score"])
-    assert board.loc[expected, "rank"].tolist() == [1.0, 2.0] and broken["rank"] == 3.0
+    # ranked on the common score computed by hand above, the failure last
+    plain = {m: _plain_shape_rms(X[:10], rec.points[:10]) for m, rec in (("full", full),
+                                                                         ("half", half))}
+    assert plain["full"] < plain["half"]  # weak on its own model's images: 0.051 vs 0.274
+    assert board.loc[["full", "half"], "rank"].tolist() == [1.0, 2.0] and broken["rank"] == 3.0
 
 
 def test_common_support_in_pixels_leaves_out_the_frames_one_method_lacks(tmp_path):
@@ -182,7 +185,8 @@ def test_mean_ranks_by_hand_with_a_seeded_interval():
     for m, r in (("A", [1, 2, 1.5]), ("B", [2, 1, 3]), ("C", [3, 3, 1.5])):
         assert min(r) <= table.loc[m, "ci95_low"] <= table.loc[m, "mean_rank"]
         assert table.loc[m, "mean_rank"] <= table.loc[m, "ci95_high"] <= max(r)
-    assert ranks(board).equals(ranks(board))  # seeded
+    for m, r in (("A", [1, 2, 1.5]), ("B", [2, 1, 3]), ("C", [3, 3, 1.5])):  # 27 resamples
+        assert tuple(table.loc[m, ["ci95_low", "ci95_high"]]) == exact_bootstrap_interval(r)
     assert "inf" not in board.to_csv()
 
 

@@ -82,7 +82,10 @@ def test_failures_are_infinite_and_skips_are_not_trials():
 def test_bootstrap_is_seeded_and_covers_the_mean():
     x = np.random.default_rng(1).normal(1.0, 0.1, size=50)
     low, high = stats.mean_ci([stats.parts(x)], seed=5)
-    assert (low, high) == stats.mean_ci([stats.parts(x)], seed=5)
+    # the plain percentile bootstrap: 2000 resamples of the 50 drawn from default_rng(5)
+    idx = np.random.default_rng(5).integers(0, 50, size=(stats.RESAMPLES, 50))
+    assert (low, high) == pytest.approx(np.quantile(x[idx].mean(axis=1), [0.025, 0.975]),
+                                        abs=1e-12)
     assert low < x.mean() < high
     # half-width close to 1.96 standard errors
     assert (high - low) / 2 == pytest.approx(1.96 * x.std(ddof=1) / np.sqrt(50), rel=0.2)
