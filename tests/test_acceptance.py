@@ -35,6 +35,10 @@ def test_house_affine_iterations_beat_weak_and_resolve_the_reversal(data_root):
 def test_every_affine_method_runs_on_all_of_house_through_completion(data_root, method):
     seq = House(data_root, frames=None, complete=False).sequence(None)
     prep = prepare(seq, method, "complete")
+    # 2.75 px: what a plain alternating least squares of the same model (rank 3 plus the
+    # centroid, numpy alone, from the SVD of the row-mean-filled matrix) reaches on these
+    # 672 tracks after 4000 sweeps, 2.7509 px (2.838 after 500: it crawls, see
+    # methods/completion.py); the damped Wiberg steps give 2.7509 px as well
     assert prep.given.complete() and prep.completion_px == pytest.approx(2.75, abs=0.05)
     out = score(prep.scored, method.reconstruct(prep.given))
     assert out["points"] == 672 and np.isfinite(out["shape_rms_mirror"])

@@ -297,14 +297,19 @@ def test_dino_with_its_cameras(data_root):
     template = dict(method="colmap", dataset="dino", trial=0, seed=0)
     record, rec = run_trial(Colmap(), seq, template, "block")
     assert record.status == "ok", record.error
-    assert record.points == 314
+    # every track of the truth: 319 less the 5 that the raw files' own DLT puts beyond 2 px
+    # (tests/test_recorded.py)
+    assert record.points == seq.points == 314
     # The mapper's seed decides the basin: seed 0 ends in a local minimum at 0.90 px (shape
-    # error 0.068 with the mirror), seeds 1 to 3 in the truth's, at the bound's 0.344 px;
-    # the default four starts keep the lowest cost.
+    # error 0.068 with the mirror), seeds 1 to 3 in the truth's, at the cost of the bound
+    # (the adjustment started from the truth), 0.344 px; of equal costs the first start wins.
+    bound_rec = Colmap(mode="bound").reconstruct(seq)
+    truths = bound_rec.info["cost_after"]
     costs = rec.info["start_costs"]
-    assert rec.info["start"] == 1 and costs[1] == min(costs)
-    assert costs[0] > 2 * costs[1]
-    bound = score(seq, Colmap(mode="bound").reconstruct(seq))
+    assert costs[0] > 2 * truths
+    assert costs[1:] == pytest.approx([truths] * 3, abs=1e-9)
+    assert rec.info["start"] == 1
+    bound = score(seq, bound_rec)
     best = score(seq, rec)
     assert best["shape_rms"] == pytest.approx(bound["shape_rms"], rel=1e-4)
     assert best["shape_rms"] < 0.006 and best["rot_err_deg"] < 1.1 and best["mirror_ok"]

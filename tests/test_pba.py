@@ -54,6 +54,13 @@ def test_counts_and_image_truth(data_root, name, shape, observed, centre):
     assert seq.observed().mean() == pytest.approx(observed, abs=5e-4)
     assert seq.truth.points is None and seq.K is None
     assert tuple(seq.principal_point) == centre
+    # the same numbers from the raw file: W's rows 2m (x) seen where non-zero, the points
+    # seen in at least min_views = 2 frames kept; the centre of the config's image_size
+    cfg = OmegaConf.load(CONF / f"{name}.yaml")
+    seen = scipy.io.loadmat(Path(data_root) / cfg.folder / cfg.file)["W"][0::2] != 0
+    kept = seen[:, seen.sum(axis=0) >= cfg.min_views]
+    assert kept.shape == shape[:2] and kept.mean() == pytest.approx(observed, abs=5e-4)
+    assert tuple(np.array(cfg.image_size) / 2) == centre
     assert np.isfinite(seq.truth.images).all()
     # the noise of the tracks about the true images: a few tenths of a pixel
     d = (seq.tracks - seq.truth.images)[seq.observed()]

@@ -16,7 +16,7 @@ from bench.types import ConfigError, InputError
 from datasets.matrix import load_measurement_matrix
 from datasets.projection import depths, project
 from datasets.recorded import Dino, House, Merton, frame_indices
-from datasets.vgg import HOUSE, REFLECTION, load_vgg, read_matches
+from datasets.vgg import HOUSE, MERTON, REFLECTION, load_vgg, read_matches
 from helpers import fuzz
 
 CONF = Path(__file__).resolve().parents[1] / "bench" / "conf" / "dataset"
@@ -58,12 +58,29 @@ def test_merton_and_dino_counts(data_root):
     assert np.nanmin(dino.tracks) > 0  # the 0.0 markers became NaN
 
 
+def plain_px(folder: Path, layout, views) -> float:
+    """The RMS pixel distance (per observed point) between the corners and the projections
+    of the 3-D points by the raw camera matrices, read with numpy alone: P [X; 1]."""
+    X = np.loadtxt(folder / layout.points)
+    rows = [line.split() for line in (folder / layout.matches).read_text().splitlines()
+            if line.strip()]
+    squares = []
+    for v, view in enumerate(views):
+        P = np.loadtxt(folder / layout.cameras.format(view))
+        corners = np.loadtxt(folder / layout.corners.format(view))
+        for n, row in enumerate(rows):
+            if row[v] != "*":
+                q = P @ np.append(X[n], 1.0)
+                squares.append(((q[:2] / q[2] - corners[int(row[v])]) ** 2).sum())
+    return float(np.sqrt(np.mean(squares)))
+
+
 @pytest.mark.recorded
-@pytest.mark.parametrize("make, px", [
-    (lambda root: House(root, frames=None, complete=False), 0.6248),
-    (lambda root: Merton(root), 0.1676),
+@pytest.mark.parametrize("make, folder, layout, views", [
+    (lambda root: House(root, frames=None, complete=False), "model-house", HOUSE, range(10)),
+    (lambda root: Merton(root), "merton-college-1", MERTON, range(1, 4)),
 ])
-def test_truth_in_harness_convention(data_root, make, px):
+def test_truth_in_harness_convention(data_root, make, folder, layout, views):
     seq = make(data_root).sequence(None)
     tr = seq.truth
     np.testing.assert_allclose(np.linalg.det(tr.R), 1.0, atol=1e-12)
@@ -71,8 +88,10 @@ def test_truth_in_harness_convention(data_root, make, px):
                                atol=1e-12)
     assert (seq.K[:, 0, 0] > 0).all() and (seq.K[:, 1, 1] > 0).all()
     assert (depths(tr.points, tr.R, tr.t)[seq.observed()] > 0).all()
-    # The corners are P's projections directly (no half-pixel shift): ~0.6 / ~0.2 px.
-    assert reprojection_px(seq) == pytest.approx(px, abs=2e-3)
+    # The corners are P's projections directly (no half-pixel shift): 0.6248 / 0.1676 px,
+    # as the raw files give them
+    px = plain_px(Path(data_root) / folder, layout, views)
+    assert reprojection_px(seq) == pytest.approx(px, rel=1e-9)
 
 
 def two_view_points(seq, a: int, b: int) -> np.ndarray:
@@ -322,11 +341,35 @@ def test_bad_dataset_parameters(data_root, make, words):
 
 
 # --------------------------------------------------------------------------- dino cameras
+def plain_dino_px(folder: Path) -> np.ndarray:
+    """Each track's RMS reprojection distance (319,), px, triangulated by the plain DLT
+    (Hartley-Zisserman Sect. 12.2, rows not scaled) from the raw measurement matrix (0, 0:
+    unseen) and the raw cameras, read with numpy and scipy alone."""
+    import scipy.io
+
+    W = np.loadtxt(folder / "rotdino.M_inliers.txt")
+    x, y = W[0::2], W[1::2]
+    seen = (x != 0) | (y != 0)
+    P = np.stack(list(scipy.io.loadmat(folder / "dino_Ps.mat")["P"].ravel()))
+    err = np.empty(W.shape[1])
+    for n in range(W.shape[1]):
+        v = np.flatnonzero(seen[:, n])
+        A = np.concatenate([x[v, n, None] * P[v, 2] - P[v, 0], y[v, n, None] * P[v, 2] - P[v, 1]])
+        q = P[v] @ np.linalg.svd(A)[2][-1]
+        d = q[:, :2] / q[:, 2:] - np.c_[x[v, n], y[v, n]]
+        err[n] = np.sqrt((d ** 2).sum(axis=1).mean())
+    return err
+
+
 @pytest.mark.recorded
 def test_dino_truth_from_its_cameras(data_root):
     seq = Dino(data_root).sequence(None)
     assert seq.tracks.shape == (36, 314, 2)  # 5 mismatched tracks left out of the truth
-    assert seq.meta["dropped_tracks"] == [85, 88, 116, 143, 242]
+    # The raw files' own DLT (unscaled rows) gives these 5 beyond 2 px (3.7 to 20 px; the
+    # next is at 1.8 px) and the median of the kept at 0.4112 px.
+    raw = plain_dino_px(Path(data_root) / "rotdino")
+    assert seq.meta["dropped_tracks"] == np.flatnonzero(raw > 2).tolist() == [85, 88, 116, 143,
+                                                                             242]
     tr = seq.truth
     np.testing.assert_allclose(np.linalg.det(tr.R), 1.0, atol=1e-12)  # right-handed
     assert (depths(tr.points, tr.R, tr.t)[seq.observed()] > 0).all()
@@ -338,10 +381,13 @@ def test_dino_truth_from_its_cameras(data_root):
     steps = np.degrees(np.arccos(np.clip((np.einsum("mij,mij->m", tr.R[1:], tr.R[:-1]) - 1) / 2,
                                          -1, 1)))
     np.testing.assert_allclose(steps, 10.0, atol=0.15)
-    # every kept track reprojects within 2 px RMS over its views, 0.41 px at the median
+    # every kept track reprojects within 2 px RMS over its views, 0.411 px at the median
     d = project(tr.points, tr.R, tr.t, seq.K) - seq.tracks
     per_track = np.sqrt(np.nanmean((d**2).sum(axis=2), axis=0))
-    assert per_track.max() < 2.0 and np.median(per_track) == pytest.approx(0.411, abs=2e-3)
+    assert per_track.max() < 2.0
+    # (the harness's points come from scaled DLT rows, its cameras from K [R | t]: they
+    # agree with the plain DLT to 1.3e-4 px at the median)
+    assert np.median(per_track) == pytest.approx(np.median(raw[raw <= 2]), abs=5e-4)
     every = Dino(data_root, max_truth_px=None).sequence(None)
     assert every.points == 319 and every.truth.points.shape == (319, 3)
 
