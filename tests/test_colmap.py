@@ -4,6 +4,7 @@ from __future__ import annotations
 import os
 import tempfile
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 import pycolmap  # noqa: F401 - a required dependency: missing, it fails (never skips)
@@ -17,7 +18,7 @@ from datasets.synthetic import Approach, Orbit
 from methods import colmap_db
 from methods.affine_iterative import AffineIterative
 from methods.colmap import Colmap, pinhole_view
-from methods.colmap_ba import undetermined
+from methods.colmap_ba import bundle_adjust, undetermined
 from methods.colmap_seed import MIRROR
 
 K = np.array([[600.0, 0, 300], [0, 600, 300], [0, 0, 1]])
@@ -334,6 +335,71 @@ def test_coverage_step_adds_the_tracks_the_mapper_left_out(clean, cover):
     s = score(seq, rec)
     assert s["points"] == 40 and not rec.info["partial"] and rec.info["undetermined"] == 0
     assert s["reproj_px"] < 1e-6 and s["shape_rms"] < 1e-6
+
+
+def test_without_the_coverage_step_the_mapper_keeps_its_own_points(clean):
+    seq = two_view(clean)
+    rec = Colmap(cover="none").reconstruct(seq)
+    assert rec.info["mapped_points"] == 30
+    assert rec.info["untriangulated_points"] == list(range(30, 40))  # the two-view tracks
+    assert "undetermined" not in rec.info  # nothing was triangulated that could be
+    assert rec.info["partial"] and "10 of 40 tracks not triangulated" in rec.info[
+        "partial_reason"]
+    s = score(seq, rec)
+    assert s["points"] == 30 and s["reproj_px"] < 1e-6 and s["shape_rms"] < 1e-6
+
+
+@dataclass
+class Broken(AffineSeed):
+    """AffineSeed with one fault: no rotations, one frame that sees only one point of the
+    shape, or frame 2's rotation turned half about the optical axis (its image upside down:
+    a negative scale)."""
+
+    fault: str = ""
+
+    def reconstruct(self, sequence: Sequence) -> Reconstruction:
+        rec = super().reconstruct(sequence)
+        if self.fault == "no poses":
+            return Reconstruction(points=rec.points)
+        if self.fault == "one point":
+            rec.points[1:] = np.nan
+        if self.fault == "upside down":
+            rec.R[2] = np.diag([-1.0, -1.0, 1.0]) @ rec.R[2]
+        return rec
+
+
+@pytest.mark.parametrize("fault, error, words", [
+    ("no poses", InputError, "init Broken gives no camera poses to start from"),
+    ("one point", DegenerateError, "a frame of the seed sees fewer than 2 of its points"),
+    ("upside down", DegenerateError, "camera of frame 2 has a non-positive scale"),
+])
+def test_refine_refuses_a_seed_it_cannot_start_from(clean, fault, error, words):
+    with pytest.raises(error, match=words):
+        Colmap(mode="refine", init=Broken(fault=fault)).reconstruct(clean)
+
+
+def test_bundle_adjustment_refuses_what_cannot_determine_a_shape(clean):
+    tr = clean.truth
+    # all cameras about one centre: the same t after the same rotation, R varies
+    centre = np.array([0.0, 0.0, -6.0])
+    t_one = -np.einsum("mij,j->mi", tr.R, centre)
+    one = Sequence("one centre", project(tr.points, tr.R, t_one, K), K,
+                   truth=Truth(tr.points, tr.R, t_one))
+    with pytest.raises(DegenerateError, match="all frames share one camera centre"):
+        Colmap(mode="bound").reconstruct(one)
+    # the adjustment itself, from starts with NaN frames and points (unposed, untriangulated)
+    adjust = partial(bundle_adjust, clean, max_iterations=50, tolerance=1e-10)
+    R = tr.R.copy()
+    R[1:] = np.nan  # one posed frame: no point is seen twice
+    with pytest.raises(DegenerateError, match="1 posed frames and 0 points seen twice; at "
+                                              "least 2 and 3 needed"):
+        adjust(R, tr.t, tr.points)
+    R[1] = tr.R[1]
+    X = tr.points.copy()
+    X[3:] = np.nan  # 2 posed frames, 3 points: 12 numbers for 6 x 2 + 3 x 3 - 7 = 14 unknowns
+    with pytest.raises(DegenerateError, match="6 observations of 3 distinct tracks in 2 "
+                                              "frames cannot determine 14 unknowns"):
+        adjust(R, tr.t, X)
 
 
 def test_global_mapper_coverage_step(clean):

@@ -204,6 +204,53 @@ def test_a_changed_status_is_a_change_point(tmp_path):
         "weak", "bbb", 1, "1 trials changed status")
 
 
+@pytest.mark.parametrize("change", ["fewer trials", "other seeds"])
+def test_trials_that_differ_are_a_change_point_without_a_difference(tmp_path, change):
+    """Runs whose trials of a cell cannot be paired (fewer trials, other seeds) are not
+    compared value by value: the change point says so, with no difference."""
+    store = tmp_path / "h.sqlite"
+    record(store, run("aaa"))
+    other = run("bbb")
+    if change == "fewer trials":
+        other = other[other["trial"] < 10]
+    else:
+        other["seed"] = other["seed"] + 1000
+    record(store, other)
+    points = history.change_points(history.load(store))
+    assert len(points) == 4  # every cell: none of them can be paired
+    assert set(points["note"]) == {"trials or seeds differ"}
+    assert set(points["changed"]) == {20}  # the larger of the two runs' trial counts
+    assert points["difference"].isna().all() and points["relative"].isna().all()
+
+
+def test_speed_spread_counts_the_growths_and_regressions_of_the_checked_runs(tmp_path):
+    """Two checked runs whose verdicts are set by hand: weak's speed grew x1.1 then x0.8,
+    para's x1.5 (regressed) then x1.05; weak on lateral regressed in the second run."""
+    store = tmp_path / "h.sqlite"
+    growths = {"weak": (0.1, -0.2), "para": (0.5, 0.05)}
+    for k, commit in enumerate(("aaa", "bbb")):
+        df = run(commit)
+        verdict = check(df, Baseline(baseline_table(df))).table
+        for method, (first, second) in growths.items():
+            row = (verdict["metric"] == "time_ratio") & (verdict["method"] == method)
+            growth = (first, second)[k]
+            verdict.loc[row, ["difference", "verdict"]] = [
+                growth, "regressed" if growth > 0.3 else "unchanged"]
+        if k == 1:
+            row = (verdict["metric"] != "time_ratio") & (verdict["method"] == "weak") & (
+                verdict["dataset"] == "lateral")
+            verdict.loc[row, "verdict"] = "regressed"
+        record(store, df, verdict)
+    record(store, run("ccc"))  # not checked: not counted
+    spread = history.speed_spread(history.load(store)).set_index("method")
+    assert spread.index.tolist() == ["weak", "para", "accuracy (any cell)"]
+    assert spread["runs"].tolist() == [2, 2, 2]
+    assert spread.loc[["weak", "para"], "min_growth"].tolist() == pytest.approx([0.8, 1.05])
+    assert spread.loc[["weak", "para"], "max_growth"].tolist() == pytest.approx([1.1, 1.5])
+    assert spread["regressed"].tolist() == [0, 1, 1]
+    assert spread.loc["accuracy (any cell)", ["min_growth", "max_growth"]].isna().all()
+
+
 def test_concurrent_writers_each_record_whole_runs(tmp_path):
     store = tmp_path / "h.sqlite"
     run("aaa").to_csv(tmp_path / "results.csv", index=False)
