@@ -11,6 +11,8 @@
     python -m reports map FOLDER [--doc docs/map.md]
     python -m reports bisect RUN_FOLDER [--history FILE] [--repo DIR]
     python -m reports leaderboard RESULTS [--out DIR]
+    python -m reports merge RESULTS RESULTS ... --out DIR
+    python -m reports submit FOLDER --benchmark RUN_FOLDER
 
 RESULTS is a results.csv, a run folder or a sweep folder. Exit status 0 on success,
 2 on bad input (one-line message), 1 on an internal error or a failed check (a
@@ -26,8 +28,8 @@ from pathlib import Path
 from bench.types import ConfigError, InputError
 from reports import stats
 from reports.compare import comparison_markdown, compare
-from reports import history, regression
-from reports.report import build
+from reports.nightly import history, regression
+from reports.pages.report import build
 from reports.results import METRICS, load_results
 from reports.tables import markdown_table
 
@@ -86,6 +88,16 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("results", type=Path)
     p.add_argument("--out", type=Path, help="folder to write into (default: the results')")
 
+    p = sub.add_parser("merge", help="combine results tables of runs, shards or machines")
+    p.add_argument("sources", type=Path, nargs="+", help="results.csv files, run, sweep "
+                   "or merged folders")
+    p.add_argument("--out", type=Path, required=True, help="the new folder to write into")
+
+    p = sub.add_parser("submit", help="enter a method that ran elsewhere, scored here")
+    p.add_argument("folder", type=Path, help="submission.yaml and one NPZ per sequence")
+    p.add_argument("--benchmark", type=Path, required=True,
+                   help="the run folder whose sequences it reconstructed (save=true)")
+
     p = sub.add_parser("docs", help="put a paper suite's tables into a docs page")
     p.add_argument("folder", type=Path, help="the run folder of python -m bench suite=KIND")
     p.add_argument("--page", type=Path, default=Path("docs/papers.md"))
@@ -122,25 +134,35 @@ def run(args: argparse.Namespace) -> int:
         print(comparison_markdown(result, *names, args.metric, args.min_effect))
         return 0
     if args.command == "docs":
-        from reports.docs import include_tables  # loads matplotlib (reports.papers)
+        from reports.papers.docs import include_tables  # loads matplotlib (reports.papers.experiments)
         for kind in include_tables(args.folder, args.page):
             print(f"{args.page}: {kind} table from {args.folder / (kind + '.md')}")
         return 0
     if args.command == "map":
-        from reports.map import build_map  # loads matplotlib
+        from reports.map.grid import build_map  # loads matplotlib
         paths = build_map(args.folder, doc=args.doc)
         print("\n".join(str(p) for p in paths.values()))
         return 0
     if args.command == "history":
         return show_history(args)
     if args.command == "bisect":
-        from reports.bisect import bisect_folder
+        from reports.nightly.bisect import bisect_folder
 
         bisect_folder(args.folder, args.history, args.repo)
         return 0
     if args.command == "leaderboard":
-        from reports.leaderboard import write_leaderboard  # loads matplotlib
+        from reports.leaderboard.board import write_leaderboard  # loads matplotlib
         print(write_leaderboard(args.results, args.out)["md"].read_text())
+        return 0
+    if args.command == "merge":
+        return show_merge(args)
+    if args.command == "submit":
+        from reports.travel.submit import submit  # loads matplotlib
+
+        done = submit(args.folder, args.benchmark)
+        print(f"{done['method']}: {done['rows']} reconstructions scored and added; "
+              f"the leaderboard: {done['leaderboard']}")
+        print(done["leaderboard"].read_text())
         return 0
     results = load_results(args.results)
     if args.write_baseline:
@@ -175,6 +197,18 @@ def show_history(args: argparse.Namespace) -> int:
           "No run checked against a baseline yet, so no speed spread: `python -m bench "
           "suite=nightly` records checked runs.")
     print(page)
+    return 0
+
+
+def show_merge(args: argparse.Namespace) -> int:
+    """Merge the sources into --out; print what was merged and what was kept apart."""
+    from reports.travel.merge import merge
+
+    done = merge(args.sources, args.out)
+    print(f"merged {done.rows} rows of {done.sources} sources into {done.folder / 'results.csv'}"
+          f" ({done.duplicates} duplicate rows kept once)")
+    for line in done.apart:
+        print(f"kept apart by machine: {line}")
     return 0
 
 

@@ -18,7 +18,7 @@ import pandas as pd
 import pytest
 
 from helpers import fake_clock
-from reports import history
+from reports.nightly import history
 
 pytestmark = pytest.mark.slow
 ROOT = Path(__file__).resolve().parents[1]
