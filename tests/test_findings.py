@@ -87,7 +87,8 @@ def test_the_winner_everywhere_is_the_pages_winner_and_its_claims_hold():
     # symmetric and para equal: equivalent, the claim holds
     assert "Holds at 4 of 4 grid points (100%)." in paragraph(text, SYMMETRIC_CLAIM)
     assert "0 of 4 grid points" in paragraph(text, "Where the centroid's image sits still")
-    assert "summed to 60 s" in text  # 4 points x 6 methods x 6 trials x 0.5 s
+    # 4 points x 6 methods (the bound among them) x 6 trials x 0.5 s
+    assert "the methods' own time (`seconds`) summed to 72 s." in " ".join(text.split())
 
 
 def test_winners_that_change_with_the_perspective_change_the_claims():

@@ -12,13 +12,15 @@ from omegaconf import OmegaConf
 
 from bench import scoring
 from bench.runner import prepare
-from bench.types import ConfigError
+from bench.types import SCHEMA_VERSION, ConfigError
 from datasets.synthetic import Grid
 from methods.orthographic import Orthographic
 from methods.para import Para
 from methods.weak import Weak
 from reports import stats
+from reports.__main__ import main as reports_main
 from reports.map.grid import COLUMNS, heat_figure, map_table, winner_figure
+from reports.testing import COLUMNS as COLUMNS_OF_RESULTS, record
 
 ROOT = Path(__file__).resolve().parents[1]
 SUITE = OmegaConf.load(ROOT / "bench" / "conf" / "suite" / "map.yaml")
@@ -303,3 +305,58 @@ def test_the_heat_maps_pool_each_method_and_motion_over_the_other_axes():
         for i, j, x, y in itertools.product(range(2), range(3), range(2), range(2)):
             assert np.allclose(colour(i, j, x - 0.35, y - 0.35), expected, atol=0.02), (
                 column, i, j, x, y)
+
+
+# --------------------------------------------------------------------------- command line
+def saved(folder: Path, df: pd.DataFrame) -> Path:
+    """`df` as the results.csv of a run folder (every column, those not given empty)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    rows = [record(**{"version": "0.1.0", "commit": "0123abc", "schema": SCHEMA_VERSION,
+                      "frames": 11, "points": 50, "seconds": 0.5, **r})
+            for r in df.to_dict("records")]
+    pd.DataFrame(rows, columns=list(COLUMNS_OF_RESULTS)).to_csv(folder / "results.csv",
+                                                                index=False)
+    return folder
+
+
+def not_a_map(df):
+    return df.assign(dataset_params='{"motion": "approach"}')
+
+
+def twice(df):
+    return pd.concat([df, df[df["method"] == "a"].head(1)], ignore_index=True)
+
+
+@pytest.mark.parametrize("damage, words", [
+    (not_a_map, "the results have datasets without depth_ratio, offset, noise, missing: not "
+                "a map run (python -m bench suite=map)"),
+    (lambda df: df[~df["method"].str.startswith("colmap")],
+     "the results have no rows of COLMAP's bound (colmap, mode=bound), which ml_ratio "
+     "divides by; run python -m bench suite=map"),
+    (twice, "a on grid[approach,2.0] has trial 0 twice; a map is made of one run"),
+])
+def test_the_map_command_refuses_what_is_not_one_map_run(tmp_path, capsys, damage, words):
+    folder = saved(tmp_path / "run", damage(results({"a": A, "b": A + 0.5})))
+    doc = tmp_path / "map.md"
+    assert reports_main(["map", str(folder), "--doc", str(doc)]) == 2
+    err = capsys.readouterr().err
+    assert err == f"error: {words}\n"
+    assert sorted(p.name for p in folder.iterdir()) == ["results.csv"] and not doc.exists()
+
+
+def test_the_map_command_writes_the_findings_page_of_its_run(tmp_path, capsys):
+    from test_findings import results as four_points, weak_everywhere
+
+    folder = saved(tmp_path / "run", four_points(weak_everywhere))
+    (folder / "config.yaml").write_text("suite:\n  grid: small\n")
+    doc = tmp_path / "docs" / "map.md"
+    doc.parent.mkdir()
+    assert reports_main(["map", str(folder), "--doc", str(doc)]) == 0
+    assert capsys.readouterr().out.split() == [str(folder / "map.csv"),
+                                               str(folder / "map.html"), str(doc)]
+    table = pd.read_csv(folder / "map.csv")
+    assert set(table.loc[table["method"] == "weak", "verdict"]) == {"best"}
+    text = " ".join(doc.read_text().split())
+    assert "generated from a run of the `small` grid" in text
+    assert "- **weak** is best at 4 of 4 grid points (approach 2, lateral 2)" in text
+    assert "python -m bench -m suite=map suite.grid=small suite.shards=2" in text
