@@ -12,10 +12,11 @@ from pathlib import Path
 
 import pandas as pd
 
+from bench.records import TIMINGS
 from bench.types import InputError
 
 #: The columns of results.csv that are timings (they differ from run to run).
-TIMING = ["seconds", "ref_seconds"]
+TIMING = list(TIMINGS)
 
 
 def bench(cwd: Path, *args: str, timeout: float = 600, **kw) -> subprocess.CompletedProcess:
