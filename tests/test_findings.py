@@ -34,6 +34,7 @@ def results(errors) -> pd.DataFrame:
                              "status": "failed" if failed else "ok",
                              "shape_rms_mirror": np.nan if failed else mean + w,
                              "shape_rms": np.nan if failed else mean + w, "seconds": 0.5,
+                             "prepare_seconds": 0.25,
                              "method_params": '{"mode": "bound"}'
                              if method.startswith("colmap") else "{}",
                              "dataset_params": params})
@@ -87,8 +88,9 @@ def test_the_winner_everywhere_is_the_pages_winner_and_its_claims_hold():
     # symmetric and para equal: equivalent, the claim holds
     assert "Holds at 4 of 4 grid points (100%)." in paragraph(text, SYMMETRIC_CLAIM)
     assert "0 of 4 grid points" in paragraph(text, "Where the centroid's image sits still")
-    # 4 points x 6 methods (the bound among them) x 6 trials x 0.5 s
-    assert "the methods' own time (`seconds`) summed to 72 s." in " ".join(text.split())
+    # 4 points x 6 methods (the bound among them) x 6 trials x 0.5 s, and x 0.25 s
+    assert ("the methods' own time (`seconds`) summed to 72 s and the harness's per-trial "
+            "preparation (`prepare_seconds`) to 36 s.") in " ".join(text.split())
 
 
 def test_winners_that_change_with_the_perspective_change_the_claims():
