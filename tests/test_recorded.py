@@ -17,8 +17,8 @@ from bench.types import ConfigError, InputError
 from datasets.matrix import load_measurement_matrix
 from datasets.projection import depths, project
 from datasets.recorded import Dino, House, Merton, frame_indices
-from datasets.vgg import HOUSE, REFLECTION, load_vgg, read_matches
-from needs import missing
+from datasets.vgg import HOUSE, MERTON, REFLECTION, load_vgg, read_matches
+from helpers import fuzz
 
 CONF = Path(__file__).resolve().parents[1] / "bench" / "conf" / "dataset"
 
@@ -59,12 +59,29 @@ def test_merton_and_dino_counts(data_root):
     assert np.nanmin(dino.tracks) > 0  # the 0.0 markers became NaN
 
 
+def plain_px(folder: Path, layout, views) -> float:
+    """The RMS pixel distance (per observed point) between the corners and the projections
+    of the 3-D points by the raw camera matrices, read with numpy alone: P [X; 1]."""
+    X = np.loadtxt(folder / layout.points)
+    rows = [line.split() for line in (folder / layout.matches).read_text().splitlines()
+            if line.strip()]
+    squares = []
+    for v, view in enumerate(views):
+        P = np.loadtxt(folder / layout.cameras.format(view))
+        corners = np.loadtxt(folder / layout.corners.format(view))
+        for n, row in enumerate(rows):
+            if row[v] != "*":
+                q = P @ np.append(X[n], 1.0)
+                squares.append(((q[:2] / q[2] - corners[int(row[v])]) ** 2).sum())
+    return float(np.sqrt(np.mean(squares)))
+
+
 @pytest.mark.recorded
-@pytest.mark.parametrize("make, px", [
-    (lambda root: House(root, frames=None, complete=False), 0.6248),
-    (lambda root: Merton(root), 0.1676),
+@pytest.mark.parametrize("make, folder, layout, views", [
+    (lambda root: House(root, frames=None, complete=False), "model-house", HOUSE, range(10)),
+    (lambda root: Merton(root), "merton-college-1", MERTON, range(1, 4)),
 ])
-def test_truth_in_harness_convention(data_root, make, px):
+def test_truth_in_harness_convention(data_root, make, folder, layout, views):
     seq = make(data_root).sequence(None)
     tr = seq.truth
     np.testing.assert_allclose(np.linalg.det(tr.R), 1.0, atol=1e-12)
@@ -72,8 +89,10 @@ def test_truth_in_harness_convention(data_root, make, px):
                                atol=1e-12)
     assert (seq.K[:, 0, 0] > 0).all() and (seq.K[:, 1, 1] > 0).all()
     assert (depths(tr.points, tr.R, tr.t)[seq.observed()] > 0).all()
-    # The corners are P's projections directly (no half-pixel shift): ~0.6 / ~0.2 px.
-    assert reprojection_px(seq) == pytest.approx(px, abs=2e-3)
+    # The corners are P's projections directly (no half-pixel shift): 0.6248 / 0.1676 px,
+    # as the raw files give them
+    px = plain_px(Path(data_root) / folder, layout, views)
+    assert reprojection_px(seq) == pytest.approx(px, rel=1e-9)
 
 
 def two_view_points(seq, a: int, b: int) -> np.ndarray:
@@ -147,9 +166,7 @@ def header_size(path: Path) -> tuple[int, int]:
                                          ("merton", "merton-college-1/images/001.jpg"),
                                          ("dino", "rotdino/images/viff.000.ppm")])
 def test_image_size_is_the_images(data_root, name, image):
-    path = Path(data_root) / image
-    if not path.is_file():
-        missing(f"{path} is not in the data root (python -m datasets fetch {name} --images)")
+    path = Path(data_root) / image  # registered: the data_root fixture checked it is there
     cfg = OmegaConf.load(CONF / f"{name}.yaml")
     cfg.root = data_root
     assert instantiate(cfg).sequence(None).image_size == header_size(path)
@@ -311,33 +328,42 @@ TOKENS = st.sampled_from(["0", "1", "7", "12.5", "-3", "*", "nan", "1e999", "x",
                           "\n\n", "-", "9" * 25, "\xff"])
 
 
-def only_input_errors(call) -> None:
-    """Run `call`; a loader may return or raise InputError, nothing else."""
-    try:
-        call()
-    except InputError as exc:
-        assert "\n" not in str(exc)
+#: Valid for both loaders below: 2 frames (x, y rows) of 3 points, corner numbers 1..99.
+VALID_TABLE = st.lists(st.lists(st.integers(1, 99).map(str), min_size=3, max_size=3),
+                       min_size=4, max_size=4).map(
+    lambda rows: "\n".join(" ".join(r) for r in rows).encode())
 
 
 @settings(max_examples=150, deadline=None)
-@given(st.binary(max_size=300) | st.lists(TOKENS, max_size=60).map(lambda t: " ".join(t).encode("latin-1")))
-def test_loaders_survive_any_bytes(data):
+@given(st.binary(max_size=300).map(lambda d: (d, False))
+       | st.lists(TOKENS, max_size=60).map(lambda t: (" ".join(t).encode("latin-1"), False))
+       | VALID_TABLE.map(lambda d: (d, True)))
+def test_loaders_survive_any_bytes(drawn):
+    data, valid = drawn
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "f.txt"
         path.write_bytes(data)
-        only_input_errors(lambda: load_measurement_matrix(path))
-        only_input_errors(lambda: read_matches(path))
+        tracks = fuzz(lambda: load_measurement_matrix(path), valid)
+        fuzz(lambda: read_matches(path), valid)
+        if valid:
+            rows = np.array(data.decode().split(), dtype=float).reshape(4, 3)
+            np.testing.assert_array_equal(tracks[:, :, 0], rows[0::2])  # x rows, then y
+            np.testing.assert_array_equal(tracks[:, :, 1], rows[1::2])
 
 
 @settings(max_examples=60, deadline=None)
-@given(name=st.sampled_from(["house.nview-corners", "house.000.P", "house.001.corners", "house.p3d"]),
-       data=st.lists(TOKENS, max_size=40).map(lambda t: " ".join(t).encode("latin-1")))
+@given(name=st.sampled_from(["house.nview-corners", "house.000.P", "house.001.corners",
+                             "house.p3d"]),
+       data=st.none() | st.lists(TOKENS, max_size=40).map(
+           lambda t: " ".join(t).encode("latin-1")))
 def test_vgg_loader_survives_any_file(name, data):
+    """`data` replaces one file of a valid layout; None leaves it valid."""
     K, R, t, X = scene(np.random.default_rng(13))
     with tempfile.TemporaryDirectory() as tmp:
         write_vgg(Path(tmp), K, R, t, X)
-        (Path(tmp) / name).write_bytes(data)
-        only_input_errors(lambda: load_vgg(tmp, HOUSE, "toy"))
+        if data is not None:
+            (Path(tmp) / name).write_bytes(data)
+        fuzz(lambda: load_vgg(tmp, HOUSE, "toy"), data is None)
 
 
 @pytest.mark.recorded
@@ -353,11 +379,35 @@ def test_bad_dataset_parameters(data_root, make, words):
 
 
 # --------------------------------------------------------------------------- dino cameras
+def plain_dino_px(folder: Path) -> np.ndarray:
+    """Each track's RMS reprojection distance (319,), px, triangulated by the plain DLT
+    (Hartley-Zisserman Sect. 12.2, rows not scaled) from the raw measurement matrix (0, 0:
+    unseen) and the raw cameras, read with numpy and scipy alone."""
+    import scipy.io
+
+    W = np.loadtxt(folder / "rotdino.M_inliers.txt")
+    x, y = W[0::2], W[1::2]
+    seen = (x != 0) | (y != 0)
+    P = np.stack(list(scipy.io.loadmat(folder / "dino_Ps.mat")["P"].ravel()))
+    err = np.empty(W.shape[1])
+    for n in range(W.shape[1]):
+        v = np.flatnonzero(seen[:, n])
+        A = np.concatenate([x[v, n, None] * P[v, 2] - P[v, 0], y[v, n, None] * P[v, 2] - P[v, 1]])
+        q = P[v] @ np.linalg.svd(A)[2][-1]
+        d = q[:, :2] / q[:, 2:] - np.c_[x[v, n], y[v, n]]
+        err[n] = np.sqrt((d ** 2).sum(axis=1).mean())
+    return err
+
+
 @pytest.mark.recorded
 def test_dino_truth_from_its_cameras(data_root):
     seq = Dino(data_root).sequence(None)
     assert seq.tracks.shape == (36, 314, 2)  # 5 mismatched tracks left out of the truth
-    assert seq.meta["dropped_tracks"] == [85, 88, 116, 143, 242]
+    # The raw files' own DLT (unscaled rows) gives these 5 beyond 2 px (3.7 to 20 px; the
+    # next is at 1.8 px) and the median of the kept at 0.4112 px.
+    raw = plain_dino_px(Path(data_root) / "rotdino")
+    assert seq.meta["dropped_tracks"] == np.flatnonzero(raw > 2).tolist() == [85, 88, 116, 143,
+                                                                             242]
     tr = seq.truth
     np.testing.assert_allclose(np.linalg.det(tr.R), 1.0, atol=1e-12)  # right-handed
     assert (depths(tr.points, tr.R, tr.t)[seq.observed()] > 0).all()
@@ -369,10 +419,13 @@ def test_dino_truth_from_its_cameras(data_root):
     steps = np.degrees(np.arccos(np.clip((np.einsum("mij,mij->m", tr.R[1:], tr.R[:-1]) - 1) / 2,
                                          -1, 1)))
     np.testing.assert_allclose(steps, 10.0, atol=0.15)
-    # every kept track reprojects within 2 px RMS over its views, 0.41 px at the median
+    # every kept track reprojects within 2 px RMS over its views, 0.411 px at the median
     d = project(tr.points, tr.R, tr.t, seq.K) - seq.tracks
     per_track = np.sqrt(np.nanmean((d**2).sum(axis=2), axis=0))
-    assert per_track.max() < 2.0 and np.median(per_track) == pytest.approx(0.411, abs=2e-3)
+    assert per_track.max() < 2.0
+    # (the harness's points come from scaled DLT rows, its cameras from K [R | t]: they
+    # agree with the plain DLT to 1.3e-4 px at the median)
+    assert np.median(per_track) == pytest.approx(np.median(raw[raw <= 2]), abs=5e-4)
     every = Dino(data_root, max_truth_px=None).sequence(None)
     assert every.points == 319 and every.truth.points.shape == (319, 3)
 

@@ -460,9 +460,9 @@ def _html(table: pd.DataFrame, figures: list[tuple[str, bytes]], rel: float, flo
              "th{background:#f0f0f0}img{max-width:100%}.note{color:#555}</style></head><body>",
              f"<h1>{escape(title)}</h1>",
              f"<p class='note'>{points} grid points, up to {trials} paired trials each; "
-             f"shape_rms_mirror, lower is better; verdicts against the best by paired "
-             f"bootstrap with a minimum effect of {rel:g} x the best's mean + {floor:g} "
-             f"(see map.csv, one row per grid point and method).</p>",
+             f"shape_rms_mirror (in the object's RMS radii), lower is better; verdicts against "
+             f"the best by paired bootstrap with a minimum effect of {rel:g} x the best's mean "
+             f"+ {floor:g} (see map.csv, one row per grid point and method).</p>",
              "<h2>Where each method wins</h2>",
              wins(table).to_html(index=False, border=0, float_format=lambda v: f"{v:.3g}")]
     for name, png in figures:
@@ -505,11 +505,13 @@ def write_map(df: pd.DataFrame, folder: str | Path, rel: float = RELATIVE,
             **({} if doc is None else {"doc": Path(doc)})}
 
 
-def build_map(path: str | Path, doc: str | Path | None = None) -> dict[str, Path]:
+def build_map(path: str | Path, doc: str | Path | None = None,
+              out: str | Path | None = None) -> dict[str, Path]:
     """map.csv and map.html (and the page `doc`) rebuilt from the results of a run or
-    sweep folder."""
+    sweep folder, into `out` (default: that folder)."""
     path = Path(path)
-    folder = path if path.is_dir() else path.parent
+    folder = Path(out) if out is not None else path if path.is_dir() else path.parent
+    folder.mkdir(parents=True, exist_ok=True)
     return write_map(load_results(path), folder, doc=doc)
 
 
