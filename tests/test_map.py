@@ -303,3 +303,13 @@ def test_the_heat_maps_pool_each_method_and_motion_over_the_other_axes():
         for i, j, x, y in itertools.product(range(2), range(3), range(2), range(2)):
             assert np.allclose(colour(i, j, x - 0.35, y - 0.35), expected, atol=0.02), (
                 column, i, j, x, y)
+
+
+def test_the_map_writes_into_the_folder_out_names(small_map, tmp_path):
+    r = subprocess.run([sys.executable, "-m", "reports", "map", str(small_map), "--out",
+                        str(tmp_path / "elsewhere")], capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert (tmp_path / "elsewhere" / "map.csv").read_bytes() == (
+        small_map / "map.csv").read_bytes()
+    assert (tmp_path / "elsewhere" / "map.html").is_file()
