@@ -23,6 +23,24 @@ COMMAND = "python -m reports map outputs/map --doc docs/map.md"
 HOPELESS = 0.3
 
 
+def _open(table: pd.DataFrame) -> str:
+    """Why the pairs left inconclusive are open: at the minimum effect, a one-sided failure,
+    or an interval still too wide."""
+    rows = table[table["verdict"] == "inconclusive"]
+    if rows.empty:
+        return "No pair stayed `inconclusive`."
+    near = (rows["diff"] / rows["min_effect"]).between(0.5, 1.5)
+    failing = ~np.isfinite(rows["diff_high"])
+    wide = ~near & ~failing
+    busy = rows[wide].groupby(["noise", "missing"]).size().sort_values(ascending=False)
+    where = ", ".join(f"noise {n:g} with missing {m:g}: {k}" for (n, m), k in busy.head(2).items())
+    return (f"Of the {len(rows)} pairs left `inconclusive`, {int(near.sum())} differ from the "
+            "best by half to one and a half minimum effects, which more trials settle only "
+            f"slowly; in {int(failing.sum())} some trials failed on one side only, so the "
+            f"interval has an infinite end; the other {int(wide.sum())} have intervals still "
+            f"wider than the minimum effect allows ({where}).")
+
+
 def versus(df: pd.DataFrame, a: str, b: str, rel: float, floor: float) -> pd.DataFrame:
     """Per grid point: the axes and the verdict of method a against method b (the paired
     bootstrap of a - b against the minimum effect on b's errors, as in the map; `failed`
@@ -231,9 +249,8 @@ def page(df: pd.DataFrame, table: pd.DataFrame, rel: float, floor: float,
         "only when its interval missed, whichever look the point stopped at. On seeded "
         "cases with a known answer (`tests/test_looks.py`: 300 points each, differences of "
         "0, 1, 1.2 and 2 minimum effects) the wrong verdicts stay within that rate: 3.7% "
-        "`worse` at a difference of exactly one minimum effect, 1% `equivalent` at 1.2. A "
-        "difference right at the minimum effect stays `inconclusive` at any number of "
-        "trials; those are the pairs left open below.\n",
+        "`worse` at a difference of exactly one minimum effect, 1% `equivalent` at 1.2. "
+        + _open(table) + "\n",
         "## Where each model wins\n",
         "Grid points per method and verdict, and the method's median and 90th-percentile "
         "`ml_ratio` (its error over the bound's on the same trial):\n",
