@@ -3,9 +3,10 @@ a sequence file from images or a video (docs/datasets.md).
 
     python -m datasets fetch NAME ... | all  [--images] [--data-root PATH] [--retries N]
     python -m datasets list                   (or: python -m datasets fetch --list)
+    python -m datasets quality [SCENE ...] [--data-root PATH] [--cache DIR]
     python -m datasets tracks FOLDER_OR_VIDEO --out SEQ.npz  [--matching ...] [--overlap N]
                               [--min-views N] [--max-px PX] [--step K] [--max-frames N]
-                              [--cache DIR]
+                              [--frames START-STOP] [--cache DIR]
 
 Exit status 0 on success, 2 with one line on stderr for an unknown name, a failed or
 corrupted download, an unwritable data root, or images that give no tracks.
@@ -18,7 +19,7 @@ from dataclasses import fields
 
 import numpy as np
 
-from bench.types import HarnessError
+from bench.types import ConfigError, HarnessError
 from datasets.fetch import check_names, citations, data_root, fetch, files, missing, names
 from datasets.images import CACHE_ENV, MATCHING, Options, make_tracks
 from datasets.seqfile import save_sequence
@@ -61,14 +62,36 @@ def _parser() -> argparse.ArgumentParser:
             ("--max-features", int, "SIFT keypoints per frame at most"),
             ("--step", int, "a video: every step-th frame"),
             ("--max-frames", int, "a video: at most this many frames"),
-            ("--seed", int, "seed of the geometric verification and the checks")):
+            ("--seed", int, "seed of the geometric verification and the checks"),
+            ("--frames", str, "a folder's frames by number: a range start-stop (both "
+             "included)")):
         key = flag[2:].replace("-", "_")
         make.add_argument(flag, type=kind, default=getattr(default, key),
                           help=f"{text} (default {getattr(default, key)})")
     make.add_argument("--cache", help=f"cache folder (default: {CACHE_ENV}, else the "
                       "per-user cache)")
     make.add_argument("--no-progress", action="store_true", help="no progress bars")
+    check = sub.add_parser("quality", help="the tracks of the data root's image scenes against "
+                           "their true cameras, as a markdown table")
+    check.add_argument("scenes", nargs="*", metavar="SCENE", help="house_images, "
+                       "merton_images, temple_images, dinoring_images, rotdino_images (default: "
+                       "all, each with its default frames)")
+    check.add_argument("--data-root", help="default: BENCH_DATA_ROOT, else the per-user cache")
+    check.add_argument("--cache", help=f"cache folder (default: {CACHE_ENV}, else the "
+                       "per-user cache)")
     return parser
+
+
+def quality(args) -> int:
+    from datasets.imagescenes import SCENES, SceneImages, quality_table
+
+    unknown = [s for s in args.scenes if s not in SCENES]
+    if unknown:
+        raise ConfigError(f"unknown scene {unknown[0]!r}; valid: {', '.join(SCENES)}")
+    sequences = [SceneImages(root=args.data_root, scene=scene, cache=args.cache).sequence()
+                 for scene in args.scenes or SCENES]
+    print("\n".join(quality_table(sequences)))
+    return 0
 
 
 def tracks(args) -> int:
@@ -109,6 +132,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.command == "tracks":
             return tracks(args)
+        if args.command == "quality":
+            return quality(args)
         root = data_root(args.data_root)
         if args.command == "list" or args.list:
             print("\n".join(list_datasets(root)))

@@ -7,7 +7,9 @@ pycolmap extracts SIFT on the CPU into a COLMAP database, one image at a time (a
 bar), matches each frame with the `overlap` next ones (`matching: sequential`) or every pair
 (`exhaustive`), and verifies every pair's matches geometrically. datasets/tracks.py links the
 verified matches into tracks and keeps the observations one projective reconstruction
-explains within `max_px`, and the tracks seen in at least `min_views` frames.
+explains within `max_px`, and the tracks seen in at least `min_views` frames. `frames`
+chooses frames of a folder by number in that order (a list, a range "start-stop" with both
+ends included, or null for all).
 
 Pixels: COLMAP's, kept as they are: the image's top-left corner is (0, 0), so the centre of
 the first pixel is (0.5, 0.5), x to the right, y down. The principal point is taken as the
@@ -34,7 +36,7 @@ import tempfile
 import time
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 import platformdirs
@@ -47,7 +49,7 @@ FRAME_SUFFIXES = (".pgm", ".ppm", ".pnm", ".png", ".jpg", ".jpeg", ".tif", ".tif
 VIDEO_SUFFIXES = (".mp4", ".m4v", ".mov", ".avi", ".mkv", ".webm", ".mpg", ".mpeg")
 CACHE_ENV = "BENCH_TRACKS_CACHE"
 #: Part of every digest: a change of what the cache holds changes it.
-CACHE_VERSION = 1
+CACHE_VERSION = 2
 MATCHING = ("sequential", "exhaustive")
 
 
@@ -63,6 +65,7 @@ class Options:
     step: int = 1
     max_frames: int | None = None
     seed: int = 0
+    frames: Any = None
 
     def check(self) -> None:
         def count(key: str, low: int, value) -> None:
@@ -127,7 +130,8 @@ def cache_root(cache: str | os.PathLike | None = None) -> Path:
 
 
 #: The options that shape the COLMAP database (the rest shape only the tracks).
-DATABASE_OPTIONS = ("matching", "overlap", "max_features", "step", "max_frames", "seed")
+DATABASE_OPTIONS = ("matching", "overlap", "max_features", "step", "max_frames", "seed",
+                    "frames")
 
 
 def _digest(options: dict, parts=()) -> str:
@@ -148,8 +152,18 @@ def make_tracks(source: str | os.PathLike, options: Options | None = None,
     options = options or Options()
     options.check()
     source = Path(os.path.expanduser(str(source))).resolve()
+    chosen = asdict(options)
     if source.is_dir():
-        parts = [(n, source / n) for n in frame_names(source)]
+        names = frame_names(source)
+        if options.frames is not None:
+            from datasets.recorded import frame_indices  # with scipy: only when asked
+
+            chosen["frames"] = frame_indices(options.frames, len(names), source.name).tolist()
+            names = [names[i] for i in chosen["frames"]]
+        parts = [(n, source / n) for n in names]
+    elif options.frames is not None:
+        raise ConfigError(f"frames={options.frames!r} chooses frames of a folder; for a video "
+                          "use step and max_frames")
     elif source.is_file() and source.suffix.lower() in VIDEO_SUFFIXES:
         parts = [("video", source)]
     elif source.is_file():
@@ -158,7 +172,6 @@ def make_tracks(source: str | os.PathLike, options: Options | None = None,
     else:
         raise InputError(f"{source}: no such folder or file; give a folder of frames or a "
                          "video file")
-    chosen = asdict(options)
     entry = cache_root(cache) / _digest({k: chosen[k] for k in DATABASE_OPTIONS}, parts)
     if not (entry / "matched.json").is_file():
         _atomic_folder(entry, lambda work: _match(source, parts, options, work, progress))
@@ -166,6 +179,11 @@ def make_tracks(source: str | os.PathLike, options: Options | None = None,
     if not (entry / f"{stem}.json").is_file():
         _link(source, entry, stem, options)
     return _sequence(source, entry, stem)
+
+
+def _clocks() -> tuple[float, float]:
+    """Wall and CPU seconds (the CPU of all this process's threads, pycolmap's included)."""
+    return time.perf_counter(), time.process_time()
 
 
 def _atomic_folder(entry: Path, fill) -> None:
@@ -199,15 +217,16 @@ def _match(source: Path, parts: list, options: Options, work: Path, progress: bo
         names = video.extract_frames(source, image_dir, options.step, options.max_frames,
                                      progress)
     width, height = image_size(image_dir, names)
-    start = time.perf_counter()
+    start = _clocks()
     database = work / "database.db"
     colmapdb.extract(database, image_dir, names, options.max_features, progress)
-    extracted = time.perf_counter()
+    extracted = _clocks()
     colmapdb.match(database, names, options.matching, options.overlap, options.seed, progress)
+    matched = _clocks()
     made = {"frame_names": names, "image_size": [width, height],
             "image_dir": None if image_dir == source else "frames",
-            "seconds_extract": extracted - start,
-            "seconds_match": time.perf_counter() - extracted}
+            "seconds_extract": extracted[0] - start[0], "cpu_extract": extracted[1] - start[1],
+            "seconds_match": matched[0] - extracted[0], "cpu_match": matched[1] - extracted[1]}
     (work / "matched.json").write_text(json.dumps(made, indent=1))
 
 
@@ -219,7 +238,7 @@ def _link(source: Path, entry: Path, stem: str, options: Options) -> None:
 
     made = json.loads((entry / "matched.json").read_text())
     names = made["frame_names"]
-    start = time.perf_counter()
+    start = _clocks()
     keypoints, matches, fundamentals = colmapdb.read(entry / "database.db", names, options.seed)
     if not matches:
         raise InputError(f"{source}: no pair of its {len(names)} frames has geometrically "
@@ -246,9 +265,10 @@ def _link(source: Path, entry: Path, stem: str, options: Options) -> None:
                    principal_point=np.array([width / 2, height / 2]),
                    meta={"frame_names": names}, image_size=(width, height))
     save_sequence(seq, entry / f"{stem}.npz")
+    end = _clocks()
     counts = {"keypoints": int(sum(len(k) for k in keypoints)), "verified_pairs": len(matches),
               "linked_tracks": int(tracks.shape[1]), "tracks": int(keep.sum()),
-              "seconds_tracks": time.perf_counter() - start}
+              "seconds_tracks": end[0] - start[0], "cpu_tracks": end[1] - start[1]}
     save_text(entry / f"{stem}.json", json.dumps(counts, indent=1))
 
 

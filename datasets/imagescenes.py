@@ -17,13 +17,13 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
+from typing import Any, Callable
 
 import numpy as np
 
 from bench.types import ConfigError, InputError, Sequence, Truth, perspective_projection
 from datasets.fetch import data_root
-from datasets.images import Tracking, frame_names, make_tracks
+from datasets.images import FRAME_SUFFIXES, Options, Tracking, frame_names, make_tracks
 from datasets.matfile import load_mat, matrix
 from datasets.matrix import read_rows
 from datasets.tracks import project
@@ -74,14 +74,16 @@ def mat_cameras(file: str) -> Callable[[Path, list[str]], np.ndarray]:
 @dataclass(frozen=True)
 class Scene:
     """Where a scene's frames are (under the data root), its fetch name, its cameras'
-    reader (paths relative to the data root), their pixel shift to COLMAP's, and whether
-    they are Euclidean."""
+    reader (from the data root and the names of all its frames, their cameras in that
+    order), their pixel shift to COLMAP's, whether they are Euclidean, and the frames used
+    by default (None: all)."""
 
     images: str
     fetch: str
     cameras: Callable[[Path, list[str]], np.ndarray]
     shift: float
     euclidean: bool = True
+    frames: str | None = None
 
 
 SCENES = {
@@ -89,13 +91,22 @@ SCENES = {
                           vgg_cameras("model-house/house.{:03d}.P", 0), 0.5),
     "merton_images": Scene("merton-college-1/images", "merton",
                            vgg_cameras("merton-college-1/2D/{:03d}.P", 1), 0.5),
+    # the longest run of evenly spaced views (19, 7.7 degrees apart); between other files
+    # the ring has gaps of up to 107 degrees, which sequential matching does not bridge
     "temple_images": Scene("middlebury-temple-ring", "temple_ring",
-                           middlebury_cameras("middlebury-temple-ring/templeR_par.txt"), 0.5),
+                           middlebury_cameras("middlebury-temple-ring/templeR_par.txt"), 0.5,
+                           frames="12-30"),
+    # the views where the untextured dinosaur gives SIFT enough to link (see docs/datasets.md)
     "dinoring_images": Scene("middlebury-dino-ring", "dino_ring",
-                             middlebury_cameras("middlebury-dino-ring/dinoR_par.txt"), 0.5),
+                             middlebury_cameras("middlebury-dino-ring/dinoR_par.txt"), 0.5,
+                             frames="18-40"),
     "rotdino_images": Scene("rotdino/images", "dino", mat_cameras("rotdino/dino_Ps.mat"), 0.5,
                             euclidean=False),
 }
+
+
+#: The steps of making tracks that made.json times (datasets/images.py).
+STEPS = ("extract", "match", "tracks")
 
 
 def track_quality(cameras: np.ndarray, tracks: np.ndarray) -> tuple[np.ndarray, dict]:
@@ -110,12 +121,47 @@ def track_quality(cameras: np.ndarray, tracks: np.ndarray) -> tuple[np.ndarray, 
                     "views_max": int(views.max())}
 
 
+def unchecked_quality(seq: Sequence, cameras: np.ndarray, min_views: int, seed: int) -> dict:
+    """track_quality of the tracks linked from the same verified matches without the
+    multi-view check (those seen in >= min_views frames), for comparison."""
+    from datasets import colmapdb
+    from datasets.tracks import link
+
+    keypoints, matches, _ = colmapdb.read(Path(seq.meta["colmap_database"]),
+                                          seq.meta["frame_names"], seed)
+    tracks = link(keypoints, matches)
+    return track_quality(cameras, tracks[:, (~np.isnan(tracks[..., 0])).sum(axis=0)
+                                         >= min_views])[1]
+
+
+def quality_table(sequences: list[Sequence]) -> list[str]:
+    """The markdown table of the scenes' track quality (their meta["track_quality"])."""
+    rows = ["| dataset | frames | tracks | views (median, mean, max) | median px | within 1 px "
+            "| without the check: tracks, within 1 px | seconds: wall, CPU |",
+            "|---|---|---|---|---|---|---|---|"]
+    for seq in sequences:
+        q, u = seq.meta["track_quality"], seq.meta["unchecked_quality"]
+        rows.append(f"| `{seq.name}` | {seq.frames} | {q['tracks']} | {q['views_median']:g}, "
+                    f"{q['views_mean']:.1f}, {q['views_max']} | {q['median_px']:.3f} | "
+                    f"{100 * q['within_1px']:.1f}% | {u['tracks']}, {100 * u['within_1px']:.1f}% "
+                    f"| {q['seconds']:.1f}, {q['cpu_seconds']:.1f} |")
+    return rows
+
+
 @dataclass(kw_only=True)
 class SceneImages(Tracking):
-    """A scene of SCENES: its tracks made from its images, with its true cameras as truth."""
+    """A scene of SCENES: its tracks made from its images, with its true cameras as truth.
+    frames: "default" (the scene's own choice, Scene.frames), null (all) or as Options."""
 
     root: str
     scene: str
+    frames: Any = "default"
+
+    def options(self) -> Options:
+        options = super().options()
+        if options.frames == "default":
+            options.frames = SCENES[self.scene].frames
+        return options
 
     def sequence(self, rng: np.random.Generator | None = None) -> Sequence:
         if self.scene not in SCENES:
@@ -123,21 +169,24 @@ class SceneImages(Tracking):
         scene = SCENES[self.scene]
         base = data_root(self.root)
         folder = base / scene.images
-        if not folder.is_dir() or not any(folder.iterdir()):
+        if not folder.is_dir() or not any(p.suffix.lower() in FRAME_SUFFIXES
+                                          for p in folder.iterdir()):
             raise ConfigError(f"dataset {self.scene}: images not found at {folder}; fetch them "
                               f"with `python -m datasets fetch {scene.fetch} --images`, or point "
                               "to a copy with data_root=PATH or the BENCH_DATA_ROOT environment "
                               "variable")
-        frame_names(folder)  # no image there: the one-line error before any work
         start = time.perf_counter()
         seq = make_tracks(folder, self.options(), self.cache, self.progress)
         shift = np.array([[1.0, 0.0, scene.shift], [0.0, 1.0, scene.shift], [0.0, 0.0, 1.0]])
-        P = shift @ scene.cameras(base, seq.meta["frame_names"])
+        every = frame_names(folder)  # the cameras are those of all the frames, in this order
+        P = shift @ scene.cameras(base, every)[[every.index(n) for n in seq.meta["frame_names"]]]
         points, quality = track_quality(P, seq.tracks)
-        quality.update(seconds=seq.meta["made"]["seconds_extract"]
-                       + seq.meta["made"]["seconds_match"] + seq.meta["made"]["seconds_tracks"],
+        made = seq.meta["made"]
+        quality.update(seconds=sum(made[f"seconds_{k}"] for k in STEPS),
+                       cpu_seconds=sum(made[f"cpu_{k}"] for k in STEPS),
                        seconds_this_run=time.perf_counter() - start)
-        meta = dict(seq.meta, track_quality=quality, scene=self.scene)
+        meta = dict(seq.meta, track_quality=quality, scene=self.scene, unchecked_quality=(
+            unchecked_quality(seq, P, self.min_views, self.seed)))
         if not scene.euclidean:
             images = np.stack([project(p, points) for p in P])
             return Sequence(self.scene, seq.tracks, principal_point=seq.principal_point,

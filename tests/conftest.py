@@ -30,6 +30,22 @@ def pytest_collection_modifyitems(items):
             item.add_marker(pytest.mark.recorded)
 
 
+@pytest.fixture(scope="session", autouse=True)
+def tracks_cache(tmp_path_factory):
+    """One cache of image-made tracks for the session and the processes it starts (made
+    once, shared; nothing written to the per-user cache)."""
+    from datasets.images import CACHE_ENV
+
+    folder = tmp_path_factory.mktemp("tracks-cache")
+    previous = os.environ.get(CACHE_ENV)
+    os.environ[CACHE_ENV] = str(folder)
+    yield folder
+    if previous is None:
+        del os.environ[CACHE_ENV]
+    else:
+        os.environ[CACHE_ENV] = previous
+
+
 #: The small map grid as the tests run it (tests/test_map.py, tests/test_slurm.py).
 SMALL_MAP = ["suite=map", "suite.grid=small", "suite.trials=4"]
 

@@ -4,7 +4,7 @@ and image size, the quality against the true cameras on the data root's scenes, 
 here with PyAV, and every bad input (one line, exit 2, nothing half-written in the cache).
 
 SIFT takes seconds per scene on these CPUs, so the Model House tracks are made once per
-session into a temporary cache that the tests share.
+session into the session's cache (tests/conftest.py), which the tests share.
 """
 from __future__ import annotations
 
@@ -127,8 +127,8 @@ def test_the_sequence_file_keeps_frame_names_and_image_size(tmp_path):
 
 # --------------------------------------------------------------------------- the data root
 @pytest.fixture(scope="session")
-def cache(tmp_path_factory):
-    return tmp_path_factory.mktemp("tracks-cache")
+def cache(tracks_cache):
+    return tracks_cache  # conftest.py: the session's cache, BENCH_TRACKS_CACHE
 
 
 @pytest.fixture(scope="session")
@@ -150,6 +150,36 @@ def test_house_tracks_reproject_with_the_true_cameras(house):
     assert (views >= 3).all() and q["tracks"] == house.points >= 600
     assert q["within_1px"] >= 0.92, q
     assert q["median_px"] < 0.5, q
+
+
+@pytest.mark.recorded
+@pytest.mark.slow
+@pytest.mark.parametrize("scene", ["rotdino_images", "temple_images"])
+def test_rotdino_and_temple_tracks_reproject_with_the_true_cameras(scene, data_root, cache):
+    """Done-when: >= 97% within 1 px on the VGG dinosaur (36 frames) and the temple ring
+    (its default 19 frames)."""
+    seq = SceneImages(root=data_root, scene=scene, cache=str(cache), progress=False).sequence()
+    q = seq.meta["track_quality"]
+    assert q["within_1px"] >= 0.97 and q["tracks"] >= 600, q
+
+
+@pytest.mark.recorded
+@pytest.mark.slow
+def test_on_the_image_made_house_the_affine_iterations_beat_weak_perspective(house, cache,
+                                                                            tmp_path):
+    """Done-when, as on the curated house: affine_iterative below weak on shape_rms_mirror
+    against the true cameras (run through the harness, on the session's cached tracks)."""
+    import pandas as pd
+
+    r = subprocess.run([sys.executable, "-m", "bench", "-m", "method=weak,affine_iterative",
+                        "dataset=house_images", f"dataset.cache={cache}", "missing=complete",
+                        "trials=1", "progress=false", f"hydra.sweep.dir={tmp_path / 'sweep'}"],
+                       capture_output=True, text=True, timeout=600, cwd=REPO)
+    assert r.returncode == 0, r.stderr[-3000:]
+    rows = pd.read_csv(tmp_path / "sweep" / "results.csv").set_index("method")
+    assert (rows["status"] == "ok").all()
+    assert rows.loc["affine_iterative", "shape_rms_mirror"] < rows.loc["weak",
+                                                                       "shape_rms_mirror"]
 
 
 @pytest.mark.recorded

@@ -2,6 +2,7 @@
 # ${data_root}/middlebury-dino-ring, scored against dinoR_par.txt (K, R, t per image: Euclidean).
 # The tracking keys are those of dataset=images (datasets.images); the images need
 # `python -m datasets fetch dino_ring --images`. See datasets.imagescenes.
+# By default frames 18-40: where the untextured dinosaur gives SIFT enough to link.
 _target_: datasets.imagescenes.SceneImages
 root: ${data_root}
 scene: dinoring_images
@@ -11,5 +12,6 @@ min_views: 3
 max_px: 1.0
 max_features: 8192
 seed: 0
+frames: default  # the scene's own frames (datasets.imagescenes.SCENES); null: all
 cache: null
 progress: ${progress}

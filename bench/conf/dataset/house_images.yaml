@@ -11,5 +11,6 @@ min_views: 3
 max_px: 1.0
 max_features: 8192
 seed: 0
+frames: default  # the scene's own frames (datasets.imagescenes.SCENES); null: all
 cache: null
 progress: ${progress}

@@ -14,5 +14,8 @@ max_features: 8192
 step: 1
 max_frames: null
 seed: 0
+# frames: a folder's frames by number (a list, a range "start-stop" with both ends included, or
+# null for all)
+frames: null
 cache: null
 progress: ${progress}

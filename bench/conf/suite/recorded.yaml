@@ -5,7 +5,7 @@
 # suite ends with the leaderboard (reports.leaderboard.board): each method on its own support and
 # on the support common to all the methods that ran, its coverage, completeness and auc, the
 # ranks and the performance profiles. A dataset missing from the data root is left out
-# (logged).
+# (logged). The image-made sequences are made once and cached (datasets.images).
 name: recorded
 leaderboard: true
 trials: 1
@@ -17,6 +17,13 @@ blocks:
   - methods: [colmap, orthographic, weak, para, symmetric, affine_iterative]
     datasets: [house]
     overrides: [dataset.frames=null, dataset.complete=false, missing=complete, save=true]
+    recorded: true
+  # tracks made from the images (datasets.imagescenes), beside the curated ones of the same
+  # scenes; the images need `python -m datasets fetch house merton dino temple_ring dino_ring
+  # --images` (without them these cells are left out)
+  - methods: [colmap, orthographic, weak, para, symmetric, affine_iterative]
+    datasets: [house_images, merton_images, temple_images, dinoring_images, rotdino_images]
+    overrides: [missing=complete, save=true]
     recorded: true
 shards: 1           # with -m suite.shard=0,...,shards-1: the cells split over jobs
 shard: null
