@@ -168,8 +168,10 @@ def test_suites_cover_every_group_and_recorded_sequence():
     assert not [g for g in groups if "_g" in g[0]] and all(c[2] for c in cells)
     cells = suite_cells(OmegaConf.load(suites / "recorded.yaml"))
     datasets = {c[0][1] for c in cells}
-    assert datasets == {f"dataset={d}" for d in ("house", "merton", "dino", "wadham", "corridor",
-                                                 "library", "merton2", "merton3", "cmu_house")}
+    assert datasets == {f"dataset={d}" for d in (
+        "house", "merton", "dino", "wadham", "corridor", "library", "merton2", "merton3",
+        "cmu_house", "house_images", "merton_images", "temple_images", "dinoring_images",
+        "rotdino_images")}
     assert {c[0][0] for c in cells} >= {"method=colmap", "method=symmetric"}
 
 
