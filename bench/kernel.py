@@ -38,6 +38,14 @@ def file_name(label: str, suffix: str) -> str:
     return name + suffix
 
 
+def reconstruction_file(dataset: str, method: str, trial: int, config_digest: str) -> str:
+    """The file name of a trial's saved reconstruction (in its run's reconstructions/):
+    the dataset and method labels with their parameters, the trial, and the first 8
+    characters of the cell's config digest, which tell apart cells of one label (another
+    `missing`, other data) as the reports' `(config ...)` tags do: unique per cell."""
+    return file_name(f"{dataset}-{method}-{trial}-{config_digest[:8]}", ".npz")
+
+
 # --------------------------------------------------------------------------- suites
 def label(group: str, choice: str, overrides: list[str]) -> str:
     """`para[f=300]`: the config name plus the parameters overridden for that group."""

@@ -102,6 +102,8 @@ class Record:
     fit_px: float | None = None
     reproj_px: float | None = None
     truth_px: float | None = None
+    truth_px_outside: float | None = None
+    outside_entries: int | None = None
     iterations: int | None = None
     converged: bool | None = None
     seconds: float | None = None

@@ -24,7 +24,7 @@ from tqdm import tqdm
 
 from bench import guard, scoring
 from bench.cache import SuiteCache
-from bench.kernel import file_name
+from bench.kernel import reconstruction_file
 from bench.records import (Record, ResultsFile, identity, one_line, scalar_info,
                            sequence_digest)
 from bench.types import (MIN_POINTS, ConfigError, HarnessError, InputError, Method,
@@ -259,8 +259,8 @@ def run_trial(method: Method, sequence: Sequence, rec_template: dict, missing: s
         log.debug("trial %s failed", rec_template["trial"], exc_info=True)
         record.status, record.error = "failed", one_line(exc)
         for k in ("shape_rms", "shape_rms_mirror", "mirror_ok", "rot_err_deg", "fit_px",
-                  "reproj_px", "truth_px", "points", "coverage", "frame_coverage",
-                  "completeness", "auc", "ml_ratio"):
+                  "reproj_px", "truth_px", "truth_px_outside", "outside_entries", "points",
+                  "coverage", "frame_coverage", "completeness", "auc", "ml_ratio"):
             setattr(record, k, None)
         result = None
     if bound is not None and record.shape_rms_mirror is not None:
@@ -394,8 +394,9 @@ def run_cell(cfg: DictConfig, method_label: str, dataset_label: str, results: Re
             if cfg.save and result is not None:
                 folder = out_dir / "reconstructions"
                 folder.mkdir(exist_ok=True)
-                save_reconstruction(folder / file_name(f"{dataset_label}-{method_label}-{k}",
-                                                       ".npz"), seq, result)
+                name = reconstruction_file(dataset_label, method_label, k,
+                                           template["config_digest"])
+                save_reconstruction(folder / name, seq, result)
         results.append(record)
         records.append(record)
         bar.update()

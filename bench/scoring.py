@@ -12,6 +12,11 @@ Pixel scores are RMS over observed *coordinates* (x and y entries counted separa
 the matrix-factorization literature), so Gaussian noise of sigma px per coordinate gives
 scores near sigma.
 
+The image truth is scored on the image: `truth_px`, and the pixel completeness and auc,
+count only the entries whose true image lies inside the image and, where there is 3-D truth,
+in front of the camera (`visible`). What a method predicts for the others is extrapolation
+to where no camera looked; it is reported apart (`truth_px_outside`, `outside_entries`).
+
 Part of the kernel (docs/architecture.md): it imports only bench.types, so that the reports
 (the leaderboard's re-scoring of saved reconstructions) score as the runner does.
 """
@@ -21,10 +26,12 @@ import math
 
 import numpy as np
 
-from bench.types import (DegenerateError, InputError, Reconstruction, Sequence,
+from bench.types import (DegenerateError, InputError, Reconstruction, Sequence, inside_image,
                          perspective_projection)
 
-METRIC_VERSION = 1  # bump when a definition below changes
+#: Bump when a definition below changes. 2: truth_px, completeness and auc on the image
+#: truth inside the image and in front of the camera only (docs/results.md).
+METRIC_VERSION = 2
 
 
 def _rank_2(gram: list) -> bool:
@@ -208,6 +215,25 @@ def image_point_errors(model: np.ndarray | None, target: np.ndarray) -> np.ndarr
     return errors
 
 
+def visible(images: np.ndarray, image_size: tuple[float, float] | None,
+            points: np.ndarray | None = None, R: np.ndarray | None = None,
+            t: np.ndarray | None = None) -> np.ndarray:
+    """Mask (M, N) of the true images (M, N, 2) that lie inside the image `image_size`
+    (width, height; None: unknown, all count as inside) and, with 3-D truth (points (N, 3)
+    and poses R (M, 3, 3), t (M, 3)), in front of the camera (depth > 0)."""
+    mask = inside_image(images, image_size)
+    if points is not None and R is not None and t is not None:
+        mask &= R[:, 2] @ points.T + t[:, 2:] > 0  # depth (M, N): row 3 of R X + t
+    return mask
+
+
+def split_truth(images: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(inside, outside): copies of the true images (M, N, 2) with NaN where `mask` (M, N)
+    is False, and where it is True."""
+    keep = mask[..., None]
+    return np.where(keep, images, np.nan), np.where(keep, np.nan, images)
+
+
 def threshold_scores(errors: np.ndarray, unit: str, total: int) -> tuple[float, float]:
     """(completeness, auc) of per-point errors (N,) over `total` scoreable points, a NaN
     error (not reconstructed) and every point not in `errors` counted as a miss:
@@ -222,20 +248,25 @@ def threshold_scores(errors: np.ndarray, unit: str, total: int) -> tuple[float, 
 
 def score(sequence: Sequence, rec: Reconstruction, total_points: int | None = None) -> dict:
     """All scores of one reconstruction: shape_rms, shape_rms_mirror, mirror_ok,
-    rot_err_deg, fit_px, reproj_px, truth_px, points, coverage, frame_coverage,
-    completeness, auc (NaN / None where undefined).
+    rot_err_deg, fit_px, reproj_px, truth_px, truth_px_outside, outside_entries, points,
+    coverage, frame_coverage, completeness, auc (NaN / None where undefined).
 
     truth_px: RMS over every coordinate of every point and frame the method reconstructed,
     observed or not, of its model images (`fitted`, else the perspective reprojection)
-    minus the noise-free true images (truth.images): how well it predicts where the true
-    scene projects, the unseen entries included.
+    minus the noise-free true images (truth.images), on the entries whose true image is
+    `visible` (inside the image, in front of the camera): how well it predicts where the
+    true scene projects in the image, the unseen entries included. truth_px_outside: the
+    same RMS over the other entries it reconstructed, outside_entries their number.
 
     total_points: the dataset's points when `sequence` holds only some of them (the
     complete block), for coverage (points / total_points), completeness and auc; a frame
-    is reconstructed when the model images have a point in it (frame_coverage)."""
+    is reconstructed when the model images have a point in it (frame_coverage). Scored by
+    the image truth, completeness and auc leave out the points of `sequence` with no
+    visible true image."""
     rec.validate(sequence.frames, sequence.points)
     out = dict(shape_rms=math.nan, shape_rms_mirror=math.nan, mirror_ok=None,
-               rot_err_deg=math.nan, fit_px=math.nan, reproj_px=math.nan, truth_px=math.nan)
+               rot_err_deg=math.nan, fit_px=math.nan, reproj_px=math.nan, truth_px=math.nan,
+               truth_px_outside=math.nan, outside_entries=None)
     out["points"] = int(np.count_nonzero(np.isfinite(rec.points).all(axis=1)))
     total = sequence.points if total_points is None else total_points
     out["coverage"] = out["points"] / total
@@ -256,13 +287,19 @@ def score(sequence: Sequence, rec: Reconstruction, total_points: int | None = No
         out["reproj_px"] = pixel_rms(proj, sequence.tracks)
         if model is None:  # the method's own model is this perspective camera
             out["fit_px"], model = out["reproj_px"], proj
-    if model is not None and truth is not None and truth.images is not None:
-        out["truth_px"] = pixel_rms(model, truth.images)  # NaN model entries: not reconstructed
+    target, unseen = sequence.tracks, 0  # of the pixel threshold scores, without image truth
+    if truth is not None and truth.images is not None:
+        mask = visible(truth.images, sequence.image_size, truth.points, truth.R, truth.t)
+        target, outside = split_truth(truth.images, mask)
+        unseen = int(np.count_nonzero(~mask.any(axis=0)))  # points never in the image
+        if model is not None:  # NaN model entries: not reconstructed, not scored
+            out["truth_px"] = pixel_rms(model, target)
+            out["truth_px_outside"] = pixel_rms(model, outside)
+            out["outside_entries"] = int(np.count_nonzero(np.isfinite(model[..., 0]) & ~mask))
     out["frame_coverage"] = (math.nan if model is None else
                              float(np.isfinite(model[..., 0]).any(axis=1).mean()))
-    if errors is None:  # no 3-D truth: the image truth, else the tracks
-        has_images = truth is not None and truth.images is not None
-        errors, unit = image_point_errors(model, truth.images if has_images
-                                          else sequence.tracks), "px"
-    out["completeness"], out["auc"] = threshold_scores(errors, unit, total)
+    if errors is None:  # no 3-D truth: the visible image truth, else the tracks
+        errors, unit, total = image_point_errors(model, target), "px", total - unseen
+    out["completeness"], out["auc"] = (threshold_scores(errors, unit, total) if total > 0
+                                       else (math.nan, math.nan))
     return out

@@ -19,14 +19,15 @@ import numpy as np
 
 log = logging.getLogger(__name__)
 
-SCHEMA_VERSION = 3
+SCHEMA_VERSION = 4
 
 #: The columns that other tools rely on, in this order (docs/results.md).
 RESULT_COLUMNS = (
     "method", "dataset", "trial", "seed", "status", "error",
     "shape_rms", "shape_rms_mirror", "mirror_ok", "rot_err_deg",
-    "fit_px", "reproj_px", "truth_px", "iterations", "converged", "seconds", "frames", "points",
-    "coverage", "frame_coverage", "completeness", "auc",
+    "fit_px", "reproj_px", "truth_px", "truth_px_outside", "outside_entries", "iterations",
+    "converged", "seconds", "frames", "points", "coverage", "frame_coverage", "completeness",
+    "auc",
 )
 
 #: Method needs of the camera, weakest first.

@@ -10,7 +10,7 @@
     python -m reports docs RUN_FOLDER [--page docs/papers.md]
     python -m reports map FOLDER [--doc docs/map.md]
     python -m reports bisect RUN_FOLDER [--history FILE] [--repo DIR]
-    python -m reports leaderboard RESULTS [--out DIR]
+    python -m reports leaderboard RESULTS [--out DIR] [--own-support DATASET ...]
 
 RESULTS is a results.csv, a run folder or a sweep folder. Exit status 0 on success,
 2 on bad input (one-line message), 1 on an internal error or a failed check (a
@@ -85,6 +85,10 @@ def _parser() -> argparse.ArgumentParser:
     p = sub.add_parser("leaderboard", help="common-support leaderboard, profiles and ranks")
     p.add_argument("results", type=Path)
     p.add_argument("--out", type=Path, help="folder to write into (default: the results')")
+    p.add_argument("--own-support", action="append", metavar="DATASET",
+                   help="rank this dataset on each method's own support, marked as not like "
+                        "for like (repeatable; without it a dataset whose common support "
+                        "cannot be formed is refused)")
 
     p = sub.add_parser("docs", help="put a paper suite's tables into a docs page")
     p.add_argument("folder", type=Path, help="the run folder of python -m bench suite=KIND")
@@ -140,7 +144,8 @@ def run(args: argparse.Namespace) -> int:
         return 0
     if args.command == "leaderboard":
         from reports.leaderboard import write_leaderboard  # loads matplotlib
-        print(write_leaderboard(args.results, args.out)["md"].read_text())
+        print(write_leaderboard(args.results, args.out,
+                                own_support=tuple(args.own_support or ()))["md"].read_text())
         return 0
     results = load_results(args.results)
     if args.write_baseline:

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from bench.kernel import file_name
+from bench.kernel import file_name, reconstruction_file
 from reports.results import load_results
 
 FOLDER = "forensics"
@@ -39,7 +39,8 @@ def keep(dest: Path, run: Path, cells: list, side: str, commit: str) -> None:
         k = c.worst
         row = results[(results["method"] == c.method) & (results["dataset"] == c.dataset)
                       & (results["trial"] == k)].iloc[0]
-        src = run / "reconstructions" / file_name(f"{c.dataset}-{c.method}-{k}", ".npz")
+        src = run / "reconstructions" / reconstruction_file(c.dataset, c.method, k,
+                                                            row["config_digest"])
         npz = file_name(f"{c.dataset}-{c.method}-{k}-{side}", ".npz")
         if src.is_file():
             shutil.copy2(src, dest / npz)

@@ -59,12 +59,14 @@ def _verdict_html(verdict: dict, history: str | None) -> str:
 def _board_html(board: dict) -> str:
     """The leaderboard section (_board's parts)."""
     return ('<section id="leaderboard"><h2>Leaderboard: the common support</h2>\n'
-            f'<p class="note">{escape(board["legend"])}</p>\n{board["glance"]}\n'
+            f'<p class="note">{escape(board["legend"])}</p>\n'
+            f'<p class="note"><b>Support: {escape(board["support"])}</b></p>\n{board["glance"]}\n'
             '<figure><img alt="performance profiles" src="data:image/png;base64,'
             f'{board["plot"]}"><figcaption>Performance profiles: the share of the datasets on '
-            "which a method's common-support score is within tau times the best "
-            "(profiles.csv)</figcaption></figure>\n<p>Mean rank over the datasets, with a "
-            f"bootstrap 95% interval (ranks.csv):</p>\n{board['ranks']}\n<details><summary>"
+            "which a method's ranked score is within tau times the best "
+            f"(profiles.csv; {escape(board['support'])})</figcaption></figure>\n<p>Mean rank "
+            f"over the datasets, with a bootstrap 95% interval (ranks.csv; "
+            f"{escape(board['support'])}):</p>\n{board['ranks']}\n<details><summary>"
             f"Every score (leaderboard.csv)</summary>{board['full']}</details></section>\n")
 
 
@@ -137,10 +139,11 @@ def _verdict(table: pd.DataFrame) -> dict:
 
 def _board(outputs: dict) -> dict:
     """The leaderboard section's parts from reports.leaderboard.load_outputs."""
-    from reports.leaderboard import LEGEND, at_a_glance, full_table
+    from reports.leaderboard import LEGEND, at_a_glance, full_table, support_note
 
     board, ranks = outputs["board"], outputs["ranks"]
     return {"legend": LEGEND.replace("`", ""), "plot": _image(Plot("", outputs["plot"]))["data"],
+            "support": support_note(board),
             "glance": at_a_glance(board).to_html(index=False, border=0),
             "ranks": formatted(ranks).to_html(index=False, border=0),
             "full": full_table(board).to_html(index=False, border=0)}

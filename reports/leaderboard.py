@@ -1,16 +1,23 @@
 """The leaderboard of a run folder: each method on each dataset scored on its own support
 and on the common support, beside its coverage; and a ranking across the datasets.
 
-    python -m reports leaderboard FOLDER [--out DIR]
+    python -m reports leaderboard FOLDER [--out DIR] [--own-support DATASET ...]
 
 - `score`: the dataset's main metric (results.metric_for: shape_rms_mirror with 3-D truth,
   truth_px with image truth, else fit_px) on what the method reconstructed, the median over
   its scored trials;
 - `common_score`: the same metric on the common support: per trial, the frames and points
   that every method of the dataset which ran (ok or partial) reconstructed, read from the
-  saved reconstructions (`save=true`: reconstructions/*.npz with `rec_images`);
-  shape_rms_mirror after a similarity alignment on the common points, truth_px and fit_px
-  over the common frames x points;
+  saved reconstructions (`save=true`: reconstructions/*.npz with `rec_images`, named by
+  bench.kernel.reconstruction_file); shape_rms_mirror after a similarity alignment on the
+  common points, truth_px and fit_px over the common frames x points (truth_px on the
+  entries whose true image is in the image, scoring.visible);
+- `outside_px`, `outside_entries`: for truth_px, the RMS over the entries of that support
+  whose true image lies outside the image (or behind the camera) and their number;
+- `support`: `common`, or `own support` for a dataset named with --own-support, ranked on
+  each method's own support (`score`): not like for like. Without it, a dataset whose
+  common support cannot be formed (a method's reconstruction not saved, or two files of
+  one name) is refused (InputError naming the file);
 - `coverage`, `frame_coverage`, `completeness`, `auc`: the results' columns, the mean over
   the trials that were not skipped (a failed trial reconstructed nothing: 0);
 - `rank`: per dataset, by common_score (by score where the folder has no saved
@@ -22,26 +29,25 @@ and on the common support, beside its coverage; and a ranking across the dataset
 """
 from __future__ import annotations
 
-import logging
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from bench.kernel import file_name
-from bench.scoring import align_rms, pixel_rms
-from bench.types import DegenerateError
+from bench.kernel import reconstruction_file
+from bench.scoring import align_rms, pixel_rms, split_truth, visible
+from bench.types import DegenerateError, InputError
 from reports import stats
 from reports.results import SCORED, load_results, metric_for
 from reports.tables import number
 
-log = logging.getLogger(__name__)
-
 FILES = {"csv": "leaderboard.csv", "md": "leaderboard.md", "profiles": "profiles.csv",
          "ranks": "ranks.csv", "plot": "profile.png"}
-COLUMNS = ("dataset", "method", "metric", "status", "reason", "score", "points",
+COLUMNS = ("dataset", "method", "metric", "support", "status", "reason", "score", "points",
            "points_total", "coverage", "frame_coverage", "common_score", "common_points",
-           "common_frames", "completeness", "auc", "mirror_ok", "rank")
+           "common_frames", "outside_px", "outside_entries", "completeness", "auc",
+           "mirror_ok", "rank")
+COMMON, OWN = "common", "own support"
 SHARES = ("coverage", "frame_coverage", "completeness", "auc")
 LEGEND = ("Lower is better. Each method is scored on the common support: the frames and "
           "points that every method of the dataset which ran reconstructed "
@@ -50,7 +56,10 @@ LEGEND = ("Lower is better. Each method is scored on the common support: the fra
           "points out). `failed`: it ran and gave no result (the reason is in the full "
           "table); `-`: skipped (it cannot run on these data) or no score; `mirrored`: "
           "mirror_ok is false, the reversal was not resolved (shape_rms_mirror scores its "
-          "mirror image).")
+          "mirror image). truth_px counts the entries whose true image lies in the image; "
+          "`outside`: the entries of the support whose true image does not (scored apart, "
+          "outside_px in the full table). `own support`: a dataset ranked on each method's "
+          "own support (--own-support), not like for like.")
 
 
 def saved_reconstructions(folder: str | Path) -> dict[str, list[Path]]:
@@ -97,31 +106,45 @@ def _support(rec: dict) -> tuple[np.ndarray, np.ndarray]:
     return points, frames
 
 
-def support_score(rec: dict, metric: str, points: np.ndarray, frames: np.ndarray) -> float:
-    """`metric` of a saved reconstruction on the given points (N,) and frames (M,) masks:
-    shape_rms_mirror after the similarity alignment on those points, truth_px / fit_px
-    over those frames x points; NaN where it cannot be had (fewer than 3 points to align,
+def support_score(rec: dict, metric: str, points: np.ndarray,
+                  frames: np.ndarray) -> tuple[float, float, float]:
+    """(score, outside_px, outside_entries): `metric` of a saved reconstruction on the given
+    points (N,) and frames (M,) masks: shape_rms_mirror after the similarity alignment on
+    those points, truth_px / fit_px over those frames x points, truth_px on the entries
+    whose true image is visible (scoring.visible) and the others' RMS and number apart
+    (NaN for the other metrics); NaN where it cannot be had (fewer than 3 points to align,
     no model images)."""
     if metric == "shape_rms_mirror":
         try:
-            return align_rms(rec["points3d"][points], rec["rec_points3d"][points], mirror=True)
+            return (align_rms(rec["points3d"][points], rec["rec_points3d"][points],
+                              mirror=True), np.nan, np.nan)
         except DegenerateError:
-            return np.nan
+            return np.nan, np.nan, np.nan
     images = rec.get("rec_images")
     target = rec.get("tracks_true" if metric == "truth_px" else "tracks")
     if images is None or target is None:
-        return np.nan
-    return pixel_rms(images[frames][:, points], target[frames][:, points])
+        return np.nan, np.nan, np.nan
+    images, target = images[frames][:, points], target[frames][:, points]
+    if metric != "truth_px":
+        return pixel_rms(images, target), np.nan, np.nan
+    truth = [rec.get(k) for k in ("points3d", "R", "t")]
+    mask = visible(target, rec.get("image_size"), None if truth[0] is None else truth[0][points],
+                   *(None if a is None else a[frames] for a in truth[1:]))
+    inside, outside = split_truth(target, mask)
+    entries = np.count_nonzero(np.isfinite(images[..., 0]) & ~mask)
+    return pixel_rms(images, inside), pixel_rms(images, outside), float(entries)
 
 
-def common_support(recs: dict[str, dict], metric: str) -> dict[str, tuple[float, int, int]]:
-    """{method: (score, points, frames)} of one trial's reconstructions on their common
-    support (the points and frames that all of them reconstructed)."""
+def common_support(recs: dict[str, dict],
+                   metric: str) -> dict[str, tuple[float, float, float, int, int]]:
+    """{method: (score, outside_px, outside_entries, points, frames)} of one trial's
+    reconstructions on their common support (the points and frames that all of them
+    reconstructed): support_score's, then the support's size."""
     masks = [_support(r) for r in recs.values()]
     points = np.logical_and.reduce([p for p, _ in masks])
     frames = np.logical_and.reduce([f for _, f in masks])
-    return {m: (support_score(r, metric, points, frames), int(points.sum()), int(frames.sum()))
-            for m, r in recs.items()}
+    return {m: (*support_score(r, metric, points, frames), int(points.sum()),
+                int(frames.sum())) for m, r in recs.items()}
 
 
 def _load(path: Path) -> dict:
@@ -130,21 +153,27 @@ def _load(path: Path) -> dict:
 
 
 def _common_scores(drows: pd.DataFrame, metric: str,
-                   saved: dict[str, list[Path]]) -> dict[str, tuple[float, float, float]]:
-    """{method: (median common score, median common points, median common frames)} over
-    the dataset's trials; {} when a method that ran has no (single) saved reconstruction."""
+                   saved: dict[str, list[Path]]) -> dict[str, tuple]:
+    """{method: the medians over the dataset's trials of common_support's values}; raises
+    InputError naming the first reconstruction of a method that ran which is not saved,
+    or saved in several files of its name (the common support cannot be formed)."""
     ran = drows[drows["status"].isin(SCORED)]
-    per_method: dict[str, list[tuple[float, int, int]]] = {}
+    per_method: dict[str, list[tuple]] = {}
     for trial, trows in ran.groupby("trial", sort=True):
         recs = {}
         for _, r in trows.iterrows():
-            name = file_name(f"{r['dataset']}-{_label(r['method'])}-{int(trial)}", ".npz")
+            name = reconstruction_file(r["dataset"], _label(r["method"]), int(trial),
+                                       str(r.get("config_digest", "")))
             paths = saved.get(name, [])
             if len(paths) != 1:
-                log.info("%s: %s", name, "several files of that name: common support not "
-                            "scored" if paths else "not saved (save=true keeps it): common "
-                            "support not scored")
-                return {}
+                dataset = r["dataset"]
+                why = (f"is saved {len(paths)} times ({', '.join(map(str, paths))}): keep one "
+                       "run of each cell in the folder" if paths else
+                       "is not saved: rerun its cell with save=true")
+                raise InputError(f"{dataset}: the common support cannot be formed: {name} of "
+                                 f"{r['method']} (trial {int(trial)}) {why}, or rank the "
+                                 f"dataset on each method's own support with --own-support "
+                                 f"{dataset}")
             recs[r["method"]] = _load(paths[0])
         for m, value in common_support(recs, metric).items():
             per_method.setdefault(m, []).append(value)
@@ -160,26 +189,43 @@ def _mean_share(rows: pd.DataFrame, column: str) -> float:
     return float(np.where(kept["status"] == "failed", 0.0, kept[column]).mean())
 
 
-def leaderboard(df: pd.DataFrame, saved: dict[str, list[Path]] | None = None) -> pd.DataFrame:
+def _median(rows: pd.DataFrame, column: str) -> float:
+    values = rows[column].dropna()
+    return float(values.median()) if len(values) else np.nan
+
+
+def leaderboard(df: pd.DataFrame, saved: dict[str, list[Path]] | None = None,
+                own_support: tuple[str, ...] = ()) -> pd.DataFrame:
     """One row per dataset and method (COLUMNS), datasets and methods in order of first
     appearance; `saved`: the saved reconstructions (saved_reconstructions), for the common
-    support."""
+    support; `own_support`: datasets ranked on each method's own support instead
+    (InputError for a name that is not a dataset of `df`, or, for any other dataset, from
+    _common_scores)."""
+    datasets = list(dict.fromkeys(df["dataset"]))
+    unknown = [d for d in own_support if d not in datasets]
+    if unknown:
+        raise InputError(f"--own-support {unknown[0]}: no such dataset in the results; "
+                         f"datasets: {', '.join(datasets)}")
     rows = []
     for dataset, drows in df.groupby("dataset", sort=False):
         metric = metric_for(drows)
-        common = _common_scores(drows, metric, saved or {})
+        support = OWN if dataset in own_support else COMMON
+        common = _common_scores(drows, metric, saved or {}) if support == COMMON else {}
         for method, cell in drows.groupby("method", sort=False):
             status, reason = cell_status(cell)
             scored = cell[cell["status"].isin(SCORED)]
-            own = scored[metric].dropna()
-            value, points, frames = common.get(method, (np.nan,) * 3)
+            value, out_px, out_n, points, frames = common.get(method, (np.nan,) * 5)
+            if support == OWN and metric == "truth_px":
+                out_px, out_n = (_median(scored, c) for c in ("truth_px_outside",
+                                                               "outside_entries"))
             rows.append({
-                "dataset": dataset, "method": method, "metric": metric, "status": status,
-                "reason": reason, "score": own.median() if len(own) else np.nan,
+                "dataset": dataset, "method": method, "metric": metric, "support": support,
+                "status": status, "reason": reason, "score": _median(scored, metric),
                 "points": scored["points"].median() if len(scored) else np.nan,
                 "points_total": cell["points_total"].max(),
                 **{c: _mean_share(cell, c) for c in SHARES},
                 "common_score": value, "common_points": points, "common_frames": frames,
+                "outside_px": out_px, "outside_entries": out_n,
                 "mirror_ok": scored["mirror_ok"].mean() if len(scored) else np.nan})
     board = pd.DataFrame(rows, columns=list(COLUMNS))
     return board.assign(rank=ranked_values(board).groupby(board["dataset"], sort=False)
@@ -187,11 +233,16 @@ def leaderboard(df: pd.DataFrame, saved: dict[str, list[Path]] | None = None) ->
 
 
 def ranked_values(board: pd.DataFrame) -> pd.Series:
-    """The score each row is ranked on: common_score where its dataset has common scores,
-    else score; +inf for a method that did not run or has no score."""
-    has_common = board.groupby("dataset")["common_score"].transform(lambda s: s.notna().any())
-    value = board["common_score"].where(has_common, board["score"])
+    """The score each row is ranked on: common_score, or score on a dataset of its own
+    support; +inf for a method that did not run or has no score."""
+    value = board["common_score"].where(board["support"] == COMMON, board["score"])
     return value.where(board["status"].isin(SCORED) & value.notna(), np.inf)
+
+
+def support_note(board: pd.DataFrame) -> str:
+    """`common`, or which datasets are ranked on each method's own support."""
+    own = list(dict.fromkeys(board.loc[board["support"] == OWN, "dataset"]))
+    return f"not like for like: {OWN} on {', '.join(own)}" if own else COMMON
 
 
 def value_table(board: pd.DataFrame) -> pd.DataFrame:
@@ -206,7 +257,8 @@ def profiles(board: pd.DataFrame) -> pd.DataFrame:
     """Performance profiles: a row per factor tau >= 1 at which some profile steps (the
     ratios that occur, and 1), a column per method: the share of the datasets on which its
     ranked value is at most tau times the dataset's best (value_table: a failure, a skip or
-    an absence never is). A best of 0 makes the ratio 1 for a 0 and inf otherwise."""
+    an absence never is), and `support` (support_note). A best of 0 makes the ratio 1 for
+    a 0 and inf otherwise."""
     table = value_table(board)
     v = table.to_numpy(np.float64)
     best = v.min(axis=1, keepdims=True)
@@ -215,8 +267,8 @@ def profiles(board: pd.DataFrame) -> pd.DataFrame:
     ratio[~np.isfinite(best[:, 0])] = np.inf  # no method has a score there
     taus = np.union1d([1.0], ratio[np.isfinite(ratio)])
     shares = (ratio[None, :, :] <= taus[:, None, None]).mean(axis=1)
-    return pd.DataFrame(shares, columns=table.columns).assign(tau=taus)[
-        ["tau", *table.columns]]
+    return pd.DataFrame(shares, columns=table.columns).assign(
+        tau=taus, support=support_note(board))[["tau", *table.columns, "support"]]
 
 
 def ranks(board: pd.DataFrame, resamples: int = stats.RESAMPLES,
@@ -224,19 +276,21 @@ def ranks(board: pd.DataFrame, resamples: int = stats.RESAMPLES,
     """Each method's mean rank over the datasets (ranked per dataset on value_table, ties
     sharing their mean rank, so failures, skips and absences tie last) with a percentile
     bootstrap 95% interval (the datasets resampled, the same resamples for every method),
-    best first; `best`: the datasets where it ranks first."""
+    best first; `best`: the datasets where it ranks first; `support`: support_note."""
     table = value_table(board).rank(axis=1, method="average")
     rows = []
     for m in table.columns:
         r = table[m].to_numpy(np.float64)
         low, high = stats.mean_ci([stats.parts(r)], 0.95, resamples, seed)
         rows.append({"method": m, "datasets": len(r), "mean_rank": r.mean(),
-                     "ci95_low": low, "ci95_high": high, "best": int((r == 1).sum())})
+                     "ci95_low": low, "ci95_high": high, "best": int((r == 1).sum()),
+                     "support": support_note(board)})
     return pd.DataFrame(rows).sort_values("mean_rank", kind="stable", ignore_index=True)
 
 
 def profile_plot(table: pd.DataFrame, path: Path) -> Path:
-    """The profiles as step functions of tau (log axis); writes `path`."""
+    """The profiles (profiles: tau, a column per method, support) as step functions of tau
+    (log axis); writes `path`."""
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(6.4, 4.4), layout="constrained")
@@ -244,7 +298,7 @@ def profile_plot(table: pd.DataFrame, path: Path) -> Path:
     taus = table["tau"].to_numpy()
     right = taus.max() * 2 if len(taus) > 1 else 10.0
     x = np.append(taus, right)
-    for m in table.columns[1:]:
+    for m in table.columns[1:-1]:
         y = table[m].to_numpy()
         ax.step(x, np.append(y, y[-1]), where="post", label=m)
     ax.set_xscale("log")
@@ -252,7 +306,9 @@ def profile_plot(table: pd.DataFrame, path: Path) -> Path:
     ax.set_ylim(-0.02, 1.02)
     ax.set_xlabel("tau: within tau x the best score of the dataset")
     ax.set_ylabel("share of datasets")
-    ax.set_title("Performance profiles (common support; failures never within)", fontsize=10)
+    support = table["support"].iloc[0] if len(table) else COMMON
+    ax.set_title(f"Performance profiles ({'common support' if support == COMMON else support}; "
+                 "failures never within)", fontsize=10)
     ax.grid(alpha=0.3)
     fig.legend(loc="outside lower center", ncols=3, fontsize=7)
     fig.savefig(path, dpi=100)
@@ -263,22 +319,30 @@ def _cell(row) -> str:
     """A method's cell of the at-a-glance table."""
     if row.status == "failed":
         return "failed"
-    if row.status == "skipped" or pd.isna(row.common_score):
+    value = row.common_score if row.support == COMMON else row.score
+    if row.status == "skipped" or pd.isna(value):
         return "-"
     extra = ", mirrored" if row.mirror_ok == 0 else ""
-    return f"{number(row.common_score)} ({row.coverage:.0%}{extra})"
+    return f"{number(value)} ({row.coverage:.0%}{extra})"
 
 
 def at_a_glance(board: pd.DataFrame) -> pd.DataFrame:
-    """One row per dataset: its metric, the common points of its points and, per method,
-    the common score with the coverage (_cell)."""
+    """One row per dataset: its metric, the common points of its points (or `own
+    support`), the entries of the support whose true image is outside the image (truth_px)
+    and, per method, the ranked score with the coverage (_cell)."""
     rows = []
     for dataset, drows in board.groupby("dataset", sort=False):
         ran = drows[drows["status"].isin(SCORED)]
         common = ran["common_points"].max() if len(ran) else np.nan
         total = drows["points_total"].max()
+        outside = ran["outside_entries"].max() if len(ran) else np.nan
+        if drows["support"].iloc[0] == OWN:
+            common = OWN
+        elif not pd.isna(common):
+            common = f"{common:.0f}/{total:.0f}"
         rows.append({"dataset": dataset, "metric": drows["metric"].iloc[0],
-                     "common": "-" if pd.isna(common) else f"{common:.0f}/{total:.0f}",
+                     "common": "-" if pd.isna(common) else common,
+                     "outside": "-" if pd.isna(outside) else f"{outside:.0f}",
                      **{r.method: _cell(r) for r in drows.itertuples()}})
     return pd.DataFrame(rows).fillna("-")
 
@@ -287,9 +351,9 @@ def full_table(board: pd.DataFrame) -> pd.DataFrame:
     """The leaderboard for reading: numbers to 4 digits, shares in percent, `failed` in the
     score of a failed method, `-` where nothing applies."""
     out = board.drop(columns=["points_total", "common_frames"]).copy()
-    for col in ("score", "common_score", "mirror_ok"):
+    for col in ("score", "common_score", "outside_px", "mirror_ok"):
         out[col] = board[col].map(lambda v: "-" if pd.isna(v) else number(v))
-    for col in ("points", "common_points", "rank"):
+    for col in ("points", "common_points", "outside_entries", "rank"):
         out[col] = board[col].map(lambda v: "-" if pd.isna(v) else f"{v:g}")
     for col in SHARES:
         out[col] = board[col].map(lambda v: "-" if pd.isna(v) else f"{v:.0%}")
@@ -309,24 +373,27 @@ def markdown(board: pd.DataFrame, rank_table: pd.DataFrame) -> str:
         "Every score: `score` on the method's own support, `common_score` on the common "
         "support (`common_points` points), coverage and completeness in percent of the "
         "dataset's points, `auc` the mean completeness over tolerances up to its maximum; "
-        "`rank` per dataset by common_score.", md(full_table(board)),
+        "`outside_px`, `outside_entries`: for truth_px, the RMS over the entries of the "
+        "support whose true image is outside the image or behind the camera, and their "
+        "number; `rank` per dataset by common_score (by score on a dataset of its own "
+        "support).", md(full_table(board)),
         "Mean rank over the datasets (bootstrap 95% interval; failed and skipped ranked "
-        "last; `best`: datasets where it ranks first):", md(ranks_shown)]) + "\n"
+        f"last; `best`: datasets where it ranks first; support: {support_note(board)}):",
+        md(ranks_shown)]) + "\n"
 
 
 def write_leaderboard(folder: str | Path, out: str | Path | None = None,
-                      df: pd.DataFrame | None = None) -> dict[str, Path]:
+                      df: pd.DataFrame | None = None,
+                      own_support: tuple[str, ...] = ()) -> dict[str, Path]:
     """Write FILES into `out` (default: `folder`, a run, sweep or suite folder) from its
-    results (`df`, else read from `folder`) and saved reconstructions."""
+    results (`df`, else read from `folder`) and saved reconstructions; `own_support`: as
+    for leaderboard. Nothing is written when the board cannot be made (InputError)."""
     folder = Path(folder)
     out = Path(out) if out is not None else (folder if folder.is_dir() else folder.parent)
-    out.mkdir(parents=True, exist_ok=True)
     df = load_results(folder) if df is None else df
     saved = saved_reconstructions(folder if folder.is_dir() else folder.parent)
-    board = leaderboard(df, saved)
-    if board["common_score"].isna().all():
-        log.warning("%s: no saved reconstructions to score the common support on (run with "
-                    "save=true); ranked on each method's own support", folder)
+    board = leaderboard(df, saved, tuple(own_support))
+    out.mkdir(parents=True, exist_ok=True)
     rank_table = ranks(board)
     prof = profiles(board)
     paths = {k: out / name for k, name in FILES.items()}

@@ -22,11 +22,13 @@ log = logging.getLogger(__name__)
 RESULTS_FILE = "results.csv"
 STATUSES = ("ok", "partial", "failed", "skipped")
 #: Older results schemas that read as this one, with the columns they lack (read empty).
-OLDER_SCHEMAS = {"2": ("coverage", "frame_coverage", "completeness", "auc")}
+OLDER_SCHEMAS = {"2": ("truth_px_outside", "outside_entries", "coverage", "frame_coverage",
+                       "completeness", "auc"),
+                 "3": ("truth_px_outside", "outside_entries")}
 #: Trials with scores: partial ones are scored on the points the method reconstructed.
 SCORED = ("ok", "partial")
 NUMERIC = ("trial", "seed", "shape_rms", "shape_rms_mirror", "rot_err_deg", "fit_px",
-           "reproj_px", "truth_px", "iterations", "seconds", "frames", "points", "points_total",
+           "reproj_px", "truth_px", "truth_px_outside", "outside_entries", "iterations", "seconds", "frames", "points", "points_total",
            "ml_ratio", "ref_seconds", "schema", "coverage", "frame_coverage", "completeness",
            "auc")
 FLAGS = ("mirror_ok", "converged")

@@ -13,22 +13,26 @@ import pytest
 from scipy.linalg import orthogonal_procrustes
 
 from bench.conformance import model_sequence
-from bench.kernel import file_name
+from bench.kernel import reconstruction_file
 from bench.runner import run_trial, save_reconstruction
 from bench.scoring import score
 from bench.types import Reconstruction, Sequence, Truth
 from methods.orthographic import Orthographic
 from methods.weak import Weak
-from reports.leaderboard import leaderboard, profiles, ranks, saved_reconstructions
+from bench.types import InputError
+from reports.leaderboard import (OWN, leaderboard, markdown, profiles, ranks,
+                                 saved_reconstructions)
 from reports.testing import COLUMNS, record
+
+DIGEST = "0123abcd99"  # every cell's config digest in these tables
 
 
 def _rows(cells) -> pd.DataFrame:
     """A results table from (dataset, method, status, {column: value}) cells, trial 0."""
     rows = [record(dataset=d, method=m, trial=0, seed=0, status=s,
-                   error="boom" if s != "ok" else "", points_total=20, **v)
-            for d, m, s, v in cells]
-    return pd.DataFrame(rows, columns=list(COLUMNS))
+                   error="boom" if s != "ok" else "", points_total=20, config_digest=DIGEST,
+                   **v) for d, m, s, v in cells]
+    return pd.DataFrame(rows, columns=[*COLUMNS, "config_digest"])
 
 
 # --------------------------------------------------------------------------- scoring
@@ -101,7 +105,7 @@ def _saved(tmp_path, seq, recs: dict) -> dict:
     folder = tmp_path / "reconstructions"
     folder.mkdir(exist_ok=True)
     for method, rec in recs.items():
-        save_reconstruction(folder / file_name(f"d-{method}-0", ".npz"), seq, rec)
+        save_reconstruction(folder / reconstruction_file("d", method, 0, DIGEST), seq, rec)
     return saved_reconstructions(tmp_path)
 
 
@@ -150,15 +154,55 @@ def test_common_support_in_pixels_leaves_out_the_frames_one_method_lacks(tmp_pat
     assert board["metric"].tolist() == ["truth_px"] * 2
 
 
+def test_common_truth_px_leaves_the_true_images_outside_the_image_apart(tmp_path):
+    seq = model_sequence("weak", np.random.default_rng(6), noise=1.0)
+    x = seq.truth.images[..., 0]
+    seq.image_size = (float(np.median(x)), 1e6)  # about half the true images lie right of it
+    full = Weak().reconstruct(seq)
+    saved = _saved(tmp_path, seq, {"full": full})
+    board = leaderboard(_rows([("d", "full", "ok", dict(truth_px=5.0))]), saved).iloc[0]
+    # by hand: inside is 0 <= x <= width (and 0 <= y <= height, here all)
+    inside = (x >= 0) & (x <= seq.image_size[0])
+    diff = full.fitted - seq.truth.images
+    assert 0 < inside.sum() < inside.size
+    assert board["common_score"] == pytest.approx(math.sqrt((diff[inside] ** 2).mean()),
+                                                  rel=1e-12)
+    assert board["outside_px"] == pytest.approx(math.sqrt((diff[~inside] ** 2).mean()),
+                                                rel=1e-12)
+    assert board["outside_entries"] == (~inside).sum() and board["support"] == "common"
+
+
+def test_a_reconstruction_not_saved_or_saved_twice_refuses_the_common_support(tmp_path):
+    seq = model_sequence("weak", np.random.default_rng(5), noise=1.0)
+    df = _rows([("d", "full", "ok", dict(shape_rms_mirror=0.3)),
+                ("d", "half", "ok", dict(shape_rms_mirror=0.1))])
+    saved = _saved(tmp_path, seq, {"full": Weak().reconstruct(seq)})
+    name = reconstruction_file("d", "half", 0, DIGEST)
+    with pytest.raises(InputError, match=rf"{name} of half \(trial 0\) is not saved: rerun its "
+                                         r"cell with save=true, or .* --own-support d$"):
+        leaderboard(df, saved)
+    saved[name] = [tmp_path / "a" / name, tmp_path / "b" / name]
+    with pytest.raises(InputError, match=rf"{name} of half \(trial 0\) is saved 2 times"):
+        leaderboard(df, saved)
+    with pytest.raises(InputError, match="--own-support e: no such dataset in the results; datasets: d"):
+        leaderboard(df, saved, own_support=("e",))
+    board = leaderboard(df, saved, own_support=("d",))  # asked by name: each on its own
+    assert (board["support"] == OWN).all() and board["common_score"].isna().all()
+    assert board.set_index("method")["rank"].to_dict() == {"half": 1.0, "full": 2.0}
+    note = "not like for like: own support on d"
+    assert (ranks(board)["support"] == note).all() and (profiles(board)["support"] == note).all()
+    assert note in markdown(board, ranks(board))
+
+
 # --------------------------------------------------------------------------- ranking
 def _small_board() -> pd.DataFrame:
     """d1: A 1, B 2, C failed; d2: A 4, B 2, C 8; d3: A 3, B skipped, C 3 (own scores: no
-    reconstructions saved, so ranked on them)."""
+    reconstructions saved, so ranked on them, asked by name)."""
     cells = [("d1", "A", "ok", 1.0), ("d1", "B", "ok", 2.0), ("d1", "C", "failed", None),
              ("d2", "A", "ok", 4.0), ("d2", "B", "ok", 2.0), ("d2", "C", "ok", 8.0),
              ("d3", "A", "ok", 3.0), ("d3", "B", "skipped", None), ("d3", "C", "ok", 3.0)]
     return leaderboard(_rows([(d, m, s, {} if v is None else {"fit_px": v})
-                              for d, m, s, v in cells]))
+                              for d, m, s, v in cells]), own_support=("d1", "d2", "d3"))
 
 
 def test_performance_profile_by_hand():
@@ -212,6 +256,28 @@ def test_leaderboard_command_on_a_sweep_and_its_report(tmp_path):
     html = (sweep / "report.html").read_text()
     board_at, first_dataset = html.index("Leaderboard: the common support"), html.index("<h2 id=")
     assert board_at < first_dataset and html.index('alt="performance profiles"') > board_at
+    assert "Support: common<" in html and "own support on" not in html
+    # one method's reconstruction gone: refused, naming it and the fix
+    gone = sorted(sweep.rglob("reconstructions/orbit-weak-1-*.npz"))
+    assert len(gone) == 1
+    gone[0].unlink()
+    out = subprocess.run([sys.executable, "-m", "reports", "leaderboard", str(sweep)],
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 2 and out.stderr.count("\n") == 1, out.stderr
+    assert gone[0].name in out.stderr and "save=true" in out.stderr
+    # asked by name: ranked on each method's own support, and every output says so
+    out = subprocess.run([sys.executable, "-m", "reports", "leaderboard", str(sweep),
+                          "--own-support", "orbit"], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert (pd.read_csv(sweep / "leaderboard.csv")["support"] == "own support").all()
+    for name in ("ranks.csv", "profiles.csv"):
+        assert (pd.read_csv(sweep / name)["support"]
+                == "not like for like: own support on orbit").all()
+    glance = [line for line in out.stdout.splitlines() if line.startswith("| orbit")]
+    assert glance and all("| own support " in line for line in glance)
+    subprocess.run([sys.executable, "-m", "reports", "build", str(sweep)], check=True,
+                   capture_output=True, timeout=300)
+    assert "not like for like: own support on orbit" in (sweep / "report.html").read_text()
 
 
 def test_a_schema_2_table_reads_with_the_coverage_columns_empty(tmp_path):
