@@ -6,6 +6,7 @@ incomplete (bench.callbacks).
 """
 from __future__ import annotations
 
+import json
 import logging
 import sys
 from pathlib import Path
@@ -21,7 +22,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from bench import reportproc
 from bench.cache import SuiteCache
-from bench.kernel import cell_labels, label, suite_cells
+from bench.kernel import MACHINE_FILE, cell_labels, label, machine, suite_cells
 from bench.records import ResultsFile
 from bench.runner import run_cell
 from bench.types import ConfigError, HarnessError
@@ -145,7 +146,7 @@ def shard_cells(cells: list, shards, shard) -> list[list]:
 def write_outputs(out_dir: Path, full: bool = True) -> pd.DataFrame:
     """summary.md (with full=True also the plots and report.html) from the run's
     results.csv; print the summary table."""
-    from reports.report import build
+    from reports.pages.report import build
     from reports.results import load_results
     from reports.tables import write_summary
 
@@ -175,7 +176,7 @@ def run_single(cfg: DictConfig, out_dir: Path) -> int:
     else:
         write_outputs(out_dir)
     if cfg.get("record") and cfg.get("history"):
-        from reports.history import record_run
+        from reports.nightly.history import record_run
         from reports.results import load_results
 
         record_run(cfg.history, load_results(out_dir / "results.csv"), folder=str(out_dir))
@@ -250,23 +251,40 @@ def _no_recorded_data(root) -> str | None:
             "fetch all`, or point data_root=PATH or BENCH_DATA_ROOT at a copy")
 
 
-def main(cfg: DictConfig) -> int:
+def execute(cfg: DictConfig) -> int:
+    """Run the composed config (a cell or a suite) into Hydra's output folder; the exit
+    status. Raises HarnessError (bad input or configuration) with nothing half-made left
+    behind: a new run folder is removed, a resumed one keeps its own config."""
     out_dir = Path(HydraConfig.get().runtime.output_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     config = out_dir / "config.yaml"
     previous = config.read_bytes() if config.exists() else None  # a run being resumed
     config.write_text(OmegaConf.to_yaml(cfg, resolve=True))
+    made = out_dir / MACHINE_FILE
+    new_machine = not made.exists()  # a resumed run keeps the machine it started on
+    if new_machine:
+        made.write_text(json.dumps(machine(), sort_keys=True) + "\n")
     try:
         return run_suite(cfg, out_dir) if cfg.get("suite") else run_single(cfg, out_dir)
-    except HarnessError as exc:
+    except HarnessError:
         if previous is not None:
             config.write_bytes(previous)  # e.g. a refused resume: the folder stays that run's
         elif not (out_dir / "results.csv").exists():
             # nothing was computed: leave no half-made run folder behind
             config.unlink(missing_ok=True)
+            if new_machine:
+                made.unlink(missing_ok=True)
             try:
                 out_dir.rmdir()
             except OSError:  # the folder holds other files: not ours to remove
                 pass
+        raise
+
+
+def main(cfg: DictConfig) -> int:
+    """execute, with a HarnessError as one line on stderr and its exit status."""
+    try:
+        return execute(cfg)
+    except HarnessError as exc:
         print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
         return exc.exit_code  # in a sweep, the other cells go on

@@ -1,5 +1,5 @@
 """Coverage, completeness and auc (bench/scoring.py), and the leaderboard: common support,
-performance profiles and mean ranks (reports/leaderboard.py). Expected values are worked
+performance profiles and mean ranks (reports/leaderboard/board.py). Expected values are worked
 out by hand or by a second, plain computation."""
 from __future__ import annotations
 
@@ -20,8 +20,8 @@ from bench.types import Reconstruction, Sequence, Truth
 from methods.orthographic import Orthographic
 from methods.weak import Weak
 from bench.types import InputError
-from reports.leaderboard import (OWN, leaderboard, markdown, profiles, ranks,
-                                 saved_reconstructions)
+from reports.leaderboard.board import (OWN, leaderboard, markdown, profiles, ranks,
+                                       saved_reconstructions)
 from reports.testing import COLUMNS, record
 
 DIGEST = "0123abcd99"  # every cell's config digest in these tables
