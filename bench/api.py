@@ -131,16 +131,17 @@ def compare(df: pd.DataFrame, a: str, b: str, metric: str = "shape_rms_mirror",
                   datasets=datasets)
 
 
-def leaderboard(folder: str | Path) -> pd.DataFrame:
+def leaderboard(folder: str | Path, own_support: tuple[str, ...] = ()) -> pd.DataFrame:
     """The leaderboard of a run, sweep or merged folder (`python -m reports leaderboard`,
     without writing its files): a row per dataset and method, scored on the common support
-    where the folder has saved reconstructions, with its coverage and rank."""
-    from reports.leaderboard import leaderboard as board, saved_reconstructions
+    of the folder's saved reconstructions (InputError naming a missing one), or on each
+    method's own for the datasets named in `own_support`, with its coverage and rank."""
+    from reports.leaderboard.board import leaderboard as board, saved_reconstructions
     from reports.results import load_results
 
     folder = Path(folder)
     return board(load_results(folder), saved_reconstructions(
-        folder if folder.is_dir() else folder.parent))
+        folder if folder.is_dir() else folder.parent), tuple(own_support))
 
 
 def map(folder: str | Path) -> pd.DataFrame:  # noqa: A001 - the command's name

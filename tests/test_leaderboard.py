@@ -290,3 +290,19 @@ def test_a_schema_2_table_reads_with_the_coverage_columns_empty(tmp_path):
     pd.DataFrame([row], columns=old).to_csv(tmp_path / "results.csv", index=False)
     df = load_results(tmp_path / "results.csv")
     assert df["shape_rms_mirror"].tolist() == [0.1] and df["coverage"].isna().all()
+
+
+def test_a_schema_3_table_reads_with_the_outside_columns_empty(tmp_path):
+    """Schema 3 (metric version 1) had no truth_px_outside or outside_entries."""
+    from reports.results import load_results
+
+    old = [c for c in COLUMNS if c not in ("truth_px_outside", "outside_entries")]
+    row = record(method="weak", dataset="d", trial=0, seed=0, status="ok", error="",
+                 truth_px=4.0, schema=3)
+    pd.DataFrame([row], columns=old).to_csv(tmp_path / "results.csv", index=False)
+    df = load_results(tmp_path / "results.csv")
+    assert df["truth_px"].tolist() == [4.0] and df["outside_entries"].isna().all()
+    row["schema"] = 1
+    pd.DataFrame([row], columns=old).to_csv(tmp_path / "results.csv", index=False)
+    with pytest.raises(InputError, match="results schema '1'; this version reads schema 4"):
+        load_results(tmp_path / "results.csv")
