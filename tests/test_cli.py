@@ -40,7 +40,10 @@ def test_single_run_writes_results_summary_config_and_report(tmp_path):
     for name in ("summary.md", "config.yaml", "report.html"):
         assert (run / name).is_file()
     assert "| weak" in r.stdout and "approach" in r.stdout
-    with np.load(run / "reconstructions" / "approach-weak-3.npz", allow_pickle=False) as z:
+    digest = pd.read_csv(run / "results.csv", dtype=str)["config_digest"].iloc[3]
+    saved = run / "reconstructions" / f"approach-weak-3-{digest[:8]}.npz"  # one per cell
+    assert len(list(saved.parent.glob("approach-weak-*.npz"))) == 12 and saved.is_file()
+    with np.load(saved, allow_pickle=False) as z:
         assert {"tracks", "K", "points3d", "R", "t", "rec_points3d", "rec_R", "rec_t",
                 "rec_images"} <= set(z)
         assert z["tracks"].shape == (11, 50, 2) and z["rec_points3d"].shape == (50, 3)
