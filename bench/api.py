@@ -148,7 +148,7 @@ def map(folder: str | Path) -> pd.DataFrame:  # noqa: A001 - the command's name
     """The map of a map run's folder (`python -m reports map`, without writing its files):
     a row per grid point and method with its mean, the difference to the point's best
     method with its interval, and the verdict."""
-    from reports.map import map_table
+    from reports.map.grid import map_table
     from reports.results import load_results
 
     return map_table(load_results(folder))
