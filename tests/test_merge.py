@@ -52,10 +52,13 @@ def test_two_seeds_merge_into_one_table_with_both(sweeps, tmp_path):
     machines = json.loads((out / "machines.json").read_text())
     assert list(machines.values()) == [machine]
     assert set(merged["machine"]) == set(machines)
-    # the saved reconstructions came along: the same names from both seeds, kept apart
-    names = sorted(p.name for p in (sweeps / "seed0").rglob("reconstructions/*.npz"))
+    # the saved reconstructions came along, each under its own name: a file name carries
+    # its cell's config digest, and the seed is part of it
+    names = sorted(p.name for s in ("seed0", "seed1")
+                   for p in (sweeps / s).rglob("reconstructions/*.npz"))
+    assert len(set(names)) == 12
     assert sorted(p.name for p in (out / "reconstructions").glob("*.npz")) == names
-    assert sorted(p.name for p in (out / "sources" / "1").rglob("*.npz")) == names
+    assert not (out / "sources").exists()
 
 
 def test_a_changed_number_is_refused_naming_both_files(sweeps, tmp_path):

@@ -66,7 +66,7 @@ def test_a_copy_of_a_runs_files_scores_exactly_as_the_method(run, tmp_path):
     assert board.loc["mine", "common_score"] == board.loc["para", "common_score"]
     assert board.loc["mine", "submitted"] and not board.loc["para", "submitted"]
     assert "mine (submitted)" in r.stdout
-    assert (run / "reconstructions" / "lateral-mine-0.npz").is_file()
+    assert len(list((run / "reconstructions").glob("lateral-mine-0-*.npz"))) == 1
     assert "mine" in (run / "report.html").read_text()
 
 
@@ -98,7 +98,7 @@ def _snapshot(run):
 
 def test_a_file_of_a_sequence_not_in_the_run_is_refused(run, benchmark, tmp_path):
     folder = _copy_of_para(run, tmp_path / "sub")
-    stray = sorted((benchmark / "other").rglob("reconstructions/lateral-para-0.npz"))[0]
+    stray = sorted((benchmark / "other").rglob("reconstructions/lateral-para-0-*.npz"))[0]
     shutil.copyfile(stray, folder / "rec0.npz")  # seed 7's sequence in place of one of seed 0
     before = _snapshot(run)
     r = _submit(folder, run)
