@@ -10,6 +10,8 @@ NPZ (read with allow_pickle=False semantics; no pickle is ever unpickled): keys
 - `tracks_true` (M, N, 2): the noise-free true images of every point in every frame,
   seen or not (image truth, for `truth_px`);
 - `name`: a 0-d string;
+- `frame_names` (M,) strings: the image file of each frame, in frame order (sequences made
+  from images; read into `meta`);
 - `rec_points3d`, `rec_R`, `rec_t`, `rec_images`: the result part of a saved reconstruction
   (runner, `save=true`); accepted and ignored, so such files load as their sequence.
 
@@ -55,7 +57,8 @@ CSV_ROW_BYTES = 320
 MAX_JSON_BYTES = 64 * 2**20
 
 NPZ_KEYS = ("tracks", "K", "principal_point", "image_size", "points3d", "R", "t", "tracks_true",
-            "name")
+            "name", "frame_names")
+TEXT_KEYS = {"name": (), "frame_names": (None,)}
 IGNORED_KEYS = ("rec_points3d", "rec_R", "rec_t", "rec_images")
 CAMERA_KEYS = ("K", "principal_point", "image_size", "R", "t", "name")
 TRACKS_HEADER = ("frame", "point", "x", "y")
@@ -173,8 +176,14 @@ def _load_npz(path: str, limit: Budget) -> Sequence:
     if any(k in arrays for k in ("points3d", "R", "t", "tracks_true")):
         truth = Truth(arrays.get("points3d"), arrays.get("R"), arrays.get("t"),
                       arrays.get("tracks_true"))
-    return _sequence(path, name, arrays["tracks"], arrays.get("K"),
-                     arrays.get("principal_point"), truth, "npz", arrays.get("image_size"))
+    seq = _sequence(path, name, arrays["tracks"], arrays.get("K"),
+                    arrays.get("principal_point"), truth, "npz", arrays.get("image_size"))
+    if "frame_names" in arrays:
+        names = [str(n) for n in arrays["frame_names"]]
+        if len(names) != seq.frames:
+            raise _fail(path, f"frame_names: {len(names)} names for {seq.frames} frames")
+        seq.meta["frame_names"] = names
+    return seq
 
 
 def read_npz(path: str, limit: Budget, keys: tuple[str, ...] = NPZ_KEYS,
@@ -228,9 +237,11 @@ def _read_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo, path: str, key: str
         if dtype.hasobject:
             raise _fail(path, f"{key}: holds Python objects (pickled data), which are never "
                               "loaded; store plain numeric arrays")
-        if key == "name":
-            if dtype.kind != "U" or shape != ():
-                raise _fail(path, f"name: expected a 0-d string, found dtype {dtype} shape {shape}")
+        if key in TEXT_KEYS:
+            want = TEXT_KEYS[key]
+            if dtype.kind != "U" or len(shape) != len(want):
+                what = "a 0-d string" if not want else "a 1-d array of strings"
+                raise _fail(path, f"{key}: expected {what}, found dtype {dtype} shape {shape}")
         elif dtype.kind not in "fiu":
             raise _fail(path, f"{key}: expected a numeric (float or integer) array, found dtype "
                               f"{dtype}")
@@ -239,7 +250,7 @@ def _read_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo, path: str, key: str
         count = math.prod(shape)
         nbytes = count * dtype.itemsize
         # as read, plus its float64 copy unless it is float64 already
-        need = nbytes + (0 if dtype == np.float64 or key == "name" else 8 * count)
+        need = nbytes + (0 if dtype == np.float64 or key in TEXT_KEYS else 8 * count)
         if need > limit.bytes:
             raise _fail(path, f"{key}: declared shape {shape} of {dtype} needs {_size(need)}, "
                               f"more than the {_size(max(limit.bytes, 0))} left under the limit "
@@ -261,7 +272,7 @@ def _read_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo, path: str, key: str
             raise _fail(path, f"{key}: unexpected data after the array")
     arr = np.frombuffer(data, dtype=dtype, count=count) if count else np.empty(0, dtype)
     arr = arr.reshape(shape, order="F" if fortran else "C")
-    return arr.copy() if key == "name" else arr.astype(np.float64, copy=False)
+    return arr.copy() if key in TEXT_KEYS else arr.astype(np.float64, copy=False)
 
 
 def _sequence(path: str, name: str, tracks, K, principal_point, truth: Truth | None,
@@ -525,6 +536,8 @@ def _arrays(sequence: Sequence) -> dict[str, np.ndarray]:
 def _save_npz(sequence: Sequence, path: str) -> None:
     arrays = _arrays(sequence)
     arrays["name"] = np.array(str(sequence.name))
+    if "frame_names" in sequence.meta:
+        arrays["frame_names"] = np.array([str(n) for n in sequence.meta["frame_names"]])
     _write_atomic(path, "wb", lambda fh: np.savez(fh, **arrays))
 
 
@@ -571,6 +584,11 @@ def _track_rows(m: np.ndarray, n: np.ndarray, xy: np.ndarray) -> list[str]:
     rows = [",".join(TRACKS_HEADER)]
     rows += [f"{a},{b},{float(x)!r},{float(y)!r}" for a, b, (x, y) in zip(m, n, xy)]
     return rows
+
+
+def save_text(path: str | os.PathLike, text: str) -> None:
+    """Write a text file through a temporary file and a rename (nothing half-written)."""
+    _write_atomic(os.fspath(path), "w", lambda fh: fh.write(text))
 
 
 def _write_atomic(path: str, mode: str, write) -> None:
