@@ -324,8 +324,9 @@ def profile_plot(table: pd.DataFrame, path: Path) -> Path:
     ax.set_xlabel("tau: within tau x the best score of the dataset")
     ax.set_ylabel("share of datasets")
     support = table["support"].iloc[0] if len(table) else COMMON
-    ax.set_title(f"Performance profiles ({'common support' if support == COMMON else support}; "
-                 "failures never within)", fontsize=10)
+    ax.set_title("Performance profiles (common support; failures never within)"
+                 if support == COMMON else
+                 f"Performance profiles (failures never within)\n{support}", fontsize=10)
     ax.grid(alpha=0.3)
     fig.legend(loc="outside lower center", ncols=3, fontsize=7)
     fig.savefig(path, dpi=100)
