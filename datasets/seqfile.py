@@ -526,8 +526,8 @@ def _arrays(sequence: Sequence) -> dict[str, np.ndarray]:
     out = {"tracks": sequence.tracks}
     tr = sequence.truth or Truth()
     for key, value in (("K", sequence.K), ("principal_point", sequence.principal_point),
-                       ("image_size", sequence.image_size), ("points3d", tr.points), ("R", tr.R), ("t", tr.t),
-                       ("tracks_true", tr.images)):
+                       ("image_size", sequence.image_size), ("points3d", tr.points),
+                       ("R", tr.R), ("t", tr.t), ("tracks_true", tr.images)):
         if value is not None:
             out[key] = np.asarray(value, dtype=np.float64)
     return out
