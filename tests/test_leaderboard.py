@@ -23,6 +23,7 @@ from bench.types import InputError
 from reports.leaderboard.board import (OWN, leaderboard, markdown, profiles, ranks,
                                        saved_reconstructions)
 from reports.testing import COLUMNS, record
+from test_reports import exact_bootstrap_interval
 
 DIGEST = "0123abcd99"  # every cell's config digest in these tables
 
@@ -131,9 +132,11 @@ def test_common_support_scores_every_method_on_the_points_all_reconstructed(tmp_
     broken = board.loc["broken"]
     assert broken["status"] == "failed" and broken["reason"] == "boom"
     assert np.isnan(broken["common_score"]) and broken["coverage"] == 0.0
-    # ranked on the common score, the failure last
-    expected = sorted(["full", "half"], key=lambda m: board.loc[m, "common_score"])
-    assert board.loc[expected, "rank"].tolist() == [1.0, 2.0] and broken["rank"] == 3.0
+    # ranked on the common score computed by hand above, the failure last
+    plain = {m: _plain_shape_rms(X[:10], rec.points[:10]) for m, rec in (("full", full),
+                                                                         ("half", half))}
+    assert plain["full"] < plain["half"]  # weak on its own model's images: 0.051 vs 0.274
+    assert board.loc[["full", "half"], "rank"].tolist() == [1.0, 2.0] and broken["rank"] == 3.0
 
 
 def test_common_support_in_pixels_leaves_out_the_frames_one_method_lacks(tmp_path):
@@ -226,7 +229,8 @@ def test_mean_ranks_by_hand_with_a_seeded_interval():
     for m, r in (("A", [1, 2, 1.5]), ("B", [2, 1, 3]), ("C", [3, 3, 1.5])):
         assert min(r) <= table.loc[m, "ci95_low"] <= table.loc[m, "mean_rank"]
         assert table.loc[m, "mean_rank"] <= table.loc[m, "ci95_high"] <= max(r)
-    assert ranks(board).equals(ranks(board))  # seeded
+    for m, r in (("A", [1, 2, 1.5]), ("B", [2, 1, 3]), ("C", [3, 3, 1.5])):  # 27 resamples
+        assert tuple(table.loc[m, ["ci95_low", "ci95_high"]]) == exact_bootstrap_interval(r)
     assert "inf" not in board.to_csv()
 
 
@@ -292,17 +296,17 @@ def test_a_schema_2_table_reads_with_the_coverage_columns_empty(tmp_path):
     assert df["shape_rms_mirror"].tolist() == [0.1] and df["coverage"].isna().all()
 
 
-def test_a_schema_3_table_reads_with_the_outside_columns_empty(tmp_path):
-    """Schema 3 (metric version 1) had no truth_px_outside or outside_entries."""
+def test_a_schema_4_table_reads_with_the_outside_columns_empty(tmp_path):
+    """Schema 4 (metric version 1) had no truth_px_outside or outside_entries."""
     from reports.results import load_results
 
     old = [c for c in COLUMNS if c not in ("truth_px_outside", "outside_entries")]
     row = record(method="weak", dataset="d", trial=0, seed=0, status="ok", error="",
-                 truth_px=4.0, schema=3)
+                 truth_px=4.0, schema=4)
     pd.DataFrame([row], columns=old).to_csv(tmp_path / "results.csv", index=False)
     df = load_results(tmp_path / "results.csv")
     assert df["truth_px"].tolist() == [4.0] and df["outside_entries"].isna().all()
     row["schema"] = 1
     pd.DataFrame([row], columns=old).to_csv(tmp_path / "results.csv", index=False)
-    with pytest.raises(InputError, match="results schema '1'; this version reads schema 4"):
+    with pytest.raises(InputError, match="results schema '1'; this version reads schema 5"):
         load_results(tmp_path / "results.csv")

@@ -82,7 +82,10 @@ def test_failures_are_infinite_and_skips_are_not_trials():
 def test_bootstrap_is_seeded_and_covers_the_mean():
     x = np.random.default_rng(1).normal(1.0, 0.1, size=50)
     low, high = stats.mean_ci([stats.parts(x)], seed=5)
-    assert (low, high) == stats.mean_ci([stats.parts(x)], seed=5)
+    # the plain percentile bootstrap: 2000 resamples of the 50 drawn from default_rng(5)
+    idx = np.random.default_rng(5).integers(0, 50, size=(stats.RESAMPLES, 50))
+    assert (low, high) == pytest.approx(np.quantile(x[idx].mean(axis=1), [0.025, 0.975]),
+                                        abs=1e-12)
     assert low < x.mean() < high
     # half-width close to 1.96 standard errors
     assert (high - low) / 2 == pytest.approx(1.96 * x.std(ddof=1) / np.sqrt(50), rel=0.2)
@@ -267,7 +270,7 @@ def test_the_page_escapes_text_and_keeps_html():
         "</h2>\n<ul><li>every cell unchanged, no method slower</li></ul>\n<p>1 unchanged rows; "
         "details in regression.md and regression.csv</p></section>\n"
         '<p class="note">1 trial</p>\n<p class="note">n</p>\n'
-        '\n<h2 id="ds-x">x&#34;y</h2>\n<p>metric: fit_px</p>\n<table>t</table>\n'
+        '\n<h2 id="ds-x">x&#34;y</h2>\n<p>metric: fit_px (pixels)</p>\n<table>t</table>\n'
         "\n\n<h2>Failed, skipped and partial trials</h2>\n<table>f</table>\n</body></html>")
 
 
