@@ -64,14 +64,14 @@ if int(pycolmap.__version__.split(".")[0]) != 4:  # pragma: no cover
 
 from bench.types import (ConfigError, DegenerateError, InputError, Method, Reconstruction,
                          Sequence, check_array)
-from methods import colmap_db
+from methods import colmap_db, colmap_images
 from methods.colmap_ba import (build_reconstruction, bundle_adjust, read_reconstruction,
                                undetermined)
 from methods.colmap_seed import init_input, perspective_translations, reversals
 
 log = logging.getLogger(__name__)
 
-MODES = ("mapper", "global", "refine", "bound")
+MODES = ("mapper", "global", "refine", "bound", "images")
 COVERS = ("triangulate", "joint", "none")
 INIT_MISSING = (None, "block", "complete", "skip")
 
@@ -147,13 +147,19 @@ class Colmap(Method):
     max_iterations: int = 200
     tolerance: float = 1e-12
 
+    def __post_init__(self) -> None:
+        if self.mode == "images":  # it estimates the focal length when the sequence has no K
+            self.camera = "none"
+
     def reconstruct(self, sequence: Sequence) -> Reconstruction:
         """tracks: (M, N, 2), K: (3, 3) or (M, 3, 3) -> R (M,3,3), t (M,3), points (N,3)."""
         self._check()
         check_array("tracks", sequence.tracks, (None, None, 2), allow_nan=True)
-        given, sequence = sequence, pinhole_view(sequence)
         quiet()
         pycolmap.set_random_seed(self.seed)
+        if self.mode == "images":
+            return self._images(sequence)
+        given, sequence = sequence, pinhole_view(sequence)
         if self.mode in ("mapper", "global"):
             R, t, X, info = self._map(sequence)
         elif self.mode == "bound":
@@ -239,6 +245,33 @@ class Colmap(Method):
         return bundle_adjust(sequence, R, t, X, max_iterations=self.max_iterations,
                              tolerance=self.tolerance, poses=poses)
 
+    def _images(self, sequence: Sequence) -> Reconstruction:
+        """The mapper on the sequence's images from every start (methods.colmap_images); the
+        start registering the most frames, then placing the most tracks, then with the lowest
+        mean reprojection error of COLMAP's own points wins."""
+        seeds = list(range(self.seed, self.seed + self.starts))
+        runs, errors = {}, {}
+        for seed in seeds:
+            pycolmap.set_random_seed(seed)
+            try:
+                runs[seed] = colmap_images.run(sequence, seed=seed, min_inliers=self.min_inliers)
+            except DegenerateError as exc:
+                errors[seed] = str(exc)
+        if not runs:
+            raise DegenerateError(errors[seeds[0]])
+
+        def rank(seed: int) -> tuple:
+            R, _, X, _, info = runs[seed]
+            return (-np.isfinite(R).all(axis=(1, 2)).sum(), -np.isfinite(X).all(axis=1).sum(),
+                    round(info["colmap_reproj_px"], 9), seed)
+
+        won = min(runs, key=rank)
+        R, t, X, fitted, info = runs[won]
+        info.update(start=won - self.seed, start_seeds=seeds, start_errors=errors,
+                    start_costs=[runs[s][4]["colmap_reproj_px"] if s in runs else None
+                                 for s in seeds])
+        return self._result(sequence, R, t, X, info, fitted)
+
     def _refine(self, sequence: Sequence) -> tuple:
         given, keep = init_input(self.init, sequence, self.init_missing)
         start = time.perf_counter()
@@ -268,7 +301,7 @@ class Colmap(Method):
         return R, t, X, info
 
     def _result(self, sequence: Sequence, R: np.ndarray, t: np.ndarray, X: np.ndarray,
-                info: dict) -> Reconstruction:
+                info: dict, fitted: np.ndarray | None = None) -> Reconstruction:
         """The Reconstruction (its fit is its reprojection) and the partial-result report."""
         unregistered = np.flatnonzero(~np.isfinite(R).all(axis=(1, 2))).tolist()
         untriangulated = np.flatnonzero(~np.isfinite(X).all(axis=1)).tolist()
@@ -281,8 +314,9 @@ class Colmap(Method):
                 + (f" ({info['undetermined']} of them seen twice, depth undetermined)"
                    if info.get("undetermined") else ""))
             log.warning("%s (sequence %s)", info["partial_reason"], sequence.name)
-        # No `fitted`: the model's own images are the reprojection the scoring makes.
-        return Reconstruction(points=X, R=R, t=t, perspective=True, info=info)
+        # Without `fitted`, the model's own images are the reprojection the scoring makes
+        # (mode images gives them: its K may be its own estimate).
+        return Reconstruction(points=X, R=R, t=t, fitted=fitted, perspective=True, info=info)
 
     def _check(self) -> None:
         """Validate the parameters (here, not in the constructor); raise ConfigError."""
