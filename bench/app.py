@@ -187,6 +187,10 @@ def run_suite(cfg: DictConfig, out_dir: Path) -> int:
     from bench.suite import allowed_missing, finish_suite, thresholds, write_not_run
 
     suite = cfg.suite
+    if suite.get("advise"):  # not cells: a reference, then every method scored against it
+        from bench.advise import run_advice
+
+        return run_advice(cfg, out_dir)
     thresholds(suite)
     allowed_missing(suite)
     results = ResultsFile(out_dir / "results.csv")

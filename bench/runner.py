@@ -332,6 +332,24 @@ def resolve_init(method: Method, compose_method, missing: str) -> Method:
     return method
 
 
+def cell_template(cfg: DictConfig, method_label: str, dataset_label: str, first: Sequence,
+                  stochastic: bool, timeout: float | None, **extra) -> dict:
+    """The fields every record of a cell shares (its identity included), from the cell's
+    config and its first sequence; `extra`: more run_params (they enter the identity)."""
+    template = dict(method=method_label, dataset=dataset_label, seed=cfg.seed,
+                    method_params=params_of(cfg.method), dataset_params=params_of(cfg.dataset))
+    run_params = {"method._target_": cfg.method.get("_target_"),
+                  "dataset._target_": cfg.dataset.get("_target_"), "missing": cfg.missing,
+                  "ml_bound": bool(cfg.ml_bound), "timeout": timeout,
+                  # generated data follows from the config; other data is digested
+                  "data": None if stochastic else sequence_digest(first), **extra}
+    if "category" in first.meta:  # e.g. Hopkins 155's: the reports group by it
+        run_params["category"] = first.meta["category"]
+    template.update(identity(template["method_params"], template["dataset_params"],
+                             cfg.seed, run_params))
+    return template
+
+
 def run_cell(cfg: DictConfig, method_label: str, dataset_label: str, results: ResultsFile,
              out_dir: Path, compose_method, cache: SuiteCache | None = None) -> list[Record]:
     """All trials of one cell, appended to `results` as they finish; `cache`: what the
@@ -359,22 +377,12 @@ def run_cell(cfg: DictConfig, method_label: str, dataset_label: str, results: Re
     stochastic = getattr(dataset, "stochastic", True)
     trials = wanted if stochastic else 1
     subset = trial_subset(cfg, trials)
-    template = dict(method=method_label, dataset=dataset_label, seed=seed,
-                    method_params=params_of(cfg.method), dataset_params=params_of(cfg.dataset))
     def sequence(k: int) -> Sequence:
         make = partial(dataset.sequence, trial_rng(seed, k))
         return make() if cache is None else cache.sequence(dataset, seed, k, make)
 
     first = sequence(0)  # bad data fails here, before any output
-    run_params = {"method._target_": cfg.method.get("_target_"),
-                  "dataset._target_": cfg.dataset.get("_target_"), "missing": cfg.missing,
-                  "ml_bound": bool(cfg.ml_bound), "timeout": timeout,
-                  # generated data follows from the config; other data is digested
-                  "data": None if stochastic else sequence_digest(first)}
-    if "category" in first.meta:  # e.g. Hopkins 155's: the reports group by it
-        run_params["category"] = first.meta["category"]
-    template.update(identity(template["method_params"], template["dataset_params"], seed,
-                             run_params))
+    template = cell_template(cfg, method_label, dataset_label, first, stochastic, timeout)
     done = results.done(Record(**template, trial=0), resume=bool(cfg.resume))
     todo = [k for k in subset if k not in done]
     records = []

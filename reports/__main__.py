@@ -11,6 +11,8 @@
     python -m reports map FOLDER [--doc docs/map.md]
     python -m reports bisect RUN_FOLDER [--history FILE] [--repo DIR]
     python -m reports leaderboard RESULTS [--out DIR]
+    python -m reports advice RUN_FOLDER
+    python -m reports advice-map FOLDER
 
 RESULTS is a results.csv, a run folder or a sweep folder. Exit status 0 on success,
 2 on bad input (one-line message), 1 on an internal error or a failed check (a
@@ -95,6 +97,15 @@ def _parser() -> argparse.ArgumentParser:
                    "suite=map")
     p.add_argument("--doc", type=Path, help="also write this findings page (docs/map.md)")
 
+    p = sub.add_parser("advice", help="rebuild advice.md/.csv/.html of an advice run "
+                       "(suite=advise)")
+    p.add_argument("folder", type=Path, help="the run folder of python -m bench suite=advise")
+
+    p = sub.add_parser("advice-map", help="write the map the advice reads (reports/advice/"
+                       "map.csv, map.json) from a map run")
+    p.add_argument("folder", type=Path, help="the run or sweep folder of python -m bench "
+                   "suite=map")
+
     p = sub.add_parser("bisect", help="find the commit that moved a nightly's cells")
     p.add_argument("folder", type=Path, help="the run folder of a checked nightly")
     p.add_argument("--history", type=Path, help="the history store (default: the run's)")
@@ -130,6 +141,14 @@ def run(args: argparse.Namespace) -> int:
         from reports.map import build_map  # loads matplotlib
         paths = build_map(args.folder, doc=args.doc)
         print("\n".join(str(p) for p in paths.values()))
+        return 0
+    if args.command == "advice":
+        from reports.advice import write_advice
+        print("\n".join(str(p) for p in write_advice(args.folder).values()))
+        return 0
+    if args.command == "advice-map":
+        from reports.advice.stored import write_stored
+        print(write_stored(args.folder))
         return 0
     if args.command == "history":
         return show_history(args)
