@@ -1,7 +1,7 @@
 """Fetching the recorded datasets: the registry, the mirror, atomic checked downloads.
 
 A copy of the recorded data (found through the `data_root` fixture, copied into a temporary
-folder) is served at the registry URLs' paths by the standard library's http.server on
+folder; the tests that take it are marked `recorded`) is served at the registry URLs' paths by the standard library's http.server on
 127.0.0.1, and BENCH_DATA_MIRROR points there; no test contacts any other host (in this
 process a guard on socket.connect refuses it).
 """
@@ -139,7 +139,7 @@ def check_nothing_invalid(root: Path) -> list[str]:
 # --------------------------------------------------------------------------- the registry
 def test_registry_entries_are_pinned_and_cited():
     entries = registry()
-    assert len(entries) == len({e.path for e in entries}) == 440
+    assert len(entries) == len({e.path for e in entries}) == 578
     for e in entries:
         parts = urlsplit(e.url)
         assert parts.scheme == "https" and parts.netloc == "raw.githubusercontent.com", e.url
@@ -149,13 +149,17 @@ def test_registry_entries_are_pinned_and_cited():
         assert not e.path.startswith("/") and ".." not in e.path.split("/")
         assert set(e.datasets) <= set(citations()), e.datasets
     assert list(citations()) == ["house", "merton", "dino", "wadham", "corridor", "library",
-                                 "merton2", "merton3", "hopkins", "cmu_house"]
+                                 "merton2", "merton3", "hopkins", "cmu_house", "temple_ring",
+                                 "dino_ring"]
     for name in citations():
         assert files([name]), f"{name} has no data file"
     assert [e.path for e in files(["merton3"])] == ["vgg-pba/Merton_3/merton_3.mat",
                                                     "vgg-pba/README.md"]
     assert {e.path for e in files(["house"], images=True)} - {e.path for e in files(["house"])} \
         == {f"model-house/images/house.00{i}.pgm" for i in range(10)}
+    assert [e.path for e in files(["temple_ring"])] == [
+        f"middlebury-temple-ring/{n}" for n in ("README.txt", "templeR_ang.txt", "templeR_par.txt")]
+    assert len(files(["dino_ring"], images=True)) == 52  # 48 PNG views beside 4 text files
 
 
 def test_registry_matches_the_recorded_data(data_root):
@@ -184,14 +188,14 @@ def test_mirror_replaces_scheme_and_host_only():
 # --------------------------------------------------------------------------- fetching
 def test_fetch_all_gives_byte_identical_files(mirror, data_root, tmp_path):
     root = tmp_path / "cache"
-    assert fetch(["all"], root) == (379, 0)  # images only when asked
+    assert fetch(["all"], root) == (386, 0)  # images only when asked
     assert not any(e.image for e in registry() if (root / e.path).exists())
-    assert fetch(["all"], root, images=True) == (61, 379)
+    assert fetch(["all"], root, images=True) == (192, 386)
     for e in registry():
         assert (root / e.path).read_bytes() == (Path(data_root) / e.path).read_bytes(), e.path
-    assert len(check_nothing_invalid(root)) == 440
+    assert len(check_nothing_invalid(root)) == 578
     asked = len(mirror.requests)
-    assert fetch(["all"], root, images=True) == (0, 440)
+    assert fetch(["all"], root, images=True) == (0, 578)
     assert len(mirror.requests) == asked, "a valid file was downloaded again"
 
 
@@ -281,13 +285,23 @@ def test_bad_command_line_is_one_line_exit_2(argv, words, capsys, tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.fixture
+def empty_mirror(tmp_path, monkeypatch):
+    """A mirror serving nothing (the test below needs no data, only to see that nothing is
+    asked of it)."""
+    (tmp_path / "served").mkdir()
+    server = Server(tmp_path / "served")
+    monkeypatch.setenv(MIRROR_ENV, server.url)
+    yield server
+    server.close()
+
+
 @pytest.mark.slow
-def test_bench_never_downloads_and_names_the_fetch_command(mirror, tmp_path):
+def test_bench_never_downloads_and_names_the_fetch_command(empty_mirror, tmp_path):
     """With no data root set and an empty cache, a recorded dataset exits 2 with one line
     naming the fetch command; the mirror is never asked for anything."""
     env = {k: v for k, v in os.environ.items() if k != "BENCH_DATA_ROOT"}
     env.update(XDG_CACHE_HOME=str(tmp_path / "cache"), PYTHONPATH=str(REPO))
-    asked = len(mirror.requests)
     proc = subprocess.run([sys.executable, "-m", "bench", "method=weak", "dataset=house",
                            "trials=1", f"out_root={tmp_path / 'out'}"], cwd=tmp_path, env=env,
                           capture_output=True, text=True, timeout=120)
@@ -296,5 +310,5 @@ def test_bench_never_downloads_and_names_the_fetch_command(mirror, tmp_path):
     assert len(lines) == 1, proc.stderr
     assert "`python -m datasets fetch house`" in lines[0]
     assert str(tmp_path / "cache" / "affine-bench" / "model-house") in lines[0]
-    assert len(mirror.requests) == asked
-    assert not (tmp_path / "cache").exists()
+    assert empty_mirror.requests == []
+    assert not (tmp_path / "cache" / "affine-bench").exists()

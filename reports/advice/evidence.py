@@ -13,7 +13,7 @@ import numpy as np
 from bench.scoring import aligned_residuals
 from reports import stats
 from reports.compare import verdict
-from reports.map import FLOOR, RELATIVE
+from reports.map.grid import FLOOR, RELATIVE
 
 WORDS = {"better": "closer", "worse": "farther"}
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pandas as pd
 
 from reports.advice.position import NUMERIC
-from reports.html import STYLE, escape
+from reports.pages.html import STYLE, escape
 from reports.tables import formatted, markdown_table
 
 SHOWN = ("method", "status", "colmap_distance", "measured", "fit_px", "map_mean",

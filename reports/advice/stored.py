@@ -16,7 +16,7 @@ from pathlib import Path
 import pandas as pd
 
 from bench.types import InputError
-from reports.map import AXES, _params, map_table
+from reports.map.grid import AXES, _params, map_table
 from reports.results import load_results
 
 HERE = Path(__file__).parent
