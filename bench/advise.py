@@ -46,13 +46,13 @@ def reference_sequence(sequence: Sequence, K: np.ndarray, result) -> Sequence:
     """The tracks and K with COLMAP's reconstruction as their truth."""
     return Sequence(f"{sequence.name} (COLMAP)", sequence.tracks, K,
                     truth=Truth(points=result.points, R=result.R, t=result.t),
-                    meta={"reference": "colmap"})
+                    meta={"reference": "colmap"}, image_size=image_size(sequence))
 
 
-def image_size(sequence: Sequence) -> list[int] | None:
+def image_size(sequence: Sequence) -> tuple[float, float] | None:
     """The frames' size (width, height) in pixels where the data says it."""
-    size = sequence.meta.get("image_size")
-    return [int(v) for v in size] if size is not None else None
+    size = sequence.image_size or sequence.meta.get("image_size")
+    return None if size is None else (float(size[0]), float(size[1]))
 
 
 def run_advice(cfg: DictConfig, out_dir: Path) -> int:
@@ -102,7 +102,7 @@ def run_advice(cfg: DictConfig, out_dir: Path) -> int:
         results.append(colmap_record)
     reference = reference_sequence(sequence, K, result)
     truth_seq = Sequence(sequence.name, sequence.tracks, K, sequence.principal_point,
-                         sequence.truth, dict(sequence.meta))
+                         sequence.truth, dict(sequence.meta), image_size(sequence))
     save_sequence(reference, out_dir / REFERENCE)
     if has_truth:
         save_sequence(truth_seq, out_dir / TRUTH)

@@ -1,6 +1,6 @@
 """COLMAP, through pycolmap 4.x: the perspective maximum-likelihood reference.
 
-Four modes, all with the intrinsics K held fixed:
+Five modes, all but `images` without K with the intrinsics K held fixed:
 
 - `mapper`: COLMAP's incremental mapper on the tracks alone (methods.colmap_db), then a
   bundle adjustment on the float64 tracks (the database stores float32 keypoints, which
@@ -15,7 +15,11 @@ Four modes, all with the intrinsics K held fixed:
   An init that needs complete tracks gets them as a cell with `init_missing` (the cell's
   `missing` when run by the harness) would give them: affine completion or the block;
 - `bound`: the same bundle adjustment started from the truth: the accuracy that a
-  perspective maximum-likelihood estimate reaches on that very trial.
+  perspective maximum-likelihood estimate reaches on that very trial;
+- `images`: the incremental mapper on the images themselves, for a sequence made from
+  images (methods.colmap_images): the database of its SIFT keypoints and verified
+  matches, COLMAP's points mapped back onto the tracks; without K it estimates the focal
+  length.
 
 The mappers keep out the tracks seen in two frames only (COLMAP's default) and those
 seen under less than 1.5 degrees of triangulation angle: on the recorded scenes, most
@@ -117,9 +121,10 @@ def pinhole_view(sequence: Sequence) -> Sequence:
 
 @dataclass
 class Colmap(Method):
-    """COLMAP reference (modes mapper / global / refine / bound, see the module docstring).
+    """COLMAP reference (modes mapper / global / refine / bound / images, see the module
+    docstring).
 
-    mode: "mapper", "global", "refine" or "bound"; pairs: "all" or a window w (frames
+    mode: "mapper", "global", "refine", "bound" or "images"; pairs: "all" or a window w (frames
     a < b matched when b - a <= w); verify: COLMAP's RANSAC verification of the matches, or
     write them as two-view inliers directly (see methods.colmap_db); init: the seed method
     instance for refine; init_missing: how that init gets incomplete tracks when it needs

@@ -12,7 +12,7 @@
     python -m reports bisect RUN_FOLDER [--history FILE] [--repo DIR]
     python -m reports leaderboard RESULTS [--out DIR]
     python -m reports merge RESULTS RESULTS ... --out DIR
-    python -m reports advice RUN_FOLDER
+    python -m reports advice RUN_FOLDER [RUN_FOLDER ...]
     python -m reports advice-map FOLDER
 
 RESULTS is a results.csv, a run folder or a sweep folder. Exit status 0 on success,
@@ -104,8 +104,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--doc", type=Path, help="also write this findings page (docs/map.md)")
 
     p = sub.add_parser("advice", help="rebuild advice.md/.csv/.html of an advice run "
-                       "(suite=advise)")
-    p.add_argument("folder", type=Path, help="the run folder of python -m bench suite=advise")
+                       "(suite=advise); a row per run")
+    p.add_argument("folders", type=Path, nargs="+",
+                   help="run folders of python -m bench suite=advise")
 
     p = sub.add_parser("advice-map", help="write the map the advice reads (reports/advice/"
                        "map.csv, map.json) from a map run")
@@ -149,8 +150,8 @@ def run(args: argparse.Namespace) -> int:
         print("\n".join(str(p) for p in paths.values()))
         return 0
     if args.command == "advice":
-        from reports.advice import write_advice
-        print("\n".join(str(p) for p in write_advice(args.folder).values()))
+        from reports.advice import summary
+        print(markdown_table(summary(args.folders)))
         return 0
     if args.command == "advice-map":
         from reports.advice.stored import write_stored

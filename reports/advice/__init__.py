@@ -5,7 +5,7 @@ reconstructions, reference.npz (COLMAP's reconstruction as a sequence file), tru
 (the truth, where there is one), advice.json (what the run knew of its input), and the map
 kept in the repository (reports.advice.stored).
 
-    python -m reports advice RUN_FOLDER      rebuilds the pages
+    python -m reports advice RUN_FOLDER ...  rebuilds the pages; prints a row per run
 """
 from __future__ import annotations
 
@@ -20,6 +20,7 @@ from bench.types import InputError
 from reports.advice import evidence, pages, position
 from reports.advice.recommend import recommend
 from reports.advice.stored import load_stored
+from reports.map.grid import AXES
 from reports.results import load_results
 
 INPUT = "advice.json"
@@ -120,3 +121,24 @@ def write_advice(folder: str | Path) -> dict[str, Path]:
     paths["md"].write_text(pages.markdown(table, extra))
     paths["html"].write_text(pages.html(table, extra))
     return paths
+
+
+def summary(folders: list[Path]) -> pd.DataFrame:
+    """A row per advice run (its pages rebuilt): the sequence, where it sits on the map, the
+    recommendation, and with a truth the recommended's verdict by it and the truth's best."""
+    rows = []
+    for folder in map(Path, folders):
+        write_advice(folder)
+        table, extra = advice_table(folder)
+        pos, won = extra["position"], extra["recommended"]
+        row = {"sequence": extra["about"]["sequence"], "frames x tracks":
+               f"{pos['frames']} x {pos['tracks']}",
+               **{a: pos[a] if a == "motion" else round(pos[a], 3) for a in AXES},
+               "grid": "outside" if extra["outside"] else "inside", "recommended": won or "-"}
+        if extra["truth_common"] is not None:
+            best = table.loc[table["truth_verdict"] == "best", "method"]
+            row["by the truth"] = (table.loc[table["recommended"], "truth_verdict"].iloc[0]
+                                   if won else "-")
+            row["truth's best"] = best.iloc[0] if len(best) else "-"
+        rows.append(row)
+    return pd.DataFrame(rows)

@@ -3,7 +3,7 @@
 the reference's RMS radius) on the points that every method which gave a shape and the
 reference have, and the verdict of each against the closest: the bootstrap 95% interval
 (over the points, paired) of its distance minus the closest's against the map's minimum
-effect (reports.map: RELATIVE x the closest's + FLOOR): `closest`, `equivalent`, `farther`
+effect (reports.map.grid: RELATIVE x the closest's + FLOOR): `closest`, `equivalent`, `farther`
 (the interval above +e) or `inconclusive`; `failed` for a method that gave no shape.
 """
 from __future__ import annotations

@@ -8,3 +8,5 @@
 name: advise
 advise: true
 methods: [orthographic, weak, para, symmetric, affine_iterative]
+trials: 1   # the advice is on one sequence, trial 0 of the dataset; kept so that a suite's
+            # usual `suite.trials=N` override is accepted (it changes nothing here)
