@@ -11,6 +11,8 @@ from reports.tables import formatted, markdown_table
 SHOWN = ("method", "status", "colmap_distance", "measured", "fit_px", "map_mean",
          "map_verdict", "neighbours_best", "recommended")
 TRUTH = ("method", "truth_shape_rms_mirror", "truth_verdict", "recommended")
+#: A recommended model farther than this from COLMAP's shape (RMS radii) is said to be poor.
+POOR = 0.1
 
 
 def _where(extra: dict) -> pd.DataFrame:
@@ -63,8 +65,13 @@ def _sentences(table: pd.DataFrame, extra: dict) -> dict:
         if ct is not None:
             check += (f" COLMAP itself: {ct['shape_rms_mirror']:.4g} RMS radii from the true "
                       f"shape, {ct['rot_err_deg']:.3g} degrees from the true rotations.")
-    return dict(head=head, reasons=extra["reasons"], made=made, where=where, grid=grid,
-                check=check)
+    reasons = list(extra["reasons"])
+    far = table.loc[table["recommended"], "colmap_distance"]
+    if len(far) and far.iloc[0] > POOR:
+        reasons.append(f"that is over {POOR:g}: no affine model recovers this footage well, "
+                       "and COLMAP's perspective reconstruction (reference.npz) is the better "
+                       "shape")
+    return dict(head=head, reasons=reasons, made=made, where=where, grid=grid, check=check)
 
 
 def _point(point: dict) -> str:
