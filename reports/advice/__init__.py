@@ -134,7 +134,9 @@ def summary(folders: list[Path]) -> pd.DataFrame:
         row = {"sequence": extra["about"]["sequence"], "frames x tracks":
                f"{pos['frames']} x {pos['tracks']}",
                **{a: pos[a] if a == "motion" else round(pos[a], 3) for a in AXES},
-               "grid": "outside" if extra["outside"] else "inside", "recommended": won or "-"}
+               "grid": "outside" if extra["outside"] else "inside",
+               "map's best": ", ".join(table.loc[table["map_verdict"] == "best", "method"])
+               or "-", "recommended": won or "-"}
         if extra["truth_common"] is not None:
             best = table.loc[table["truth_verdict"] == "best", "method"]
             row["by the truth"] = (table.loc[table["recommended"], "truth_verdict"].iloc[0]
