@@ -53,11 +53,13 @@ def advice_table(folder: Path) -> tuple[pd.DataFrame, dict]:
     methods = list(dict.fromkeys(rows["method"]))
     shapes = {m: _shape(folder, m) for m in methods}
     ref = position.load_reference(folder / REFERENCE)
-    measured = evidence.distances(ref["points3d"], shapes)
     stored, grid = load_stored()
     where = position.estimate(ref, about["image_size"], grid["fixed"])
     point, outside = position.nearest(where, grid["axes"])
     at = _rows_at(stored, [point])
+    # COLMAP's typical error at the nearest grid point (the map's bound), inside the grid
+    bound = float(at["bound"].iloc[0]) if len(at) and not outside else 0.0
+    measured = evidence.distances(ref["points3d"], shapes, margin=2 * bound)
     map_verdicts = None if outside or at.empty else {
         m: at[f"{m}_verdict"].iloc[0] for m in grid["methods"] if f"{m}_verdict" in at}
     around = _rows_at(stored, position.neighbours(where, grid["axes"]))
@@ -66,6 +68,7 @@ def advice_table(folder: Path) -> tuple[pd.DataFrame, dict]:
         with np.load(folder / TRUTH, allow_pickle=False) as f:
             truth = evidence.distances(f["points3d"], shapes)
     distance = {m: measured[m][0] for m in methods}
+    truth.pop("min_effect", None)
     won, reasons = recommend({m: measured[m][1] for m in methods}, distance, map_verdicts)
     status = dict(zip(rows["method"], rows["status"]))
     table = pd.DataFrame([{
@@ -83,6 +86,7 @@ def advice_table(folder: Path) -> tuple[pd.DataFrame, dict]:
         "recommended": m == won} for m in methods], columns=list(COLUMNS))
     extra = dict(about=about, position=where, point=point, outside=outside, reasons=reasons,
                  recommended=won, common=measured[None], truth_common=truth.get(None),
+                 bound=bound, min_effect=measured.get("min_effect"),
                  neighbours=len(around), grid=grid,
                  colmap_truth=_colmap_truth(_against(df, "truth")))
     return table, extra

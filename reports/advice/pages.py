@@ -38,7 +38,10 @@ def _sentences(table: pd.DataFrame, extra: dict) -> dict:
             f"The reference is {source}: {pos['registered']} frames registered, "
             f"{pos['placed']} tracks placed, {pos['sigma_px']:.3g} px of noise estimated.{k} "
             f"The methods are scored on the {extra['common']} tracks that COLMAP and every "
-            "method that gave a shape reconstructed.")
+            "method that gave a shape reconstructed. Against the closest, a method is "
+            f"equivalent within +-{extra['min_effect'] or 0:.3g} RMS radii (the map's minimum "
+            "effect, or twice COLMAP's typical error at the nearest grid point when larger: "
+            f"{extra['bound']:.3g} on the map).")
     if extra["outside"]:
         where = ("The footage lies OUTSIDE the map's grid: " + "; ".join(extra["outside"])
                  + ". The verdicts shown are those of the nearest grid point, at the edge; "

@@ -1,6 +1,7 @@
 """The map kept in the repository for the advice: the verdicts of a map run at every grid
 point, small (map.csv here: one row per grid point, each method's mean shape_rms_mirror and
-verdict), and the grid's fixed parameters (map.json: the frames, points, image size and
+verdict, and `bound`, the mean shape_rms of COLMAP's bound: how far a perspective
+maximum-likelihood estimate such as COLMAP's typically lies from the truth there), and the grid's fixed parameters (map.json: the frames, points, image size and
 image radius of the `grid` generator, and the values of each axis).
 
     python -m reports advice-map MAP_FOLDER     rewrites both from a map run (suite=map)
@@ -16,7 +17,7 @@ from pathlib import Path
 import pandas as pd
 
 from bench.types import InputError
-from reports.map.grid import AXES, _params, map_table
+from reports.map.grid import AXES, _params, bound_rows, grid_points, map_table
 from reports.results import load_results
 
 HERE = Path(__file__).parent
@@ -36,6 +37,9 @@ def summarize(df: pd.DataFrame) -> tuple[pd.DataFrame, dict]:
     wide = table.pivot_table(index=list(AXES), columns="method", values=["mean", "verdict"],
                              aggfunc="first", sort=False)
     out = wide.index.to_frame(index=False)
+    bound = df[bound_rows(df)].groupby("dataset")["shape_rms"].mean()
+    at = grid_points(df).assign(bound=lambda p: p["dataset"].map(bound))
+    out = out.merge(at.drop(columns="dataset"), on=list(AXES), how="left")
     for m in methods:
         out[m] = wide[("mean", m)].to_numpy()
         out[f"{m}_verdict"] = wide[("verdict", m)].to_numpy()
