@@ -133,6 +133,18 @@ def test_equal_shapes_are_equivalent_and_common_points_only():
     assert {out["a"][1], out["b"][1]} == {"closest", "equivalent"}
 
 
+def test_a_margin_widens_the_minimum_effect():
+    rng = np.random.default_rng(3)
+    ref = rng.normal(size=(300, 3))
+    near = ref + rng.normal(0, 0.01, ref.shape)
+    far = ref + rng.normal(0, 0.05, ref.shape)
+    assert evidence.distances(ref, {"near": near, "far": far})["far"][1] == "farther"
+    # a reference with a typical error r = 0.1: shapes 0.04 apart may both be 0.1 from the
+    # truth, so within a margin 2 r they are equivalent
+    wide = evidence.distances(ref, {"near": near, "far": far}, margin=0.2)
+    assert wide["far"][1] == "equivalent" and wide["min_effect"] == 0.2
+
+
 # --------------------------------------------------------------------------- the rule
 def test_the_map_decides_among_the_measured_equivalents():
     measured = {"weak": "closest", "para": "equivalent", "affine_iterative": "equivalent",
@@ -161,12 +173,14 @@ def test_a_generated_sequence_without_truth_gets_the_maps_winner(tmp_path):
     """A grid point's trial 0, written to a file without its truth: the advice places it at
     that grid point and recommends the stored map's best there."""
     stored, about = load_stored()
-    point = {"motion": "lateral", "depth_ratio": 2.5, "offset": 0.1, "noise": 0.5,
-             "missing": 0}
+    # the map's best there is orthographic, every other method worse (docs/map.md: the
+    # weak-perspective limit of a lateral motion)
+    point = {"motion": "lateral", "depth_ratio": 40, "offset": 0.1, "noise": 2, "missing": 0}
     at = stored
     for axis, value in point.items():
         at = at[at[axis] == value]
     winner = next(m for m in about["methods"] if at[f"{m}_verdict"].iloc[0] == "best")
+    assert winner == "orthographic"
     seq = Grid(**point).sequence(np.random.default_rng(np.random.SeedSequence([0, 0])))
     seq.truth = None
     save_sequence(seq, tmp_path / "seq.npz")
@@ -178,8 +192,8 @@ def test_a_generated_sequence_without_truth_gets_the_maps_winner(tmp_path):
     table = pd.read_csv(run / "advice.csv")
     assert table.loc[table["recommended"], "method"].tolist() == [winner]
     md = (run / "advice.md").read_text()
-    assert "The nearest grid point of the map is motion=lateral, depth_ratio=2.5, offset=0.1, " \
-           "noise=0.5, missing=0" in md
+    assert "The nearest grid point of the map is motion=lateral, depth_ratio=40, offset=0.1, " \
+           "noise=2, missing=0" in md
     assert (run / "advice.html").read_text().count(f"Recommended camera model: {winner}") == 1
 
 
