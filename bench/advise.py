@@ -7,8 +7,10 @@ on a sequence without truth.
    images (the mapper on the images themselves, methods.colmap_images), `mode=mapper` on
    tracks alone. A sequence from images without K gets the images mode's estimate of K, for
    COLMAP's scores and every method; tracks alone without K cannot be advised on (exit 2).
-3. reference.npz (a sequence file): the tracks and K, with COLMAP's points and poses as
-   the truth.
+3. reference.npz (a sequence file): the tracks and K, with COLMAP's points as the truth
+   (and its poses, when it registered every frame); reconstructions/colmap-0.npz: its
+   reconstruction as the runner saves one (the poses with NaN rows where a frame was not
+   registered).
 4. Every method of the suite on it (missing=complete), scored against COLMAP (dataset
    label `LABEL vs colmap`, run_params `scored_against: colmap`), its reconstruction saved
    as reconstructions/METHOD-0.npz; on data with truth, also scored against the truth
@@ -43,9 +45,12 @@ def colmap_mode(sequence: Sequence) -> str:
 
 
 def reference_sequence(sequence: Sequence, K: np.ndarray, result) -> Sequence:
-    """The tracks and K with COLMAP's reconstruction as their truth."""
+    """The tracks and K with COLMAP's points as their truth, and its poses where it
+    registered every frame (a truth's poses have no gaps)."""
+    posed = np.isfinite(result.R).all() and np.isfinite(result.t).all()
     return Sequence(f"{sequence.name} (COLMAP)", sequence.tracks, K,
-                    truth=Truth(points=result.points, R=result.R, t=result.t),
+                    truth=Truth(points=result.points, R=result.R if posed else None,
+                                t=result.t if posed else None),
                     meta={"reference": "colmap"}, image_size=image_size(sequence))
 
 
@@ -108,6 +113,7 @@ def run_advice(cfg: DictConfig, out_dir: Path) -> int:
         save_sequence(truth_seq, out_dir / TRUTH)
     folder = out_dir / "reconstructions"
     folder.mkdir(exist_ok=True)
+    save_reconstruction(folder / file_name("colmap-0", ".npz"), truth_seq, result)
     for name in suite.methods:
         method_cfg = cell(name)
         method = resolve_init(build(method_cfg.method, f"method {name!r}"), configs.method,

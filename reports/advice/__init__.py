@@ -1,9 +1,9 @@
 """The advice's pages (suite=advise, docs/advice.md): advice.csv, advice.md and advice.html
 from a run folder of bench.advise: its results.csv (every method scored against COLMAP,
 run_params `scored_against` colmap, and against the truth where there is one), the saved
-reconstructions, reference.npz (COLMAP's reconstruction as a sequence file), truth.npz
-(the truth, where there is one), advice.json (what the run knew of its input), and the map
-kept in the repository (reports.advice.stored).
+reconstructions (COLMAP's too), reference.npz (COLMAP's points as a sequence file's
+truth), truth.npz (the truth, where there is one), advice.json (what the run knew of its
+input), and the map kept in the repository (reports.advice.stored).
 
     python -m reports advice RUN_FOLDER ...  rebuilds the pages; prints a row per run
 """
@@ -52,14 +52,15 @@ def advice_table(folder: Path) -> tuple[pd.DataFrame, dict]:
     rows = _against(df, "colmap")
     methods = list(dict.fromkeys(rows["method"]))
     shapes = {m: _shape(folder, m) for m in methods}
-    ref = position.load_reference(folder / REFERENCE)
+    ref = position.load_reference(folder / "reconstructions" / file_name("colmap-0", ".npz"))
     stored, grid = load_stored()
     where = position.estimate(ref, about["image_size"], grid["fixed"])
     point, outside = position.nearest(where, grid["axes"])
     at = _rows_at(stored, [point])
     # COLMAP's typical error at the nearest grid point (the map's bound), inside the grid
     bound = float(at["bound"].iloc[0]) if len(at) and not outside else 0.0
-    measured = evidence.distances(ref["points3d"], shapes, margin=2 * bound)
+    with np.load(folder / REFERENCE, allow_pickle=False) as f:
+        measured = evidence.distances(f["points3d"], shapes, margin=2 * bound)
     map_verdicts = None if outside or at.empty else {
         m: at[f"{m}_verdict"].iloc[0] for m in grid["methods"] if f"{m}_verdict" in at}
     around = _rows_at(stored, position.neighbours(where, grid["axes"]))

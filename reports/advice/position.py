@@ -1,6 +1,6 @@
-"""Where a sequence sits on the map, from COLMAP's reconstruction of it (reference.npz: the
-tracks, K, and COLMAP's points and poses as `points3d`, `R`, `t`), in the `grid`
-generator's terms (datasets.synthetic.Grid, docs/map.md):
+"""Where a sequence sits on the map, from COLMAP's reconstruction of it (its saved
+reconstruction, reconstructions/colmap-0.npz: the tracks, K, its points and poses), in the
+`grid` generator's terms (datasets.synthetic.Grid, docs/map.md):
 
 - the object: COLMAP's points, as the ball of the same RMS radius (a ball of radius r has
   RMS radius r sqrt(3/5)), the grid's object;
@@ -39,8 +39,11 @@ LATERAL_DRIFT = 0.4
 
 
 def load_reference(path: Path) -> dict:
+    """COLMAP's saved reconstruction (bench.runner.save_reconstruction) as this module
+    reads it: tracks, K, points3d, R, t (NaN rows: not reconstructed)."""
     with np.load(path, allow_pickle=False) as f:
-        return {k: f[k] for k in ("tracks", "K", "points3d", "R", "t")}
+        return {"tracks": f["tracks"], "K": f["K"], "points3d": f["rec_points3d"],
+                "R": f["rec_R"], "t": f["rec_t"]}
 
 
 def estimate(ref: dict, image_size: list | None, fixed: dict) -> dict:

@@ -1,8 +1,9 @@
 """The map kept in the repository for the advice: the verdicts of a map run at every grid
 point, small (map.csv here: one row per grid point, each method's mean shape_rms_mirror and
 verdict, and `bound`, the mean shape_rms of COLMAP's bound: how far a perspective
-maximum-likelihood estimate such as COLMAP's typically lies from the truth there), and the grid's fixed parameters (map.json: the frames, points, image size and
-image radius of the `grid` generator, and the values of each axis).
+maximum-likelihood estimate such as COLMAP's typically lies from the truth there), and the
+grid's fixed parameters (map.json: the frames, points, image size and image radius of the
+`grid` generator, and the values of each axis).
 
     python -m reports advice-map MAP_FOLDER     rewrites both from a map run (suite=map)
 
