@@ -7,11 +7,11 @@ on a sequence without truth.
    images (the mapper on the images themselves, methods.colmap_images), `mode=mapper` on
    tracks alone. A sequence from images without K gets the images mode's estimate of K, for
    COLMAP's scores and every method; tracks alone without K cannot be advised on (exit 2).
-3. reference.npz (a sequence file): the tracks and K, with COLMAP's points as the truth
-   (and its poses, when it registered every frame); reconstructions/colmap-0.npz: its
+3. reference.npz (a sequence file): the tracks that COLMAP placed, with K, and its points
+   as their truth (and its poses, when it registered every frame); reconstructions/colmap-0.npz: its
    reconstruction as the runner saves one (the poses with NaN rows where a frame was not
    registered).
-4. Every method of the suite on it (missing=complete), scored against COLMAP (dataset
+4. Every method of the suite on those tracks (missing=complete), scored against COLMAP (dataset
    label `LABEL vs colmap`, run_params `scored_against: colmap`), its reconstruction saved
    as reconstructions/METHOD-0.npz; on data with truth, also scored against the truth
    (`LABEL vs truth`), and COLMAP itself too.
@@ -34,7 +34,7 @@ from bench.kernel import file_name, label
 from bench.records import ResultsFile
 from bench.runner import (build, cell_template, resolve_init, run_trial, save_reconstruction,
                           trial_rng, whole_number)
-from bench.types import ConfigError, InputError, Sequence, Truth
+from bench.types import MIN_POINTS, ConfigError, InputError, Sequence, Truth
 
 log = logging.getLogger(__name__)
 
@@ -44,12 +44,13 @@ def colmap_mode(sequence: Sequence) -> str:
     return "images" if sequence.meta.get("colmap_database") else "mapper"
 
 
-def reference_sequence(sequence: Sequence, K: np.ndarray, result) -> Sequence:
-    """The tracks and K with COLMAP's points as their truth, and its poses where it
-    registered every frame (a truth's poses have no gaps)."""
+def reference_sequence(sequence: Sequence, K: np.ndarray, result,
+                       placed: np.ndarray) -> Sequence:
+    """The tracks that COLMAP placed, with K, and its points as their truth, with its poses
+    where it registered every frame (a truth has no gaps)."""
     posed = np.isfinite(result.R).all() and np.isfinite(result.t).all()
-    return Sequence(f"{sequence.name} (COLMAP)", sequence.tracks, K,
-                    truth=Truth(points=result.points, R=result.R if posed else None,
+    return Sequence(f"{sequence.name} (COLMAP)", sequence.tracks[:, placed], K,
+                    truth=Truth(points=result.points[placed], R=result.R if posed else None,
                                 t=result.t if posed else None),
                     meta={"reference": "colmap"}, image_size=image_size(sequence))
 
@@ -101,19 +102,25 @@ def run_advice(cfg: DictConfig, out_dir: Path) -> int:
     if result is None:
         raise InputError(f"COLMAP could not reconstruct {sequence.name!r}, so there is no "
                          f"reference to advise against: {colmap_record.error}")
+    placed = np.flatnonzero(np.isfinite(result.points).all(axis=1))
+    if len(placed) < MIN_POINTS:
+        raise InputError(f"COLMAP placed {len(placed)} of the {sequence.points} tracks of "
+                         f"{sequence.name!r} (at least {MIN_POINTS} needed to advise)")
     K = sequence.K if sequence.K is not None else np.asarray(result.info["K"])
     has_truth = sequence.truth is not None and sequence.truth.points is not None
     if has_truth:
         results.append(colmap_record)
-    reference = reference_sequence(sequence, K, result)
+    reference = reference_sequence(sequence, K, result, placed)
     truth_seq = Sequence(sequence.name, sequence.tracks, K, sequence.principal_point,
                          sequence.truth, dict(sequence.meta), image_size(sequence))
-    save_sequence(reference, out_dir / REFERENCE)
-    if has_truth:
-        save_sequence(truth_seq, out_dir / TRUTH)
     folder = out_dir / "reconstructions"
     folder.mkdir(exist_ok=True)
     save_reconstruction(folder / file_name("colmap-0", ".npz"), truth_seq, result)
+    # the methods run on the tracks COLMAP placed, and are scored there against both
+    truth_seq = truth_seq.subset(placed)
+    save_sequence(reference, out_dir / REFERENCE)
+    if has_truth:
+        save_sequence(truth_seq, out_dir / TRUTH)
     for name in suite.methods:
         method_cfg = cell(name)
         method = resolve_init(build(method_cfg.method, f"method {name!r}"), configs.method,

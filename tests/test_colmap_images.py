@@ -39,3 +39,50 @@ def test_a_sequence_without_images_is_refused_with_what_to_use():
     seq = Sequence("tracks", rng.uniform(0, 100, (4, 10, 2)), np.eye(3))
     with pytest.raises(InputError, match="mode=mapper"):
         Colmap(mode="images").reconstruct(seq)
+# --------------------------------------------------------------------------- the house
+@pytest.fixture(scope="session")
+def house(data_root, tmp_path_factory):
+    """The Model House images' sequence with its camera truth, its tracks made once."""
+    from datasets.imagescenes import SceneImages
+    from pathlib import Path
+
+    if not (Path(data_root) / HOUSE).is_dir():
+        missing(f"no Model House images under {data_root} (python -m datasets fetch house "
+                "--images)")
+    cache = tmp_path_factory.mktemp("tracks-cache")
+    return SceneImages(root=data_root, scene="house_images", cache=str(cache),
+                       progress=False).sequence()
+
+
+@pytest.mark.recorded
+def test_on_the_house_images_the_poses_and_points_are_the_true_ones(house):
+    rec = Colmap(mode="images").reconstruct(house)
+    s = scoring.score(house, rec)
+    # COLMAP from the images with the true K: the shape as the curated house's reference
+    # (0.0102 in the leaderboard), under a degree of rotation error, every track placed
+    assert s["shape_rms"] < 0.02 and s["mirror_ok"], s
+    assert s["rot_err_deg"] < 1.0, s
+    assert s["coverage"] >= 0.95 and not rec.info["unregistered_frames"], s
+    assert rec.info["intrinsics"] == "given" and s["reproj_px"] < 1.0, s
+
+
+@pytest.mark.recorded
+def test_without_k_it_estimates_the_focal_length(house):
+    seq = Sequence(house.name, house.tracks, None, truth=house.truth, meta=dict(house.meta),
+                   image_size=house.image_size)
+    rec = Colmap(mode="images", starts=1).reconstruct(seq)
+    K = np.asarray(rec.info["K"])
+    f_true = house.intrinsics()[:, 0, 0].mean()
+    # COLMAP's own focal length from the images alone (709 px) against the VGG cameras',
+    # which themselves vary from 594 to 673 px over the frames (mean 632): within 15%
+    assert abs(K[:, 0, 0].mean() / f_true - 1) < 0.15, (K[0], f_true)
+    assert rec.info["intrinsics"] == "estimated"
+    assert scoring.score(seq, rec)["fit_px"] < 1.0
+
+
+@pytest.mark.recorded
+def test_the_same_seed_gives_the_same_result(house):
+    a = Colmap(mode="images", starts=1).reconstruct(house)
+    b = Colmap(mode="images", starts=1).reconstruct(house)
+    np.testing.assert_array_equal(a.points, b.points)
+    np.testing.assert_array_equal(a.R, b.R)
