@@ -7,7 +7,7 @@ from bench import scoring
 from bench.types import InputError, Sequence
 from methods import colmap_images
 from methods.colmap import Colmap
-from tests.needs import missing
+from needs import missing
 
 HOUSE = "model-house/images"
 
