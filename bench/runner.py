@@ -405,20 +405,8 @@ def run_cell(cfg: DictConfig, method_label: str, dataset_label: str, results: Re
         import methods.completion  # noqa: F401 - imported here, not in a trial's preparation
     made = time.perf_counter()
     first = sequence(0)  # bad data fails here, before any output
-<<<<<<< HEAD
-    template = cell_template(cfg, method_label, dataset_label, first, stochastic, timeout)
-=======
     made = time.perf_counter() - made  # counted in trial 0's prepare_seconds
-    run_params = {"method._target_": cfg.method.get("_target_"),
-                  "dataset._target_": cfg.dataset.get("_target_"), "missing": cfg.missing,
-                  "ml_bound": bool(cfg.ml_bound), "timeout": timeout,
-                  # generated data follows from the config; other data is digested
-                  "data": None if stochastic else sequence_digest(first)}
-    if "category" in first.meta:  # e.g. Hopkins 155's: the reports group by it
-        run_params["category"] = first.meta["category"]
-    template.update(identity(template["method_params"], template["dataset_params"], seed,
-                             run_params))
->>>>>>> main
+    template = cell_template(cfg, method_label, dataset_label, first, stochastic, timeout)
     done = results.done(Record(**template, trial=0), resume=bool(cfg.resume))
     todo = [k for k in subset if k not in done]
     records = []

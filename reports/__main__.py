@@ -130,6 +130,8 @@ def _parser() -> argparse.ArgumentParser:
                        "map.csv, map.json) from a map run")
     p.add_argument("folder", type=Path, help="the run or sweep folder of python -m bench "
                    "suite=map")
+    p.add_argument("--out", type=Path, help="folder to write into (default: the map the "
+                   "advice reads, reports/advice/)")
 
     p = sub.add_parser("bisect", help="find the commit that moved a nightly's cells")
     p.add_argument("folder", type=Path, help="the run folder of a checked nightly")
@@ -173,7 +175,8 @@ def run(args: argparse.Namespace) -> int:
         return 0
     if args.command == "advice-map":
         from reports.advice.stored import write_stored
-        print(write_stored(args.folder))
+        from reports.advice.stored import HERE
+        print(write_stored(args.folder, args.out or HERE))
         return 0
     if args.command == "history":
         return show_history(args)

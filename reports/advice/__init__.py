@@ -136,7 +136,7 @@ def summary(folders: list[Path]) -> pd.DataFrame:
         write_advice(folder)
         table, extra = advice_table(folder)
         pos, won = extra["position"], extra["recommended"]
-        row = {"sequence": extra["about"]["sequence"], "frames x tracks":
+        row = {"dataset": _short(extra["about"]["dataset"]), "frames x tracks":
                f"{pos['frames']} x {pos['tracks']}",
                **{a: pos[a] if a == "motion" else round(pos[a], 3) for a in AXES},
                "grid": "outside" if extra["outside"] else "inside",
@@ -148,4 +148,12 @@ def summary(folders: list[Path]) -> pd.DataFrame:
                                    if won else "-")
             row["truth's best"] = best.iloc[0] if len(best) else "-"
         rows.append(row)
-    return pd.DataFrame(rows)
+    return pd.DataFrame(rows).fillna("-")
+
+
+def _short(label: str) -> str:
+    """A dataset label without its cache folder, a path by its file name."""
+    name, _, rest = label.partition("[")
+    items = [i for i in rest.rstrip("]").split(",") if i and not i.startswith("cache=")]
+    items = [f"path={Path(i[5:]).name}" if i.startswith("path=") else i for i in items]
+    return f"{name}[{','.join(items)}]" if items else name

@@ -6,6 +6,7 @@ grid's fixed parameters (map.json: the frames, points, image size and image radi
 `grid` generator, and the values of each axis).
 
     python -m reports advice-map MAP_FOLDER     rewrites both from a map run (suite=map)
+                                                (--out DIR: write them there instead)
 
 Written from the default grid's run (docs/advice.md says which); the advice reads it at
 advice time, so it needs no map run of its own.
@@ -52,12 +53,14 @@ def summarize(df: pd.DataFrame) -> tuple[pd.DataFrame, dict]:
     return out, about
 
 
-def write_stored(folder: str | Path, csv: Path = MAP_CSV, about: Path = MAP_JSON) -> Path:
-    """map.csv and map.json from the map run in `folder`."""
+def write_stored(folder: str | Path, out: Path = HERE) -> Path:
+    """map.csv and map.json from the map run in `folder`, into `out` (here: the map the
+    advice reads)."""
     table, info = summarize(load_results(folder))
-    table.to_csv(csv, index=False, float_format=f"%.{DIGITS}g")
-    about.write_text(json.dumps(info, indent=1) + "\n")
-    return csv
+    out.mkdir(parents=True, exist_ok=True)
+    table.to_csv(out / MAP_CSV.name, index=False, float_format=f"%.{DIGITS}g")
+    (out / MAP_JSON.name).write_text(json.dumps(info, indent=1) + "\n")
+    return out / MAP_CSV.name
 
 
 def load_stored(csv: Path = MAP_CSV, about: Path = MAP_JSON) -> tuple[pd.DataFrame, dict]:
