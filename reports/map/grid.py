@@ -497,6 +497,7 @@ def write_map(df: pd.DataFrame, folder: str | Path, rel: float = RELATIVE,
         from reports.map.findings import page, run_grid
 
         texts[Path(doc)] = page(df, table, rel, floor, run_grid(folder))
+    folder.mkdir(parents=True, exist_ok=True)
     for path, text in texts.items():
         tmp = path.with_name(path.name + ".tmp")
         tmp.write_text(text, encoding="utf-8")
@@ -511,7 +512,6 @@ def build_map(path: str | Path, doc: str | Path | None = None,
     sweep folder, into `out` (default: that folder)."""
     path = Path(path)
     folder = Path(out) if out is not None else path if path.is_dir() else path.parent
-    folder.mkdir(parents=True, exist_ok=True)
     return write_map(load_results(path), folder, doc=doc)
 
 
