@@ -14,6 +14,8 @@
     python -m reports merge RESULTS RESULTS ... --out DIR
     python -m reports submit FOLDER --benchmark RUN_FOLDER
     python -m reports publish FOLDER ... --out SITE [--history FILE]
+    python -m reports advice RUN_FOLDER [RUN_FOLDER ...]
+    python -m reports advice-map FOLDER [--out DIR]
 
 RESULTS is a results.csv, a run folder or a sweep folder. Every command that writes files
 takes --out as the folder to write them into. Exit status 0 on success,
@@ -123,6 +125,18 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, help="folder to write into (default: the results')")
     p.add_argument("--doc", type=Path, help="also write this findings page (docs/map.md)")
 
+    p = sub.add_parser("advice", help="rebuild advice.md/.csv/.html of an advice run "
+                       "(suite=advise); a row per run")
+    p.add_argument("folders", type=Path, nargs="+",
+                   help="run folders of python -m bench suite=advise")
+
+    p = sub.add_parser("advice-map", help="write the map the advice reads (reports/advice/"
+                       "map.csv, map.json) from a map run")
+    p.add_argument("folder", type=Path, help="the run or sweep folder of python -m bench "
+                   "suite=map")
+    p.add_argument("--out", type=Path, help="folder to write into (default: the map the "
+                   "advice reads, reports/advice/)")
+
     p = sub.add_parser("bisect", help="find the commit that moved a nightly's cells")
     p.add_argument("folder", type=Path, help="the run folder of a checked nightly")
     p.add_argument("--history", type=Path, help="the history store (default: the run's)")
@@ -158,6 +172,15 @@ def run(args: argparse.Namespace) -> int:
         from reports.map.grid import build_map  # loads matplotlib
         paths = build_map(args.folder, doc=args.doc, out=args.out)
         print("\n".join(str(p) for p in paths.values()))
+        return 0
+    if args.command == "advice":
+        from reports.advice import summary
+        print(markdown_table(summary(args.folders)))
+        return 0
+    if args.command == "advice-map":
+        from reports.advice.stored import write_stored
+        from reports.advice.stored import HERE
+        print(write_stored(args.folder, args.out or HERE))
         return 0
     if args.command == "history":
         return show_history(args)
