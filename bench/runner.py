@@ -25,7 +25,7 @@ from tqdm import tqdm
 from bench import guard, scoring
 from bench.checks import import_target
 from bench.cache import SuiteCache, timed_completion
-from bench.kernel import file_name
+from bench.kernel import reconstruction_file
 from bench.records import (Record, ResultsFile, identity, one_line, scalar_info,
                            sequence_digest)
 from bench.types import (MIN_POINTS, ConfigError, HarnessError, InputError, Method,
@@ -273,8 +273,8 @@ def run_trial(method: Method, sequence: Sequence, rec_template: dict, missing: s
         log.debug("trial %s failed", rec_template["trial"], exc_info=True)
         record.status, record.error = "failed", one_line(exc)
         for k in ("shape_rms", "shape_rms_mirror", "mirror_ok", "rot_err_deg", "fit_px",
-                  "reproj_px", "truth_px", "points", "coverage", "frame_coverage",
-                  "completeness", "auc", "ml_ratio"):
+                  "reproj_px", "truth_px", "truth_px_outside", "outside_entries", "points",
+                  "coverage", "frame_coverage", "completeness", "auc", "ml_ratio"):
             setattr(record, k, None)
         result = None
     if bound is not None and record.shape_rms_mirror is not None:
@@ -350,6 +350,24 @@ def resolve_init(method: Method, compose_method, missing: str) -> Method:
     return method
 
 
+def cell_template(cfg: DictConfig, method_label: str, dataset_label: str, first: Sequence,
+                  stochastic: bool, timeout: float | None, **extra) -> dict:
+    """The fields every record of a cell shares (its identity included), from the cell's
+    config and its first sequence; `extra`: more run_params (they enter the identity)."""
+    template = dict(method=method_label, dataset=dataset_label, seed=cfg.seed,
+                    method_params=params_of(cfg.method), dataset_params=params_of(cfg.dataset))
+    run_params = {"method._target_": cfg.method.get("_target_"),
+                  "dataset._target_": cfg.dataset.get("_target_"), "missing": cfg.missing,
+                  "ml_bound": bool(cfg.ml_bound), "timeout": timeout,
+                  # generated data follows from the config; other data is digested
+                  "data": None if stochastic else sequence_digest(first), **extra}
+    if "category" in first.meta:  # e.g. Hopkins 155's: the reports group by it
+        run_params["category"] = first.meta["category"]
+    template.update(identity(template["method_params"], template["dataset_params"],
+                             cfg.seed, run_params))
+    return template
+
+
 def run_cell(cfg: DictConfig, method_label: str, dataset_label: str, results: ResultsFile,
              out_dir: Path, compose_method, cache: SuiteCache | None = None) -> list[Record]:
     """All trials of one cell, appended to `results` as they finish; `cache`: what the
@@ -377,8 +395,6 @@ def run_cell(cfg: DictConfig, method_label: str, dataset_label: str, results: Re
     stochastic = getattr(dataset, "stochastic", True)
     trials = wanted if stochastic else 1
     subset = trial_subset(cfg, trials)
-    template = dict(method=method_label, dataset=dataset_label, seed=seed,
-                    method_params=params_of(cfg.method), dataset_params=params_of(cfg.dataset))
     def sequence(k: int) -> Sequence:
         make = partial(dataset.sequence, trial_rng(seed, k))
         return make() if cache is None else cache.sequence(dataset, seed, k, make)
@@ -388,15 +404,7 @@ def run_cell(cfg: DictConfig, method_label: str, dataset_label: str, results: Re
     made = time.perf_counter()
     first = sequence(0)  # bad data fails here, before any output
     made = time.perf_counter() - made  # counted in trial 0's prepare_seconds
-    run_params = {"method._target_": cfg.method.get("_target_"),
-                  "dataset._target_": cfg.dataset.get("_target_"), "missing": cfg.missing,
-                  "ml_bound": bool(cfg.ml_bound), "timeout": timeout,
-                  # generated data follows from the config; other data is digested
-                  "data": None if stochastic else sequence_digest(first)}
-    if "category" in first.meta:  # e.g. Hopkins 155's: the reports group by it
-        run_params["category"] = first.meta["category"]
-    template.update(identity(template["method_params"], template["dataset_params"], seed,
-                             run_params))
+    template = cell_template(cfg, method_label, dataset_label, first, stochastic, timeout)
     done = results.done(Record(**template, trial=0), resume=bool(cfg.resume))
     todo = [k for k in subset if k not in done]
     records = []
@@ -416,8 +424,9 @@ def run_cell(cfg: DictConfig, method_label: str, dataset_label: str, results: Re
             if cfg.save and result is not None:
                 folder = out_dir / "reconstructions"
                 folder.mkdir(exist_ok=True)
-                save_reconstruction(folder / file_name(f"{dataset_label}-{method_label}-{k}",
-                                                       ".npz"), seq, result)
+                name = reconstruction_file(dataset_label, method_label, k,
+                                           template["config_digest"])
+                save_reconstruction(folder / name, seq, result)
         results.append(record)
         records.append(record)
         bar.update()

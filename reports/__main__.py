@@ -10,10 +10,12 @@
     python -m reports docs RUN_FOLDER [--page docs/papers.md]
     python -m reports map FOLDER [--out DIR] [--doc docs/map.md]
     python -m reports bisect RUN_FOLDER [--history FILE] [--repo DIR]
-    python -m reports leaderboard RESULTS [--out DIR]
+    python -m reports leaderboard RESULTS [--out DIR] [--own-support DATASET ...]
     python -m reports merge RESULTS RESULTS ... --out DIR
     python -m reports submit FOLDER --benchmark RUN_FOLDER
     python -m reports publish FOLDER ... --out SITE [--history FILE]
+    python -m reports advice RUN_FOLDER [RUN_FOLDER ...]
+    python -m reports advice-map FOLDER [--out DIR]
 
 RESULTS is a results.csv, a run folder or a sweep folder. Every command that writes files
 takes --out as the folder to write them into. Exit status 0 on success,
@@ -89,6 +91,10 @@ def _parser() -> argparse.ArgumentParser:
     p = sub.add_parser("leaderboard", help="common-support leaderboard, profiles and ranks")
     p.add_argument("results", type=Path)
     p.add_argument("--out", type=Path, help="folder to write into (default: the results')")
+    p.add_argument("--own-support", action="append", metavar="DATASET",
+                   help="rank this dataset on each method's own support, marked as not like "
+                        "for like (repeatable; without it a dataset whose common support "
+                        "cannot be formed is refused)")
 
     p = sub.add_parser("merge", help="combine results tables of runs, shards or machines")
     p.add_argument("sources", type=Path, nargs="+", help="results.csv files, run, sweep "
@@ -118,6 +124,18 @@ def _parser() -> argparse.ArgumentParser:
                    "suite=map")
     p.add_argument("--out", type=Path, help="folder to write into (default: the results')")
     p.add_argument("--doc", type=Path, help="also write this findings page (docs/map.md)")
+
+    p = sub.add_parser("advice", help="rebuild advice.md/.csv/.html of an advice run "
+                       "(suite=advise); a row per run")
+    p.add_argument("folders", type=Path, nargs="+",
+                   help="run folders of python -m bench suite=advise")
+
+    p = sub.add_parser("advice-map", help="write the map the advice reads (reports/advice/"
+                       "map.csv, map.json) from a map run")
+    p.add_argument("folder", type=Path, help="the run or sweep folder of python -m bench "
+                   "suite=map")
+    p.add_argument("--out", type=Path, help="folder to write into (default: the map the "
+                   "advice reads, reports/advice/)")
 
     p = sub.add_parser("bisect", help="find the commit that moved a nightly's cells")
     p.add_argument("folder", type=Path, help="the run folder of a checked nightly")
@@ -155,6 +173,15 @@ def run(args: argparse.Namespace) -> int:
         paths = build_map(args.folder, doc=args.doc, out=args.out)
         print("\n".join(str(p) for p in paths.values()))
         return 0
+    if args.command == "advice":
+        from reports.advice import summary
+        print(markdown_table(summary(args.folders)))
+        return 0
+    if args.command == "advice-map":
+        from reports.advice.stored import write_stored
+        from reports.advice.stored import HERE
+        print(write_stored(args.folder, args.out or HERE))
+        return 0
     if args.command == "history":
         return show_history(args)
     if args.command == "bisect":
@@ -164,7 +191,8 @@ def run(args: argparse.Namespace) -> int:
         return 0
     if args.command == "leaderboard":
         from reports.leaderboard.board import write_leaderboard  # loads matplotlib
-        print(write_leaderboard(args.results, args.out)["md"].read_text())
+        print(write_leaderboard(args.results, args.out,
+                                own_support=tuple(args.own_support or ()))["md"].read_text())
         return 0
     if args.command == "merge":
         return show_merge(args)

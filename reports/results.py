@@ -23,12 +23,14 @@ RESULTS_FILE = "results.csv"
 STATUSES = ("ok", "partial", "failed", "skipped")
 #: Older results schemas that read as this one, with the columns they lack (read empty).
 TIMINGS = ("completion_seconds", "prepare_seconds")  # schema 4
-OLDER_SCHEMAS = {"3": TIMINGS, "2": ("coverage", "frame_coverage", "completeness", "auc",
-                                     *TIMINGS)}
+OUTSIDE = ("truth_px_outside", "outside_entries")  # schema 5 (metric version 2)
+OLDER_SCHEMAS = {"4": OUTSIDE, "3": (*TIMINGS, *OUTSIDE),
+                 "2": ("coverage", "frame_coverage", "completeness", "auc", *TIMINGS, *OUTSIDE)}
 #: Trials with scores: partial ones are scored on the points the method reconstructed.
 SCORED = ("ok", "partial")
 NUMERIC = ("trial", "seed", "shape_rms", "shape_rms_mirror", "rot_err_deg", "fit_px",
-           "reproj_px", "truth_px", "iterations", "seconds", "frames", "points", "points_total",
+           "reproj_px", "truth_px", "truth_px_outside", "outside_entries", "iterations",
+           "seconds", "frames", "points", "points_total",
            "ml_ratio", "ref_seconds", "schema", "coverage", "frame_coverage", "completeness",
            "auc", *TIMINGS)
 FLAGS = ("mirror_ok", "converged")

@@ -360,3 +360,13 @@ def test_the_map_command_writes_the_findings_page_of_its_run(tmp_path, capsys):
     assert "generated from a run of the `small` grid" in text
     assert "- **weak** is best at 4 of 4 grid points (approach 2, lateral 2)" in text
     assert "python -m bench -m suite=map suite.grid=small suite.shards=2" in text
+
+
+def test_the_map_writes_into_the_folder_out_names(small_map, tmp_path):
+    r = subprocess.run([sys.executable, "-m", "reports", "map", str(small_map), "--out",
+                        str(tmp_path / "elsewhere")], capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert (tmp_path / "elsewhere" / "map.csv").read_bytes() == (
+        small_map / "map.csv").read_bytes()
+    assert (tmp_path / "elsewhere" / "map.html").is_file()
