@@ -217,3 +217,14 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, args, message):
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error:") and message in lines[0]
     assert not run.exists()  # nothing half-written
+
+
+def test_a_folder_that_holds_results_is_refused(tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "results.csv").write_text("method\n")
+    proc = subprocess.run([sys.executable, "-m", "bench", "suite=advise", "dataset=lateral",
+                           f"hydra.run.dir={run}", "progress=false"],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2 and "already holds results" in proc.stderr, proc.stderr
+    assert (run / "results.csv").read_text() == "method\n"  # left as it was
