@@ -10,7 +10,7 @@
     python -m reports docs RUN_FOLDER [--page docs/papers.md]
     python -m reports map FOLDER [--out DIR] [--doc docs/map.md]
     python -m reports bisect RUN_FOLDER [--history FILE] [--repo DIR]
-    python -m reports leaderboard RESULTS [--out DIR]
+    python -m reports leaderboard RESULTS [--out DIR] [--own-support DATASET ...]
     python -m reports merge RESULTS RESULTS ... --out DIR
     python -m reports submit FOLDER --benchmark RUN_FOLDER
     python -m reports publish FOLDER ... --out SITE [--history FILE]
@@ -91,6 +91,10 @@ def _parser() -> argparse.ArgumentParser:
     p = sub.add_parser("leaderboard", help="common-support leaderboard, profiles and ranks")
     p.add_argument("results", type=Path)
     p.add_argument("--out", type=Path, help="folder to write into (default: the results')")
+    p.add_argument("--own-support", action="append", metavar="DATASET",
+                   help="rank this dataset on each method's own support, marked as not like "
+                        "for like (repeatable; without it a dataset whose common support "
+                        "cannot be formed is refused)")
 
     p = sub.add_parser("merge", help="combine results tables of runs, shards or machines")
     p.add_argument("sources", type=Path, nargs="+", help="results.csv files, run, sweep "
@@ -187,7 +191,8 @@ def run(args: argparse.Namespace) -> int:
         return 0
     if args.command == "leaderboard":
         from reports.leaderboard.board import write_leaderboard  # loads matplotlib
-        print(write_leaderboard(args.results, args.out)["md"].read_text())
+        print(write_leaderboard(args.results, args.out,
+                                own_support=tuple(args.own_support or ()))["md"].read_text())
         return 0
     if args.command == "merge":
         return show_merge(args)

@@ -38,7 +38,7 @@ import pandas as pd
 import yaml
 
 from bench import scoring
-from bench.kernel import file_name
+from bench.kernel import file_name, reconstruction_file
 from bench.types import InputError, Reconstruction, Sequence, Truth, check_array
 from reports.leaderboard.board import saved_reconstructions, write_leaderboard
 from reports.pages.report import build
@@ -122,7 +122,8 @@ def targets(run: Path, raw: pd.DataFrame) -> dict[str, list[Target]]:
         if key in found or row["status"] not in SCORED:
             continue
         label = row["method"].split(" (", 1)[0]  # as leaderboard.board names the files
-        paths = saved.get(file_name(f"{row['dataset']}-{label}-{row['trial']}", ".npz"), [])
+        paths = saved.get(reconstruction_file(row["dataset"], label, int(row["trial"]),
+                                              row["config_digest"]), [])
         if len(paths) == 1:
             found[key] = Target(row["dataset"], row["trial"], row, paths[0])
     sequences = set(zip(raw.loc[raw["status"] != "skipped", "dataset"],
@@ -260,9 +261,9 @@ def _add(run: Path, raw: pd.DataFrame, rows: list[dict], recs: list, meta: dict)
     folder.mkdir(exist_ok=True)
     moves = []
     try:
-        for target, saved, rec in recs:
-            path = folder / file_name(f"{target.dataset}-{meta['name']}-{target.trial}",
-                                      ".npz")
+        for (target, saved, rec), row in zip(recs, rows):
+            path = folder / reconstruction_file(target.dataset, meta["name"],
+                                                int(target.trial), row["config_digest"])
             tmp = path.with_suffix(".submitted.tmp.npz")
             # the benchmark's sequence and truth, with the submitted arrays as its own
             arrays = {k: v for k, v in saved.items() if k not in SAVED_KEYS}
