@@ -23,21 +23,25 @@ def _quiet():
 
 def extract(database: Path, image_dir: Path, names: list[str], max_features: int,
             progress: bool | None) -> None:
-    """SIFT keypoints and descriptors of every frame into `database`, one frame a call."""
+    """SIFT keypoints and descriptors of every frame into `database`, as many frames a call
+    as there are cores (they are extracted in parallel; the progress bar moves per call)."""
     pycolmap = _quiet()
     options = pycolmap.FeatureExtractionOptions()
     options.num_threads = os.cpu_count() or 1
     options.sift.max_num_features = max_features
-    for k, name in enumerate(tqdm(names, desc="extract", unit="frame", leave=False,
-                                  disable=None if progress is None else not progress)):
-        reader = pycolmap.ImageReaderOptions()
-        reader.camera_model = "PINHOLE"
-        if k:
-            reader.existing_camera_id = 1
-        pycolmap.extract_features(str(database), str(image_dir), image_names=[name],
-                                  camera_mode=pycolmap.CameraMode.SINGLE,
-                                  reader_options=reader, extraction_options=options,
-                                  device=pycolmap.Device.cpu)
+    with tqdm(total=len(names), desc="extract", unit="frame", leave=False,
+              disable=None if progress is None else not progress) as bar:
+        for start in range(0, len(names), options.num_threads):
+            chunk = names[start:start + options.num_threads]
+            reader = pycolmap.ImageReaderOptions()
+            reader.camera_model = "PINHOLE"
+            if start:
+                reader.existing_camera_id = 1
+            pycolmap.extract_features(str(database), str(image_dir), image_names=chunk,
+                                      camera_mode=pycolmap.CameraMode.SINGLE,
+                                      reader_options=reader, extraction_options=options,
+                                      device=pycolmap.Device.cpu)
+            bar.update(len(chunk))
 
 
 def pairs(count: int, matching: str, overlap: int) -> list[list[tuple[int, int]]]:
