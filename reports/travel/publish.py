@@ -25,6 +25,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 import pandas as pd
+import yaml
 
 from bench.kernel import MACHINE_FILE, file_name
 from bench.types import InputError
@@ -83,12 +84,10 @@ def _machines(folder: Path) -> str:
 def _suite(folder: Path) -> str:
     """The suite's name from the run's config.yaml, or `-` for a run of cells."""
     config = folder / "config.yaml"
-    if config.is_file():
-        found = re.search(r"^suite:\s*\n(?:  .*\n)*?  name: (\S+)", config.read_text(
-            encoding="utf-8"), re.MULTILINE)
-        if found:
-            return found.group(1)
-    return "-"
+    if not config.is_file():
+        return "-"
+    suite = (yaml.safe_load(config.read_text(encoding="utf-8")) or {}).get("suite")
+    return str(suite.get("name") or "-") if isinstance(suite, dict) else "-"
 
 
 def _verdict(folder: Path, df: pd.DataFrame) -> str:
