@@ -48,3 +48,10 @@ def small_map(tmp_path_factory):
     assert r.returncode == 0, r.stderr[-3000:]
     (out / "stdout.txt").write_text(r.stdout)
     return out / "run"
+
+
+@pytest.fixture(scope="session")
+def tracks_cache(tmp_path_factory):
+    """One cache of tracks made from images for the session (datasets.images): the Model
+    House images' SIFT is extracted and matched once, whichever test comes first."""
+    return tmp_path_factory.mktemp("tracks-cache")

@@ -18,12 +18,6 @@ HOUSE = SCENES["house_images"]
 GOOD = ("best", "equivalent")
 
 
-@pytest.fixture(scope="session")
-def cache(tmp_path_factory):
-    """One tracks cache for the session: the house images' SIFT is made once."""
-    return tmp_path_factory.mktemp("advice-tracks")
-
-
 def advise(tmp_path: Path, cache: Path, *dataset: str) -> Path:
     run = tmp_path / "advice"
     proc = subprocess.run([sys.executable, "-m", "bench", "suite=advise", *dataset,
@@ -42,9 +36,9 @@ def house_frames(data_root: str) -> list[Path]:
 
 
 @pytest.mark.recorded
-def test_the_advice_on_the_house_images_holds_by_the_truth(data_root, cache, tmp_path):
+def test_the_advice_on_the_house_images_holds_by_the_truth(data_root, tracks_cache, tmp_path):
     house_frames(data_root)
-    run = advise(tmp_path, cache, "dataset=house_images")
+    run = advise(tmp_path, tracks_cache, "dataset=house_images")
     table = pd.read_csv(run / "advice.csv")
     chosen = table[table["recommended"]]
     assert len(chosen) == 1 and chosen["truth_verdict"].iloc[0] in GOOD, table
@@ -53,14 +47,15 @@ def test_the_advice_on_the_house_images_holds_by_the_truth(data_root, cache, tmp
 
 @pytest.mark.recorded
 @pytest.mark.slow
-def test_the_advice_on_a_video_of_the_house_holds_by_the_truth(data_root, cache, tmp_path):
+def test_the_advice_on_a_video_of_the_house_holds_by_the_truth(data_root, tracks_cache,
+                                                               tmp_path):
     """The video's tracks have no truth of their own: the test triangulates them with the
     house's true cameras (its frames are the ten images, in order) and ranks the methods'
     saved shapes against those points as the advice ranks them against COLMAP's."""
     frames = house_frames(data_root)
     video = tmp_path / "house.mp4"
     encode(frames, video)
-    run = advise(tmp_path, cache, "dataset=images", f"dataset.path={video}")
+    run = advise(tmp_path, tracks_cache, "dataset=images", f"dataset.path={video}")
     table = pd.read_csv(run / "advice.csv")
     chosen = table.loc[table["recommended"], "method"].tolist()
     assert len(chosen) == 1, table

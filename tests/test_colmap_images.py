@@ -41,7 +41,7 @@ def test_a_sequence_without_images_is_refused_with_what_to_use():
         Colmap(mode="images").reconstruct(seq)
 # --------------------------------------------------------------------------- the house
 @pytest.fixture(scope="session")
-def house(data_root, tmp_path_factory):
+def house(data_root, tracks_cache):
     """The Model House images' sequence with its camera truth, its tracks made once."""
     from datasets.imagescenes import SceneImages
     from pathlib import Path
@@ -49,8 +49,7 @@ def house(data_root, tmp_path_factory):
     if not (Path(data_root) / HOUSE).is_dir():
         missing(f"no Model House images under {data_root} (python -m datasets fetch house "
                 "--images)")
-    cache = tmp_path_factory.mktemp("tracks-cache")
-    return SceneImages(root=data_root, scene="house_images", cache=str(cache),
+    return SceneImages(root=data_root, scene="house_images", cache=str(tracks_cache),
                        progress=False).sequence()
 
 
