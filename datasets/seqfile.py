@@ -21,7 +21,8 @@ CSV: a folder (or its tracks file, any *.csv) holding
 - optional `tracks_true.csv`, header `frame,point,x,y`, one row per frame and point: the
   image truth;
 - optional `camera.json`, an object with `K`, and optionally `principal_point`, `R`,
-  `t`, `image_size`, `name` (arrays as nested lists).
+  `t`, `image_size`, `name`, `frame_names` (arrays as nested lists, the names a list of
+  strings).
 
 Saving then loading gives an identical sequence (tracks, K, principal point, image size,
 truth and name, bit for bit; `meta` records where it was loaded from). Anything malformed raises
@@ -60,7 +61,7 @@ NPZ_KEYS = ("tracks", "K", "principal_point", "image_size", "points3d", "R", "t"
             "name", "frame_names")
 TEXT_KEYS = {"name": (), "frame_names": (None,)}
 IGNORED_KEYS = ("rec_points3d", "rec_R", "rec_t", "rec_images")
-CAMERA_KEYS = ("K", "principal_point", "image_size", "R", "t", "name")
+CAMERA_KEYS = ("K", "principal_point", "image_size", "R", "t", "name", "frame_names")
 TRACKS_HEADER = ("frame", "point", "x", "y")
 POINTS_HEADER = ("point", "X", "Y", "Z")
 
@@ -178,8 +179,13 @@ def _load_npz(path: str, limit: Budget) -> Sequence:
                       arrays.get("tracks_true"))
     seq = _sequence(path, name, arrays["tracks"], arrays.get("K"),
                     arrays.get("principal_point"), truth, "npz", arrays.get("image_size"))
-    if "frame_names" in arrays:
-        names = [str(n) for n in arrays["frame_names"]]
+    return _with_frame_names(path, seq, arrays.get("frame_names"))
+
+
+def _with_frame_names(path: str, seq: Sequence, names) -> Sequence:
+    """`seq` with meta["frame_names"] (one string per frame) when the file gives them."""
+    if names is not None:
+        names = [str(n) for n in names]
         if len(names) != seq.frames:
             raise _fail(path, f"frame_names: {len(names)} names for {seq.frames} frames")
         seq.meta["frame_names"] = names
@@ -403,7 +409,11 @@ def _read_camera(path: str) -> dict:
         raise _fail(path, f"unknown key {_short(unknown[0])}; valid keys: {', '.join(CAMERA_KEYS)}")
     if "name" in cam and not isinstance(cam["name"], str):
         raise _fail(path, f"name must be a string, found {type(cam['name']).__name__}")
-    out = {"name": cam.get("name")}
+    names = cam.get("frame_names")
+    if names is not None and not (isinstance(names, list)
+                                  and all(isinstance(n, str) for n in names)):
+        raise _fail(path, "frame_names must be a list of strings, one per frame")
+    out = {"name": cam.get("name"), "frame_names": names}
     shapes = {"principal_point": (2,), "image_size": (2,), "R": (None, 3, 3), "t": (None, 3)}
     for key in ("K", "principal_point", "image_size", "R", "t"):
         if key in cam:
@@ -481,8 +491,9 @@ def _load_csv(tracks_path: str, limit: Budget) -> Sequence:
     name = cam["name"]
     if name is None:
         name = os.path.basename(os.path.abspath(folder))
-    return _sequence(tracks_path, name, tracks, cam.get("K"), cam.get("principal_point"),
-                     truth, "csv", cam.get("image_size"))
+    seq = _sequence(tracks_path, name, tracks, cam.get("K"), cam.get("principal_point"),
+                    truth, "csv", cam.get("image_size"))
+    return _with_frame_names(camera_path, seq, cam.get("frame_names"))
 
 
 def _read_images(path: str, M: int, N: int, limit: Budget) -> np.ndarray | None:
@@ -574,6 +585,8 @@ def _save_csv(sequence: Sequence, tracks_path: str) -> None:
         os.remove(images_path)
     cam = {k: arrays[k].tolist() for k in CAMERA_KEYS if k in arrays}
     cam["name"] = str(sequence.name)
+    if "frame_names" in sequence.meta:
+        cam["frame_names"] = [str(n) for n in sequence.meta["frame_names"]]
     _write_atomic(os.path.join(folder, "camera.json"), "w",
                   lambda fh: json.dump(cam, fh, indent=1))
 

@@ -118,11 +118,15 @@ def test_the_sequence_file_keeps_frame_names_and_image_size(tmp_path):
 
     seq = Sequence("s", tracks, meta={"frame_names": ["b.png", "a.png", "c.png", "d.png"]},
                    image_size=(640, 480))
-    save_sequence(seq, tmp_path / "s.npz")
-    back = load_sequence(tmp_path / "s.npz")
-    assert back.meta["frame_names"] == ["b.png", "a.png", "c.png", "d.png"]
-    assert back.image_size == (640, 480)
-    np.testing.assert_array_equal(back.tracks, tracks)
+    for path in (tmp_path / "s.npz", tmp_path / "csv"):
+        save_sequence(seq, path)
+        back = load_sequence(path)
+        assert back.meta["frame_names"] == ["b.png", "a.png", "c.png", "d.png"]
+        assert back.image_size == (640, 480)
+        np.testing.assert_array_equal(back.tracks, tracks)
+    np.savez(tmp_path / "bad.npz", tracks=tracks, frame_names=np.array(["a.png", "b.png"]))
+    with pytest.raises(InputError, match="frame_names: 2 names for 4 frames"):
+        load_sequence(tmp_path / "bad.npz")
 
 
 # --------------------------------------------------------------------------- the data root
