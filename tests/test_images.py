@@ -357,3 +357,11 @@ def test_bad_options_are_config_errors(tmp_path):
                        (Options(max_px=0.0), "max_px=0.0")):
         with pytest.raises(ConfigError, match=words):
             make_tracks(tmp_path, bad, tmp_path / "cache")
+
+
+def test_progress_is_shown_for_extraction_and_matching(tmp_path, capsys):
+    source = _unrelated(tmp_path / "in")
+    with pytest.raises(InputError, match="no pair of its 3 frames"):
+        make_tracks(source, Options(), tmp_path / "cache", progress=True)
+    err = capsys.readouterr().err
+    assert "extract" in err and "3/3" in err and "match" in err and "2/2" in err, err
