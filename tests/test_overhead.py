@@ -65,7 +65,9 @@ def test_a_plain_config_is_called_directly_and_builds_what_instantiate_builds():
     missing = OmegaConf.create({"_target_": "datasets.synthetic.Approach", "noise": "???"})
     with pytest.raises(ConfigError, match="`noise` must be given"):
         runner.build(missing, "dataset 'x'")
-    with pytest.raises(ConfigError, match=r"dataset 'x' \(datasets.nosuch.Thing\): "):
+    with pytest.raises(ConfigError, match=r"^cannot import module 'datasets.nosuch' "
+                                          r"\(_target_ datasets.nosuch.Thing\): the package "
+                                          r"'datasets' \(.*\) has no such module$"):
         runner.build(OmegaConf.create({"_target_": "datasets.nosuch.Thing"}), "dataset 'x'")
 
 
