@@ -419,7 +419,7 @@ def run_cell(cfg: DictConfig, method_label: str, dataset_label: str, results: Re
                                     error=one_line(exc)), None
         else:
             record, result = run_trial(method, seq, dict(template, trial=k), cfg.missing,
-                                       bound, timeout, reference=True, cache=cache,
+                                       bound, timeout, reference=bool(cfg.reference), cache=cache,
                                        started=started)
             if cfg.save and result is not None:
                 folder = out_dir / "reconstructions"

@@ -10,6 +10,8 @@ On finite data everything equals the plain numpy statistics.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 #: Bootstrap resamples and seed used by the reports unless told otherwise.
@@ -104,6 +106,22 @@ def mean_ci(groups: list[tuple[np.ndarray, np.ndarray]], level: float = 0.95,
     means = np.sort(bootstrap_mean(groups, resamples, seed), axis=-1)
     alpha = (1 - level) / 2
     return _sorted_quantile(means, alpha), _sorted_quantile(means, 1 - alpha)
+
+
+def expanded_level(level: float, n: int) -> float:
+    """The level at which a percentile bootstrap interval of the mean of n values covers
+    about as often as `level` says: the expanded percentile interval (Hesterberg, "What
+    teachers should know about the bootstrap", The American Statistician 69, 2015), whose
+    normal quantile is sqrt(n / (n - 1)) times Student's t quantile with n - 1 degrees of
+    freedom. The plain percentile interval is too narrow at small n (a 98.3% interval of
+    16 values covers about 96.5% of the time on normal data)."""
+    if n < 2:
+        return level
+    from scipy.special import ndtr, stdtrit
+
+    tail = (1 - level) / 2
+    z = math.sqrt(n / (n - 1)) * float(stdtrit(n - 1, 1 - tail))
+    return 1 - 2 * float(ndtr(-z))
 
 
 def describe(x: np.ndarray, resamples: int = RESAMPLES, seed: int = SEED) -> dict:

@@ -8,18 +8,20 @@ import pytest
 from bench.looks import Looks, looks_of
 from bench.records import Record, ResultsFile
 from bench.types import ConfigError
-from reports.map.grid import ALPHA, point_verdicts
+from reports.map.grid import ALPHA, decide, point_verdicts
 
 LOOKS = [16, 32, 64]
-NOISE = 0.08  # of a trial's paired difference; the best's errors are about 1
-EFFECT = 0.05 * 1.0 + 0.0002  # the minimum effect against a best of mean 1 (reports.map)
+BEST = 0.1  # the best's mean error: a recovered shape (under reports.map.UNRECOVERED)
+NOISE = 0.08 * BEST  # of a trial's paired difference
+EFFECT = 0.05 * BEST + 0.0002  # the minimum effect against the best (reports.map)
 REPEATS = 300
 
 
-def draws(diff: float, rng: np.random.Generator) -> dict:
-    """64 trials of the best `a` (mean 1) and of `b`, b - a = diff + noise per trial."""
-    a = 1.0 + 0.1 * rng.standard_normal(64)
-    return {"a": a, "b": a + diff + NOISE * rng.standard_normal(64)}
+def draws(diff: float, rng: np.random.Generator, scale: float = 1.0) -> dict:
+    """64 trials of the best `a` (mean BEST) and of `b`, b - a = diff + noise per trial;
+    `scale` multiplies all of it."""
+    a = BEST * (1.0 + 0.1 * rng.standard_normal(64))
+    return {"a": scale * a, "b": scale * (a + diff + NOISE * rng.standard_normal(64))}
 
 
 def run_point(values: dict) -> tuple[list[str], int]:
@@ -39,9 +41,10 @@ def run_point(values: dict) -> tuple[list[str], int]:
     return point_verdicts(np.column_stack([values[m][:n] for m in values])), n
 
 
-@pytest.mark.parametrize("diff, wrong", [(0.0, "worse"), (EFFECT, "worse"),
-                                         (2 * EFFECT, "equivalent"),
-                                         (1.2 * EFFECT, "equivalent")])
+# wrong: `worse` where b is no worse than a, `equivalent` where b is worse by more than
+# the minimum effect
+@pytest.mark.parametrize("diff, wrong", [(0.0, "worse"), (1.2 * EFFECT, "equivalent"),
+                                         (2 * EFFECT, "equivalent")])
 def test_a_wrong_verdict_is_at_most_as_frequent_as_the_stated_error_rate(diff, wrong):
     rng = np.random.default_rng(7)
     # the verdict of the method that is not `best` (b, but for a few draws of small diff)
@@ -52,9 +55,30 @@ def test_a_wrong_verdict_is_at_most_as_frequent_as_the_stated_error_rate(diff, w
     assert rate <= ALPHA + 2 * np.sqrt(ALPHA * (1 - ALPHA) / REPEATS), rate
 
 
+@pytest.mark.parametrize("diff", [0.0, 0.5 * EFFECT, EFFECT, 2 * EFFECT])
+def test_every_difference_is_settled_by_the_last_look(diff):
+    # 64 trials: the paired differences' standard error is NOISE / 8 = 0.001, so the 98.3%
+    # interval's half-width is about 2.5 x 0.001 = 0.0025, under EFFECT / 2 = 0.0026, the
+    # width at which decide settles every difference (within +-EFFECT, or above 0)
+    rng = np.random.default_rng(5)
+    verdicts = [next(v for v in run_point(draws(diff, rng))[0] if v != "best")
+                for _ in range(100)]
+    assert verdicts.count("inconclusive") <= 25, verdicts.count("inconclusive")
+
+
+def test_decide_settles_an_interval_narrower_than_the_minimum_effect():
+    e = 1.0
+    assert decide(-0.9, 0.9, e) == "equivalent" and decide(0.1, 1.0, e) == "equivalent"
+    assert decide(0.1, 1.05, e) == "worse" and decide(-1.05, -0.1, e) == "better"
+    assert decide(-0.1, 1.2, e) == "inconclusive" and decide(-1.1, 0.5, e) == "inconclusive"
+    assert decide(0.2, np.inf, e) == "worse" and decide(-0.2, np.inf, e) == "inconclusive"
+    for centre in np.linspace(-3, 3, 61):  # half-width under e / 2: never inconclusive
+        assert decide(centre - 0.49, centre + 0.49, e) != "inconclusive", centre
+
+
 def test_more_trials_run_only_where_a_verdict_is_open_and_settle_most_of_them():
     rng = np.random.default_rng(11)
-    points = [draws(2 * EFFECT, rng) for _ in range(100)]
+    points = [draws(0.5 * EFFECT, rng) for _ in range(100)]  # the slowest to settle
     runs = [run_point(d) for d in points]
     stops = [n for _, n in runs]
     assert set(stops) <= set(LOOKS) and stops.count(16) > 0 and max(stops) > 16
@@ -62,6 +86,16 @@ def test_more_trials_run_only_where_a_verdict_is_open_and_settle_most_of_them():
     assert all(v[1] != "inconclusive" for v, n in runs if n < LOOKS[-1])
     first = [point_verdicts(np.column_stack([d["a"][:16], d["b"][:16]]))[1] for d in points]
     assert sum(v[1] == "inconclusive" for v, _ in runs) < first.count("inconclusive")
+
+
+def test_a_point_where_no_method_recovers_the_shape_gets_no_more_trials():
+    # errors of 0.8 RMS radii, differences that stay open at 16 trials at any scale
+    verdicts, stopped = run_point(draws(0.5 * EFFECT, np.random.default_rng(13), scale=8))
+    assert stopped == LOOKS[0] and verdicts == ["best", "unrecovered"], (verdicts, stopped)
+    # the same differences at a recovered shape (a scale of 1) are open after the first look
+    first = draws(0.5 * EFFECT, np.random.default_rng(13))
+    assert point_verdicts(np.column_stack([v[:LOOKS[0]] for v in first.values()])) == [
+        "best", "inconclusive"]
 
 
 def test_looks_must_be_up_to_three_increasing_trial_counts():

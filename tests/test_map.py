@@ -128,9 +128,11 @@ def test_verdicts_on_a_hand_made_table():
     })
     table = map_table(df).set_index("method")
     assert list(table.columns) == [c for c in COLUMNS if c != "method"]
+    # the best's errors are about 1 RMS radius, over UNRECOVERED: the open ones are
+    # unrecovered (the same errors a tenth as large: inconclusive, below)
     assert table["verdict"].to_dict() == {"a": "best", "b": "equivalent", "c": "worse",
-                                          "d": "inconclusive", "e": "failed",
-                                          "f": "inconclusive"}
+                                          "d": "unrecovered", "e": "failed",
+                                          "f": "unrecovered"}
     assert table.loc["a", "min_effect"] == pytest.approx(0.05 * 1.0 + 0.0002)
     assert table.loc["a", "ml_ratio"] == pytest.approx(2.0)   # mean of A / 0.5
     assert table.loc["c", "ml_ratio"] == pytest.approx(3.0)   # mean of (A + 0.5) / 0.5
@@ -139,6 +141,13 @@ def test_verdicts_on_a_hand_made_table():
     assert table.loc["e", "failed"] == 6 and table.loc["f", "failed"] == 1
     assert table.loc["f", "diff_high"] == np.inf and table.loc["f", "diff_low"] == -0.5
     assert (table["trials"] == 6).all()
+
+
+def test_an_open_verdict_where_the_shape_is_recovered_is_inconclusive():
+    df = results({"a": 0.1 * A, "d": 0.1 * (A + [0.4, -0.3, 0.4, -0.3, 0.4, -0.3]),
+                  "f": [np.inf, *(0.1 * A[1:] - 0.05)]})
+    verdicts = map_table(df).set_index("method")["verdict"].to_dict()
+    assert verdicts == {"a": "best", "d": "inconclusive", "f": "inconclusive"}
 
 
 def test_no_best_where_every_method_failed_and_ties_go_to_the_first():

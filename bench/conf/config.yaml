@@ -14,6 +14,8 @@ missing: block      # incomplete tracks for methods that need complete ones:
                     #   block (the complete sub-block), complete (affine completion), skip
 ml_bound: false     # add ml_ratio: shape_rms over the COLMAP bound on the same trial
 timeout: null       # seconds per reconstruct call (null: no limit)
+reference: true     # time a fixed reference computation after each trial (ref_seconds, what
+                    #   the nightly's speed check divides by); false: leave it out
 resume: false       # with the same output folder: compute only what is missing
 progress: true      # progress bar on runs longer than a couple of seconds
 data_root: ${oc.env:BENCH_DATA_ROOT,null}  # recorded data; null: the per-user cache that

@@ -5,8 +5,8 @@
    the closest and the methods `equivalent` to it stay in (`inconclusive`, `farther` and
    `failed` are out: the data do not show them as close);
 2. the map at the nearest grid point (reports.advice.position): its verdict for each
-   method (best, equivalent, inconclusive, worse, failed), from the trials of the map run
-   with their truth.
+   method (best, equivalent, inconclusive, unrecovered, worse, failed), from the trials of
+   the map run with their truth.
 
 Of the methods still in, the one with the best map verdict there wins, ties by the
 measured distance; when the sequence lies outside the grid the map does not speak for it,
@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 
 #: The map's verdicts, best first.
-MAP_ORDER = ("best", "equivalent", "inconclusive", "worse", "failed")
+MAP_ORDER = ("best", "equivalent", "inconclusive", "unrecovered", "worse", "failed")
 #: Measured verdicts that keep a method in.
 KEPT = ("closest", "equivalent")
 

@@ -19,26 +19,21 @@ CLEAR = 0.8
 RUN = ("python -m bench -m suite=map suite.shards=2 'suite.shard=range(2)' "
        "hydra/launcher=joblib hydra.launcher.n_jobs=2 hydra.sweep.dir=outputs/map")
 COMMAND = "python -m reports map outputs/map --doc docs/map.md"
-#: A best mean error above this (RMS radii): no method recovered the shape.
-HOPELESS = 0.3
 
 
 def _open(table: pd.DataFrame) -> str:
-    """Why the pairs left inconclusive are open: at the minimum effect, a one-sided failure,
-    or an interval still too wide."""
+    """Why the pairs left inconclusive are open: a one-sided failure, or an interval still
+    wider than the minimum effect."""
     rows = table[table["verdict"] == "inconclusive"]
     if rows.empty:
         return "No pair stayed `inconclusive`."
-    near = (rows["diff"] / rows["min_effect"]).between(0.5, 1.5)
     failing = ~np.isfinite(rows["diff_high"])
-    wide = ~near & ~failing
-    busy = rows[wide].groupby(["noise", "missing"]).size().sort_values(ascending=False)
+    busy = rows[~failing].groupby(["noise", "missing"]).size().sort_values(ascending=False)
     where = ", ".join(f"noise {n:g} with missing {m:g}: {k}" for (n, m), k in busy.head(2).items())
-    return (f"Of the {len(rows)} pairs left `inconclusive`, {int(near.sum())} differ from the "
-            "best by half to one and a half minimum effects, which more trials settle only "
-            f"slowly; in {int(failing.sum())} some trials failed on one side only, so the "
-            f"interval has an infinite end; the other {int(wide.sum())} have intervals still "
-            f"wider than the minimum effect allows ({where}).")
+    return (f"Of the {len(rows)} pairs left `inconclusive`, in {int(failing.sum())} some "
+            "trials failed on one side only, so the interval has an infinite end and reaches "
+            f"below 0; the other {int((~failing).sum())} have intervals still wider than the "
+            f"minimum effect after 64 trials ({where or 'none'}).")
 
 
 def versus(df: pd.DataFrame, a: str, b: str, rel: float, floor: float) -> pd.DataFrame:
@@ -145,13 +140,18 @@ def _wins_text(table: pd.DataFrame) -> str:
                           for v, n in won[a].value_counts().head(1).items())
         lines.append(f"- **{method}** is best at {len(won)} of {points} grid points "
                      f"({motions}); most often at {modes}.")
-    hopeless = best[best["mean"] > HOPELESS]
+    hopeless = best[best["mean"] > grid_map.UNRECOVERED]
     if len(hopeless):
         where = ", ".join(f"noise {n:g} with missing {m:g}: {k}" for (n, m), k in
                           hopeless.groupby(["noise", "missing"]).size().items())
+        lost = table[table["verdict"] == "unrecovered"]
         lines.append(f"\nAt {len(hopeless)} grid points even the best method's mean error is "
-                     f"above {HOPELESS:g} (units of the object's RMS radius; {where}): there "
-                     "no model recovers the shape, and which one is `best` says little.")
+                     f"above {grid_map.UNRECOVERED:g} (units of the object's RMS radius; "
+                     f"{where}): there no model recovers the shape, and which one is `best` "
+                     "says little. Where the best's 95% interval lies above it "
+                     f"({lost[grid_map.AXES[0]].size} pairs at "
+                     f"{len(lost.drop_duplicates(list(grid_map.AXES)))} grid points), a "
+                     "verdict still open is `unrecovered`, and the point gets no more trials.")
     return "\n".join(lines)
 
 
@@ -181,6 +181,7 @@ def page(df: pd.DataFrame, table: pd.DataFrame, rel: float, floor: float,
     points = table.drop_duplicates(list(grid_map.AXES))
     looks = table.groupby(list(grid_map.AXES))["trials"].max().value_counts().sort_index()
     open_pairs = int((table["verdict"] == "inconclusive").sum())
+    lost = int((table["verdict"] == "unrecovered").sum())
     axes = "\n".join(f"- `{a}`: {_values(grid_map._levels(points, a))}" for a in grid_map.AXES)
     seconds, prepared = df["seconds"].sum(), df["prepare_seconds"].sum()
     methods = ", ".join(dict.fromkeys(table["method"]))
@@ -208,10 +209,15 @@ def page(df: pd.DataFrame, table: pd.DataFrame, rel: float, floor: float,
         "the methods that need complete tracks get the affine completion "
         "(`missing=complete`). At each grid point the method with the lowest mean "
         "`shape_rms_mirror` is `best` (a failure counting as an infinite error), and every "
-        "other method is `equivalent`, `worse` or `inconclusive` by the paired bootstrap "
-        f"interval ({grid_map.LEVEL:.1%}) of its difference to the best against a minimum "
-        f"effect of {rel:g} x the best's mean + {floor:g}, or `failed` when it gave no shape "
-        "(`reports/map/grid.py`).\n",
+        "other method is judged by the paired bootstrap interval "
+        f"({grid_map.LEVEL:.1%}) of its difference to the best and a minimum effect of "
+        f"{rel:g} x the best's mean + {floor:g}: `equivalent` when the interval lies within "
+        "plus or minus the minimum effect, else `worse` when it lies above 0, else "
+        "`inconclusive` (`unrecovered` where no method recovers the shape, below); "
+        "`failed` when it gave no shape (`reports/map/grid.py`). So "
+        "`worse` says the method is worse than the best on these trials, not that it is "
+        "worse by the minimum effect; every difference is settled once the interval is "
+        "narrower than the minimum effect.\n",
         f"This page is generated from a run of the `{grid}` grid by the second of these "
         "commands (the first is the map sharded over two local processes; on a Slurm "
         "cluster use `hydra/launcher=submitit_slurm`, see [clusters](clusters.md); "
@@ -229,7 +235,8 @@ def page(df: pd.DataFrame, table: pd.DataFrame, rel: float, floor: float,
         f"summed to {seconds:.0f} s and the harness's per-trial preparation "
         f"(`prepare_seconds`) to {prepared:.0f} s. {open_pairs} of the {len(table)} "
         f"(grid point, method) pairs ({open_pairs / max(len(table), 1):.1%}) stayed "
-        "`inconclusive`; map.html shows where.\n",
+        f"`inconclusive`, and {lost} ({lost / max(len(table), 1):.1%}) `unrecovered`; "
+        "map.html shows where.\n",
         f"{axes}\n",
         "`depth_ratio` is the centroid's closest depth over the object's diameter (about 1: "
         "strong perspective; 80: the weak-perspective limit); the focal length grows with "
@@ -242,14 +249,18 @@ def page(df: pd.DataFrame, table: pd.DataFrame, rel: float, floor: float,
         "still `inconclusive` against the best, all of them run on to 32 trials, and from "
         "there to 64 (`looks: [16, 32, 64]` in `bench/conf/suite/map.yaml`, `bench/looks.py`). "
         "The verdicts of every look use intervals at "
-        f"1 - {grid_map.ALPHA:g} / {grid_map.LOOKS} = {grid_map.LEVEL:.1%}: the chance that "
-        "any of a point's three looks has an interval that misses the true difference is "
-        f"then at most {grid_map.ALPHA:g} (a union bound), and a verdict is wrong (`worse` "
-        "where the difference is within the minimum effect, `equivalent` where it is not) "
-        "only when its interval missed, whichever look the point stopped at. On seeded "
-        "cases with a known answer (`tests/test_looks.py`: 300 points each, differences of "
-        "0, 1, 1.2 and 2 minimum effects) the wrong verdicts stay within that rate: 3.7% "
-        "`worse` at a difference of exactly one minimum effect, 1% `equivalent` at 1.2. "
+        f"1 - {grid_map.ALPHA:g} / {grid_map.LOOKS} = {grid_map.LEVEL:.1%}, each the "
+        "expanded percentile interval (Hesterberg 2015: the plain percentile interval of 16 "
+        "trials is too narrow): the chance that any of a point's three looks has an interval "
+        f"that misses the true difference is then at most {grid_map.ALPHA:g} (a union "
+        "bound), and a verdict is wrong (`worse` where the method is no worse than the "
+        "best, `equivalent` where it is worse by more than the minimum effect) only when "
+        "its interval missed, whichever look the point stopped at. On seeded cases with a "
+        "known answer (`tests/test_looks.py`: 300 points each) the wrong verdicts stay "
+        "within that rate: 5.0% `worse` at no difference (the best being the one of two "
+        "equal methods that looked better), 0.7% `equivalent` at 1.2 minimum effects and "
+        "none at 2; at half a minimum effect, the slowest to settle, 4% of the points "
+        "stay `inconclusive` after 64 trials. "
         + _open(table) + "\n",
         "## Where each model wins\n",
         "Grid points per method and verdict, and the method's median and 90th-percentile "

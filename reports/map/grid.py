@@ -14,10 +14,13 @@ point and method (map.csv, COLUMNS):
 - verdict: `best` for the method with the lowest mean (fewest failures first, then the
   lowest mean), exactly one per grid point where any method gave a shape; every other
   method by the paired bootstrap interval (at LEVEL) of its difference to the best on
-  the shared trials (reports.compare) against the minimum effect e = RELATIVE x the
-  best's mean + FLOOR: `equivalent` (the interval within +-e), `worse` (above +e),
-  `inconclusive` (neither); `failed` when no trial of the method gave a shape. A map run
-  adds trials to a grid point while a verdict there is open (bench.looks, open_verdicts).
+  the shared trials (reports.compare) and the minimum effect e = RELATIVE x the best's
+  mean + FLOOR (decide): `equivalent` (the interval within +-e), else `worse` (the
+  interval above 0), else `inconclusive`; `failed` when no trial of the method gave a
+  shape; `unrecovered` instead of `inconclusive` where no method recovers the shape (the
+  best's 95% interval of its mean above UNRECOVERED: which method is best there says
+  little, and no number of trials changes that). A map run adds trials to a grid point
+  while a verdict there is open (bench.looks, open_verdicts).
 
 The pictures (map.html): the winner maps (the best method per grid point over two axes,
 small multiples over the others; lighter and hatched where another method is
@@ -38,7 +41,7 @@ from matplotlib.figure import Figure
 
 from bench.types import InputError
 from reports import stats
-from reports.compare import paired_parts, verdict
+from reports.compare import paired_parts
 from reports.map.multiples import Multiples, cell_width
 from reports.pages.plots import DPI, PNG
 from reports.results import load_results
@@ -54,6 +57,9 @@ FLOOR = 0.0002
 #: so each difference interval is at LEVEL = 1 - ALPHA / LOOKS (a union bound: the chance
 #: that any of the looks' intervals misses the true difference is at most ALPHA).
 ALPHA = 0.05
+#: A best mean shape_rms_mirror above this (units of the object's RMS radius) is no
+#: shape: an aligned random shape is about 1 away.
+UNRECOVERED = 0.3
 LOOKS = 3
 LEVEL = 1 - ALPHA / LOOKS
 #: The bootstrap draws this many values at a time (samples x trials x resamples).
@@ -130,9 +136,9 @@ def pair(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def _intervals(samples: list[tuple[np.ndarray, np.ndarray]], resamples: int,
                seed: int, level: float = 0.95) -> list[tuple[float, float]]:
-    """The bootstrap interval (at `level`) of the mean of each (c, f) sample, each as
-    stats.mean_ci of it alone; the samples of one length are drawn together, CHUNK values
-    at a time."""
+    """The bootstrap interval (at `level`, expanded for the sample's size:
+    stats.expanded_level) of the mean of each (c, f) sample, each as stats.mean_ci of it
+    alone; the samples of one length are drawn together, CHUNK values at a time."""
     out = [(np.nan, np.nan)] * len(samples)
     lengths = np.array([len(c) for c, _ in samples], dtype=int)
     for n in np.unique(lengths[lengths > 0]):
@@ -141,23 +147,39 @@ def _intervals(samples: list[tuple[np.ndarray, np.ndarray]], resamples: int,
         for chunk in (ks[i:i + size] for i in range(0, len(ks), size)):
             c = np.stack([samples[k][0] for k in chunk])
             f = np.stack([samples[k][1] for k in chunk])
-            low, high = stats.mean_ci([(c, f)], level, resamples, seed)
+            low, high = stats.mean_ci([(c, f)], stats.expanded_level(level, n),
+                                      resamples, seed)
             for k, lo, hi in zip(chunk, low, high):
                 out[k] = (float(lo), float(hi))
     return out
+
+
+def decide(low: float, high: float, min_effect: float) -> str:
+    """The verdict of a - b from its interval [low, high]: `equivalent` when it lies within
+    +-min_effect, else `worse` (a above b) or `better` when it excludes 0, else
+    `inconclusive`. Unlike reports.compare.verdict, which asks for the whole interval
+    beyond +-min_effect, every difference is settled once the interval is narrower than
+    min_effect (a difference near min_effect never is by that rule, whatever the trials);
+    `worse` then says the difference is above 0, not that it reaches min_effect."""
+    if -min_effect <= low and high <= min_effect:
+        return "equivalent"
+    if low > 0:
+        return "worse"
+    if high < 0:
+        return "better"
+    return "inconclusive"
 
 
 def differences(pairs: list[tuple[np.ndarray, np.ndarray]], min_effects: list[float],
                 resamples: int = stats.RESAMPLES, seed: int = stats.SEED,
                 level: float = LEVEL) -> list[dict]:
     """Per paired difference a - b ((c, f) parts, from `pair`): its mean, bootstrap
-    interval (at `level`) and verdict (reports.compare: better, worse, equivalent,
-    inconclusive) against its minimum effect."""
+    interval (at `level`) and verdict (decide) against its minimum effect."""
     out = []
     for (c, f), (low, high), e in zip(pairs, _intervals(pairs, resamples, seed, level),
                                       min_effects):
         out.append({"diff": float(stats.limit(c.sum(), f.mean())) if len(c) else np.nan,
-                    "diff_low": low, "diff_high": high, "verdict": verdict(low, high, e)})
+                    "diff_low": low, "diff_high": high, "verdict": decide(low, high, e)})
     return out
 
 
@@ -206,12 +228,27 @@ def point_verdicts(values: np.ndarray, rel: float = RELATIVE, floor: float = FLO
     found = differences([d for _, d in against], [r["min_effect"] for r, _ in against],
                         resamples, seed)
     for (r, _), d in zip(against, found):
-        r["verdict"] = d["verdict"] if d["verdict"] in ("equivalent", "worse") else "inconclusive"
+        r["verdict"] = d["verdict"]
+    best = next((j for j, r in enumerate(rows) if r["verdict"] == "best"), None)
+    low = (np.nan if best is None else
+           _intervals([stats.parts(values[~np.isnan(values[:, best]), best])], resamples,
+                      seed, 0.95)[0][0])
+    settle(rows, low)
     return [r["verdict"] for r in rows]
 
 
+def settle(rows: list[dict], best_low: float) -> None:
+    """The final verdicts of one grid point's rows: an open verdict (better than the best
+    cannot be) is `inconclusive`, or `unrecovered` where the best's interval lies above
+    UNRECOVERED (best_low, its lower end)."""
+    for r in rows:
+        if r["verdict"] not in ("best", "equivalent", "worse", "failed"):
+            r["verdict"] = "unrecovered" if best_low > UNRECOVERED else "inconclusive"
+
+
 def open_verdicts(values: np.ndarray, rel: float = RELATIVE, floor: float = FLOOR) -> int:
-    """How many methods of one grid point are `inconclusive` (point_verdicts)."""
+    """How many methods of one grid point are `inconclusive` (point_verdicts; not
+    `unrecovered`: more trials would not make a shape)."""
     return point_verdicts(values, rel, floor).count("inconclusive")
 
 
@@ -250,7 +287,7 @@ def map_table(df: pd.DataFrame, rel: float = RELATIVE, floor: float = FLOOR,
         raise InputError(f"minimum effect: relative {rel}, floor {floor}; give numbers >= 0")
     points, wide, bound = point_values(df)
     methods = list(wide.columns)
-    rows, samples, pending = [], [], []
+    rows, samples, pending, groups = [], [], [], []
     for point, values, b in blocks(points, wide, bound):
         own, parts, against = _point(values, methods, b, rel, floor)
         for r in own:
@@ -258,14 +295,15 @@ def map_table(df: pd.DataFrame, rel: float = RELATIVE, floor: float = FLOOR,
         rows += own
         samples += parts
         pending += against
+        groups.append(own)
     for r, (low, high) in zip(rows, _intervals(samples, resamples, seed)):
         r["ci_low"], r["ci_high"] = low, high
     found = differences([d for _, d in pending], [r["min_effect"] for r, _ in pending],
                         resamples, seed)
     for (r, _), d in zip(pending, found):
         r.update(d)
-        if r["verdict"] not in ("equivalent", "worse"):
-            r["verdict"] = "inconclusive"  # (better than the best cannot be)
+    for own in groups:
+        settle(own, next((r["ci_low"] for r in own if r["verdict"] == "best"), np.nan))
     return pd.DataFrame(rows, columns=COLUMNS).sort_values(list(AXES), kind="stable",
                                                            ignore_index=True)
 
@@ -422,14 +460,14 @@ def heat_figure(table: pd.DataFrame, column: str, x: str = "depth_ratio",
 # --------------------------------------------------------------------------- findings
 def wins(table: pd.DataFrame) -> pd.DataFrame:
     """Per method: grid points where it is best, best or equivalent, worse, inconclusive,
-    failed, and its median ml_ratio; as counts over the grid points."""
+    unrecovered, failed, and its median ml_ratio; as counts over the grid points."""
     counts = pd.crosstab(table["method"], table["verdict"]).reindex(
-        columns=["best", "equivalent", "worse", "inconclusive", "failed"], fill_value=0)
+        columns=["best", "equivalent", "worse", "inconclusive", "unrecovered", "failed"],
+        fill_value=0)
     out = pd.DataFrame({"method": counts.index, "best": counts["best"].to_numpy(),
                         "best_or_equivalent": (counts["best"] + counts["equivalent"]).to_numpy(),
-                        "worse": counts["worse"].to_numpy(),
-                        "inconclusive": counts["inconclusive"].to_numpy(),
-                        "failed": counts["failed"].to_numpy()})
+                        **{v: counts[v].to_numpy()
+                           for v in ("worse", "inconclusive", "unrecovered", "failed")}})
     ratio = table.groupby("method")["ml_ratio"]
     out["ml_ratio_median"] = ratio.median().reindex(out["method"]).to_numpy()
     out["ml_ratio_p90"] = ratio.quantile(0.9).reindex(out["method"]).to_numpy()

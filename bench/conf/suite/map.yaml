@@ -36,11 +36,11 @@ grids:
 blocks:
   - methods: ${suite.methods}
     datasets: [grid]
-    overrides: [missing=complete]
+    overrides: [missing=complete, reference=false]  # accuracy only: no ref_seconds
     grid: true        # swept: the grid that suite.grid names
   - methods: [colmap]
     datasets: [grid]
-    overrides: [missing=complete, method.mode=bound]
+    overrides: [missing=complete, method.mode=bound, reference=false]
     grid: true        # swept: the grid that suite.grid names
 shards: 1           # with -m suite.shard=0,...,shards-1: the cells split over jobs
 shard: null
