@@ -6,9 +6,9 @@ incomplete (bench.callbacks).
 """
 from __future__ import annotations
 
-import copy
 import json
 import logging
+import pickle
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -62,8 +62,10 @@ class CellConfigs:
                                                                              self.base)
         self._parser = OverridesParser.create()
         self._parsed = dict(zip(self.base, parsed))
+        self._values = [o for o in parsed if not o.is_hydra_override()]
+        self._plain: dict[str, bool] = {}  # override text -> sets a value (no group, hydra)
         self._groups: dict[str, dict | None] = {}
-        self._templates: dict[tuple, DictConfig] = {}  # per (method, dataset) choice
+        self._templates: dict[tuple, bytes] = {}  # per (method, dataset) choice, pickled
         self._root = None  # the root config without method and dataset, as a container
         if not any(self._is_group(o) for o in parsed if not o.is_hydra_override()):
             root = compose(config_name="config", overrides=[
@@ -78,6 +80,14 @@ class CellConfigs:
             (self._parsed[text],) = self._parser.parse_overrides([text])
         return self._parsed[text]
 
+    def _sets_value(self, text: str) -> bool:
+        """Whether override `text` only sets a value (no hydra key, no config group): the
+        repository's lookup of a group costs more than deriving the rest of a config."""
+        if text not in self._plain:
+            o = self._override(text)
+            self._plain[text] = not (o.is_hydra_override() or self._is_group(o))
+        return self._plain[text]
+
     def _group(self, path: str) -> dict | None:
         """The group config `path` ('method/para') as a container; None when it is missing
         or uses what only compose handles (a defaults list, its own package)."""
@@ -90,22 +100,23 @@ class CellConfigs:
         return self._groups[path]
 
     def __call__(self, overrides: list[str]) -> DictConfig:
-        """The config of the cell with `overrides` (method=M, dataset=D, values...)."""
+        """The config of the cell with `overrides` (method=M, dataset=D, values...); a new
+        object each call, which shares nothing with another cell's."""
         choices = [self._override(o) for o in overrides[:2]]
-        own = [self._override(o) for o in overrides[2:]]
-        values = [o for o in map(self._override, self.base) if not o.is_hydra_override()] + own
         groups = [self._group(f"{o.key_or_group}/{o.value()}") for o in choices]
         if (self._root is None or [o.key_or_group for o in choices] != ["method", "dataset"]
-                or None in groups or any(o.is_hydra_override() or self._is_group(o)
-                                         for o in own)):
+                or None in groups or not all(map(self._sets_value, overrides[2:]))):
             return compose(config_name="config", overrides=self.base + overrides)
+        values = self._values + [self._override(o) for o in overrides[2:]]
         ConfigLoaderImpl.validate_sweep_overrides_legal(values, RunMode.RUN, from_shell=False)
-        key = tuple(o.input_line for o in choices)
-        if key not in self._templates:  # a copy costs half of a create
-            self._templates[key] = OmegaConf.create({**self._root, "method": groups[0],
-                                                     "dataset": groups[1]})
-            OmegaConf.set_struct(self._templates[key], True)
-        cfg = copy.deepcopy(self._templates[key])
+        key = tuple(overrides[:2])
+        if key not in self._templates:
+            template = OmegaConf.create({**self._root, "method": groups[0],
+                                         "dataset": groups[1]})
+            OmegaConf.set_struct(template, True)
+            # unpickling a config costs an eighth of a deep copy and a fifteenth of a create
+            self._templates[key] = pickle.dumps(template, pickle.HIGHEST_PROTOCOL)
+        cfg = pickle.loads(self._templates[key])
         ConfigLoaderImpl._apply_overrides_to_config(values, cfg)
         return cfg
 

@@ -4,7 +4,7 @@ interpolations, struct mode, the same run identity; and errors read the same."""
 import pytest
 from hydra import compose, initialize_config_module
 from hydra.errors import ConfigCompositionException, MissingConfigException
-from omegaconf import OmegaConf
+from omegaconf import OmegaConf, open_dict
 
 import bench.__main__  # noqa: F401 - registers the run_name resolver, as the command does
 from bench.app import CellConfigs
@@ -19,8 +19,8 @@ def hydra_app():
         yield
 
 
-def suite(name):
-    return compose(config_name="config", overrides=[f"suite={name}"]).suite
+def suite(name, *overrides):
+    return compose(config_name="config", overrides=[f"suite={name}", *overrides]).suite
 
 
 def assert_same(derived, composed):
@@ -33,10 +33,11 @@ def assert_same(derived, composed):
     assert ids[0] == ids[1]
 
 
-def cells_of(name):
-    """Every cell of suite `name`; of hopkins155 (840 cells: a compose costs 0.1 s each) every
-    method on the first sequence of each block, with every body."""
-    spec = suite(name)
+def cells_of(name, *overrides):
+    """Every cell of suite `name` (with `overrides` of the suite); of hopkins155 (840 cells: a
+    compose costs 0.1 s each) every method on the first sequence of each block, with every
+    body."""
+    spec = suite(name, *overrides)
     cells = [o + [f"trials={t}"] for o, t, _ in suite_cells(spec)]
     if name == "hopkins155":
         first = {f"dataset.sequence={b.sweep['dataset.sequence'][0]}" for b in spec.blocks}
@@ -44,14 +45,16 @@ def cells_of(name):
     return cells
 
 
-@pytest.mark.parametrize("name, base, count", [
-    ("nightly", [], 58),
-    ("nightly", ["seed=3", "+dataset.extra=1", "ml_bound=true"], 58),
-    ("hopkins155", [], 6 * (2 + 3 + 5)),
+@pytest.mark.parametrize("name, grid, base, count", [
+    ("nightly", [], [], 58),
+    ("nightly", [], ["seed=3", "+dataset.extra=1", "ml_bound=true"], 58),
+    ("hopkins155", [], [], 6 * (2 + 3 + 5)),
+    # bench/conf/suite/map.yaml: 2 motions x 2 depth ratios x 2 missing shares, 6 methods
+    ("map", ["suite.grid=small"], [], 2 * 2 * 2 * 6),
 ])
-def test_every_cell_config_is_the_composed_one(hydra_app, name, base, count):
+def test_every_cell_config_is_the_composed_one(hydra_app, name, grid, base, count):
     configs = CellConfigs(base)
-    cells = cells_of(name)
+    cells = cells_of(name, *grid)
     assert len(cells) == count
     for cell in cells:
         assert_same(configs(cell), compose(config_name="config", overrides=base + cell))
@@ -88,3 +91,30 @@ def test_init_methods_get_the_method_config(hydra_app):
     expected = compose(config_name="config", overrides=["method=affine_iterative"]).method
     assert OmegaConf.to_container(CellConfigs([]).method("affine_iterative")) == \
         OmegaConf.to_container(expected)
+
+
+def test_a_cell_run_again_in_a_later_look_gets_its_own_config(hydra_app):
+    # bench.looks runs a map cell to 16 trials, then on to 32 with resume=true
+    configs = CellConfigs([])
+    cell = suite_cells(suite("map", "suite.grid=small"))[-1][0]  # colmap, method.mode=bound
+    first = configs(cell + ["trials=16"])
+    again = configs(cell + ["trials=32", "resume=true"])
+    assert_same(again, compose(config_name="config",
+                               overrides=cell + ["trials=32", "resume=true"]))
+    assert_same(first, compose(config_name="config", overrides=cell + ["trials=16"]))
+    assert (first.trials, first.resume, again.trials, again.resume) == (16, False, 32, True)
+
+
+def test_a_cell_that_changes_its_config_changes_no_other_cells(hydra_app):
+    configs = CellConfigs([])
+    cell = ["method=para", "dataset=grid", "dataset.noise=2", "trials=3"]
+    cfg = configs(cell)
+    cfg.dataset.noise, cfg.method.f, cfg.trials = 9.0, 5.0, 99
+    with open_dict(cfg):
+        cfg.dataset.extra, cfg.extra = 1, {"a": 1}
+        del cfg.missing
+    assert (cfg.dataset.noise, cfg.method.f, cfg.trials, "missing" in cfg) == (9.0, 5.0, 99,
+                                                                               False)
+    for later in (cell, ["method=para", "dataset=grid", "trials=3"],
+                  ["method=weak", "dataset=grid", "dataset.noise=2"]):
+        assert_same(configs(later), compose(config_name="config", overrides=later))
