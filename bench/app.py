@@ -63,7 +63,7 @@ class CellConfigs:
         self._parser = OverridesParser.create()
         self._parsed = dict(zip(self.base, parsed))
         self._values = [o for o in parsed if not o.is_hydra_override()]
-        self._plain: dict[str, bool] = {}  # override text -> sets a value (no group, hydra)
+        self._plain: dict[tuple, bool] = {}  # (key, package) -> sets a value (_sets_value)
         self._groups: dict[str, dict | None] = {}
         self._templates: dict[tuple, bytes] = {}  # per (method, dataset) choice, pickled
         self._root = None  # the root config without method and dataset, as a container
@@ -81,12 +81,13 @@ class CellConfigs:
         return self._parsed[text]
 
     def _sets_value(self, text: str) -> bool:
-        """Whether override `text` only sets a value (no hydra key, no config group): the
-        repository's lookup of a group costs more than deriving the rest of a config."""
-        if text not in self._plain:
-            o = self._override(text)
-            self._plain[text] = not (o.is_hydra_override() or self._is_group(o))
-        return self._plain[text]
+        """Whether override `text` only sets a value (no hydra key, no config group), looked
+        up once per key: the repository's lookup of a group costs a tenth of a config."""
+        o = self._override(text)
+        key = (o.key_or_group, o.package)
+        if key not in self._plain:
+            self._plain[key] = not (o.is_hydra_override() or self._is_group(o))
+        return self._plain[key]
 
     def _group(self, path: str) -> dict | None:
         """The group config `path` ('method/para') as a container; None when it is missing
