@@ -62,6 +62,12 @@ def build_reconstruction(sequence: Sequence, R: np.ndarray, t: np.ndarray,
                          points: np.ndarray) -> pycolmap.Reconstruction:
     """A pycolmap.Reconstruction of the frames with finite poses R (M,3,3), t (M,3) and the
     finite points (N,3) seen in at least two of those frames, observed at `sequence.tracks`."""
+    return _build(sequence, R, t, points)[0]
+
+
+def _build(sequence: Sequence, R: np.ndarray, t: np.ndarray, points: np.ndarray
+           ) -> tuple[pycolmap.Reconstruction, dict[int, int]]:
+    """build_reconstruction, and the track id of each of its 3-D points {point3D id: n}."""
     observed = sequence.observed()
     kp, idx = keypoint_tracks(observed), keypoint_index(observed)
     cams, cam_of = make_cameras(sequence)
@@ -69,17 +75,20 @@ def build_reconstruction(sequence: Sequence, R: np.ndarray, t: np.ndarray,
     for cam in cams:
         rec.add_camera_with_trivial_rig(cam)
     posed = np.isfinite(R).all(axis=(1, 2)) & np.isfinite(t).all(axis=1)
+    poses = np.concatenate([R, t[:, :, None]], axis=2)
     for m in np.flatnonzero(posed):
         img = pycolmap.Image(name=f"frame{m:05d}", keypoints=sequence.tracks[m, kp[m]],
                              camera_id=int(cam_of[m]), image_id=int(m) + 1)
-        rec.add_image_with_trivial_frame(img, pycolmap.Rigid3d(np.c_[R[m], t[m]]))
+        rec.add_image_with_trivial_frame(img, pycolmap.Rigid3d(poses[m]))
     seen = observed & posed[:, None]
+    track_of = {}
     for n in np.flatnonzero(np.isfinite(points).all(axis=1) & (seen.sum(axis=0) >= 2)):
         frames = np.flatnonzero(seen[:, n])
-        track = pycolmap.Track([pycolmap.TrackElement(int(m) + 1, int(idx[m, n]))
-                                for m in frames])
-        rec.add_point3D(points[n], track)
-    return rec
+        track = pycolmap.Track()
+        for image_id, k in zip((frames + 1).tolist(), idx[frames, n].tolist()):
+            track.add_element(image_id, k)
+        track_of[rec.add_point3D(points[n], track)] = int(n)
+    return rec, track_of
 
 
 def read_reconstruction(rec: pycolmap.Reconstruction, observed: np.ndarray
@@ -89,11 +98,7 @@ def read_reconstruction(rec: pycolmap.Reconstruction, observed: np.ndarray
     most observations is kept."""
     M, N = observed.shape
     kp = keypoint_tracks(observed)
-    R, t = np.full((M, 3, 3), np.nan), np.full((M, 3), np.nan)
-    for image_id, image in rec.images.items():
-        if image.has_pose:
-            pose = image.cam_from_world().matrix()
-            R[image_id - 1], t[image_id - 1] = pose[:, :3], pose[:, 3]
+    R, t = read_poses(rec, M)
     points, length = np.full((N, 3), np.nan), np.zeros(N, int)
     for p3 in rec.points3D.values():
         ns = [int(kp[el.image_id - 1][el.point2D_idx]) for el in p3.track.elements]
@@ -101,6 +106,17 @@ def read_reconstruction(rec: pycolmap.Reconstruction, observed: np.ndarray
         if len(ns) > length[n]:
             points[n], length[n] = p3.xyz, len(ns)
     return R, t, points
+
+
+def read_poses(rec: pycolmap.Reconstruction, frames: int) -> tuple[np.ndarray, np.ndarray]:
+    """R (M,3,3), t (M,3) of the posed images of `rec` (image id m + 1 is frame m), NaN
+    for the others."""
+    R, t = np.full((frames, 3, 3), np.nan), np.full((frames, 3), np.nan)
+    for image_id, image in rec.images.items():
+        if image.has_pose:
+            pose = image.cam_from_world().matrix()
+            R[image_id - 1], t[image_id - 1] = pose[:, :3], pose[:, 3]
+    return R, t
 
 
 def check_determined(sequence: Sequence, R: np.ndarray, t: np.ndarray,
@@ -137,7 +153,7 @@ def bundle_adjust(sequence: Sequence, R: np.ndarray, t: np.ndarray, points: np.n
 
     Returns R, t, points and info: cost_before, cost_after (RMS px), iterations, converged.
     """
-    rec = build_reconstruction(sequence, R, t, points)
+    rec, track_of = _build(sequence, R, t, points)
     if rec.num_reg_images() < 2 or rec.num_points3D() < 3:
         raise DegenerateError(f"bundle adjustment: {rec.num_reg_images()} posed frames and "
                               f"{rec.num_points3D()} points seen twice; at least 2 and 3 needed")
@@ -159,7 +175,12 @@ def bundle_adjust(sequence: Sequence, R: np.ndarray, t: np.ndarray, points: np.n
         config.fix_gauge(pycolmap.BundleAdjustmentGauge.TWO_CAMS_FROM_WORLD)
     summary = pycolmap.create_default_bundle_adjuster(options, config, rec).solve()
     ceres = summary.ceres_summary
-    R1, t1, X1 = read_reconstruction(rec, sequence.observed())
+    # The adjustment keeps every track: read the points by id (read_reconstruction would
+    # find each one's track again from its elements).
+    R1, t1 = read_poses(rec, sequence.frames)
+    X1 = np.full((sequence.points, 3), np.nan)
+    for point_id, n in track_of.items():
+        X1[n] = rec.point3D(point_id).xyz
     info = dict(
         cost_before=math.sqrt(2 * ceres.initial_cost / summary.num_residuals),
         cost_after=math.sqrt(2 * ceres.final_cost / summary.num_residuals),
