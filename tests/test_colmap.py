@@ -221,6 +221,27 @@ def test_bad_parameters(clean, params, error, match):
         Colmap(**params).reconstruct(clean)
 
 
+def test_bundle_adjust_returns_each_point_on_its_track(clean):
+    # From the noise-free truth (cost 0, the minimum) every adjusted point stays at its own
+    # track's true point: a point read back onto another track would be ~1 away. Unposed
+    # frames, NaN points and a point seen in one posed frame only stay NaN.
+    tr = clean.truth
+    tracks = clean.tracks.copy()
+    tracks[:5, 7] = np.nan  # track 7: frames 5-7 only
+    tracks[1:, 9] = np.nan  # track 9: seen once, left out
+    seq = Sequence("holes", tracks, K, truth=tr)
+    R, X = tr.R.copy(), tr.points.copy()
+    R[6] = np.nan
+    X[2] = np.nan
+    R1, t1, X1, info = bundle_adjust(seq, R, tr.t, X, max_iterations=50, tolerance=1e-12)
+    out = [2, 9]
+    keep = np.setdiff1d(np.arange(seq.points), out)
+    assert np.isnan(X1[out]).all() and np.isnan(R1[6]).all() and np.isnan(t1[6]).all()
+    assert np.abs(X1[keep] - tr.points[keep]).max() < 1e-9
+    assert np.abs(np.delete(t1, 6, axis=0) - np.delete(tr.t, 6, axis=0)).max() < 1e-9
+    assert info["cost_after"] < 1e-9
+
+
 def test_bound_needs_the_truth(clean):
     seq = Sequence("no truth", clean.tracks, K)
     with pytest.raises(InputError, match="needs the truth"):
