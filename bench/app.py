@@ -6,9 +6,11 @@ incomplete (bench.callbacks).
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import pickle
+import re
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -34,6 +36,11 @@ if TYPE_CHECKING:
     import pandas as pd
 
 log = logging.getLogger(__name__)
+
+
+#: A value that Hydra's override grammar reads as one INT or FLOAT token (a subset: no sign
+#: +, no `_`, no exponent, no leading zeros).
+NUMBER = re.compile(r"-?(0|[1-9][0-9]*)(\.[0-9]+)?")
 
 
 def compose_method(name: str, hydra: list[str] = ()) -> DictConfig:
@@ -62,6 +69,7 @@ class CellConfigs:
                                                                              self.base)
         self._parser = OverridesParser.create()
         self._parsed = dict(zip(self.base, parsed))
+        self._numbers = {}  # `key=` -> an override of it that the parser gave a number
         self._values = [o for o in parsed if not o.is_hydra_override()]
         self._plain: dict[tuple, bool] = {}  # (key, package) -> sets a value (_sets_value)
         self._groups: dict[str, dict | None] = {}
@@ -76,8 +84,20 @@ class CellConfigs:
         return override.package is not None or self._repo.group_exists(override.key_or_group)
 
     def _override(self, text: str):
+        """Override `text` as Hydra's parser gives it; `key=number`, once the parser gave a
+        number for `key=`, made from that one (the parser costs a third of a config, and a
+        grid has new numbers; its INT and FLOAT tokens are int() and float() of their text)."""
         if text not in self._parsed:
-            (self._parsed[text],) = self._parser.parse_overrides([text])
+            head, _, value = text.partition("=")
+            number = NUMBER.fullmatch(value)
+            if number and head in self._numbers:
+                self._parsed[text] = dataclasses.replace(
+                    self._numbers[head], _value=float(value) if number[2] else int(value),
+                    input_line=text)
+            else:
+                (self._parsed[text],) = self._parser.parse_overrides([text])
+                if number:
+                    self._numbers[head] = self._parsed[text]
         return self._parsed[text]
 
     def _sets_value(self, text: str) -> bool:
@@ -266,7 +286,7 @@ def run_suite(cfg: DictConfig, out_dir: Path) -> int:
     thresholds(suite)
     allowed_missing(suite)
     looks = looks_of(suite)
-    results = ResultsFile(out_dir / "results.csv")
+    results = ResultsFile(out_dir / "results.csv", sync_seconds=1.0)
     # Command-line overrides apply to every cell, except the choices the cells make; the
     # search path too, for the configs it adds.
     hc = HydraConfig.get()
@@ -306,12 +326,15 @@ def run_suite(cfg: DictConfig, out_dir: Path) -> int:
             log.warning("%s on %s did not run: %s", m, d, not_run[(m, d)])
             return []
 
-    if looks is None:
-        for i, cell in enumerate(cells, 1):
-            run(i, cell, cell[1])
-    else:
-        Looks(looks, results.path if cfg.resume else None).run_groups(
-            groups, run, lambda cell: cell_labels(cell[0]))
+    try:
+        if looks is None:
+            for i, cell in enumerate(cells, 1):
+                run(i, cell, cell[1])
+        else:
+            Looks(looks, results.path if cfg.resume else None).run_groups(
+                groups, run, lambda cell: cell_labels(cell[0]))
+    finally:
+        results.sync(force=True)
     ran = (out_dir / "results.csv").exists()
     if not ran and shard is None:
         raise ConfigError(f"no cell of suite {suite.get('name', '')} ran; the first said: "

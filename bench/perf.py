@@ -271,8 +271,9 @@ def cell_overhead(repeats: int, folder: Path, trials: int = 5) -> dict:
     """The harness's own seconds per cell of a suite, in this process: the wall of a
     one-trial cell (its config derived by bench.app.CellConfigs, then bench.runner.run_cell:
     building the method and dataset, the identity, the resume check, the progress bar, the
-    sync) minus one trial, where a trial is the wall of a `trials`-trial cell less that of a
-    one-trial cell over trials - 1; `orthographic` on `approach` (11 x 50), each cell with
+    sync, into one results file synced at most once a second, as a suite's) minus one
+    trial, where a trial is the wall of a `trials`-trial cell less that of a one-trial
+    cell over trials - 1; `orthographic` on `approach` (11 x 50), each cell with
     its own noise level, so that, as in a grid of datasets, each builds its dataset (the
     method is built once, as a suite does). Medians of `repeats` pairs, in wall seconds and
     in this process's CPU seconds (which a loaded machine's other processes do not
@@ -292,12 +293,13 @@ def cell_overhead(repeats: int, folder: Path, trials: int = 5) -> dict:
         cfg = configs(["method=orthographic", "dataset=approach", f"trials={n}",
                        f"dataset.noise={1 + (n * repeats + i) / 1000}", "progress=false"])
         derived.append(time.process_time() - c0)
-        run_cell(cfg, "orthographic", "approach", ResultsFile(folder / f"cell-{n}-{i}.csv"),
-                 folder, configs.method, cache)
+        run_cell(cfg, "orthographic", f"approach {n} {i}", results, folder, configs.method,
+                 cache)
         return time.perf_counter() - t0, time.process_time() - c0
 
     with initialize_config_module("bench.conf", version_base="1.3"):
         configs, cache = CellConfigs([]), SuiteCache()
+        results = ResultsFile(folder / "cells.csv", sync_seconds=1.0)  # as a suite's
         cell(1, -1)  # the first cell imports the method and dataset modules
         one, many, composed = [], [], []
         for i in range(repeats):
@@ -307,8 +309,7 @@ def cell_overhead(repeats: int, folder: Path, trials: int = 5) -> dict:
             compose(config_name="config", overrides=["method=orthographic", "dataset=approach",
                                                      "trials=1", "dataset.noise=0.5"])
             composed.append(time.process_time() - c0)
-    for path in folder.glob("cell-*.csv"):
-        path.unlink()
+    results.path.unlink()
     out = {}
     for k, what in enumerate(("", "cpu ")):
         a = statistics.median(t[k] for t in one)

@@ -22,6 +22,7 @@ import io
 import json
 import math
 import os
+import time
 from dataclasses import dataclass, field
 from importlib import metadata
 from pathlib import Path
@@ -185,12 +186,15 @@ def _shown(params: dict, key: str) -> str:
 
 
 class ResultsFile:
-    """results.csv of one run: header once, then whole rows appended and synced."""
+    """results.csv of one run: header once, then whole rows appended and synced; with
+    `sync_seconds` (a suite's), synced at most once in that many seconds (sync)."""
 
-    def __init__(self, path: Path):
+    def __init__(self, path: Path, sync_seconds: float = 0.0):
         self.path = Path(path)
         # (method, dataset) -> {identity: (a row of it, its trials)}: the file read once
         self._cells: dict | None = None
+        self.sync_seconds = sync_seconds
+        self._synced = -math.inf  # time.monotonic() of the last fsync
 
     def _index(self) -> dict:
         """The file's trials per cell and identity, read on the first call and kept up to
@@ -261,8 +265,16 @@ class ResultsFile:
         if self._cells is not None:
             self._add(row)
 
-    def sync(self) -> None:
-        """Flush the file to disk (once per cell: an fsync per row costs more than a trial)."""
+    def sync(self, force: bool = False) -> None:
+        """Flush the file to disk (once per cell: an fsync per row costs more than a trial),
+        unless it was flushed less than sync_seconds ago and not `force` (a suite's cells:
+        an fsync on a busy disk costs milliseconds, as much as the rest of a small cell's
+        harness; a process that ends leaves its rows to the system either way, and resume
+        recomputes what a crash of the machine lost)."""
+        now = time.monotonic()
+        if not force and now - self._synced < self.sync_seconds:
+            return
+        self._synced = now
         if self.path.exists():
             fd = os.open(self.path, os.O_RDONLY)
             try:

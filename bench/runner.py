@@ -375,15 +375,16 @@ def run_cell(cfg: DictConfig, method_label: str, dataset_label: str, results: Re
 
     Raises HarnessError (exit status 2) when the method or dataset cannot be built or the
     first sequence is invalid: nothing is written then."""
-    if cfg.missing not in MISSING_CHOICES:
-        raise ConfigError(f"missing={cfg.missing!r}; valid: {', '.join(MISSING_CHOICES)}")
+    missing, save = cfg.missing, cfg.save  # read once, not per trial (10 us a lookup)
+    if missing not in MISSING_CHOICES:
+        raise ConfigError(f"missing={missing!r}; valid: {', '.join(MISSING_CHOICES)}")
     wanted, seed = whole_number(cfg, "trials", 1), whole_number(cfg, "seed", 0)
     timeout = guard.check_timeout(cfg.timeout)
     built = None if cache is None else cache.objects
     dataset = build_once(cfg.dataset, f"dataset {dataset_label!r}", built)
     # resolve_init gives the method the cell's `missing`: one object per value of it
     method = resolve_init(build_once(cfg.method, f"method {method_label!r}", built,
-                                     cfg.missing), compose_method, cfg.missing)
+                                     missing), compose_method, missing)
     if not isinstance(method, Method):
         raise ConfigError(f"method {method_label!r}: {type(method).__name__} is not a "
                           "bench.types.Method")
@@ -399,7 +400,7 @@ def run_cell(cfg: DictConfig, method_label: str, dataset_label: str, results: Re
         make = partial(dataset.sequence, trial_rng(seed, k))
         return make() if cache is None else cache.sequence(dataset, seed, k, make)
 
-    if cfg.missing == "complete":
+    if missing == "complete":
         import methods.completion  # noqa: F401 - imported here, not in a trial's preparation
     made = time.perf_counter()
     first = sequence(0)  # bad data fails here, before any output
@@ -418,10 +419,10 @@ def run_cell(cfg: DictConfig, method_label: str, dataset_label: str, results: Re
             record, result = Record(**template, trial=k, status="failed",
                                     error=one_line(exc)), None
         else:
-            record, result = run_trial(method, seq, dict(template, trial=k), cfg.missing,
+            record, result = run_trial(method, seq, dict(template, trial=k), missing,
                                        bound, timeout, reference=True, cache=cache,
                                        started=started)
-            if cfg.save and result is not None:
+            if save and result is not None:
                 folder = out_dir / "reconstructions"
                 folder.mkdir(exist_ok=True)
                 name = reconstruction_file(dataset_label, method_label, k,

@@ -3,6 +3,7 @@ that compose gives each cell: the same keys in the same order, the same values a
 interpolations, struct mode, the same run identity; and errors read the same."""
 import pytest
 from hydra import compose, initialize_config_module
+from hydra.core.override_parser.overrides_parser import OverridesParser
 from hydra.errors import ConfigCompositionException, MissingConfigException
 from omegaconf import OmegaConf, open_dict
 
@@ -70,6 +71,30 @@ def test_overrides_apply_in_order_and_groups_fall_back_to_compose(hydra_app):
     # a group override among the values: the cell is composed (here: an unknown group)
     with pytest.raises(MissingConfigException):
         configs(["method=weak", "dataset=approach", "hydra/launcher=nosuch"])
+
+
+@pytest.mark.parametrize("text", [
+    "dataset.noise=0", "dataset.noise=-0", "dataset.noise=2", "dataset.noise=0.25",
+    "dataset.noise=-1.5", "dataset.noise=10.000", "trials=40", "+dataset.extra=3",
+    "~dataset.noise=1.0", "dataset@x.noise=2",
+])
+def test_a_new_number_reads_as_hydras_parser_reads_it(hydra_app, text):
+    configs = CellConfigs([])
+    head = text.partition("=")[0]
+    configs._override(f"{head}=7")  # the parser's override of `head=`, a number
+    configs._parser = None  # a new number of the same key is not parsed again
+    made = configs._override(text)
+    (parsed,) = OverridesParser.create().parse_overrides([text])
+    assert made == parsed and type(made.value()) is type(parsed.value())
+
+
+@pytest.mark.parametrize("value", ["1e-1", "1_0", "+2", ".5", "2.", "007", "0x10", "-inf",
+                                   "1.5.2", "3 "])
+def test_other_values_go_to_hydras_parser(hydra_app, value):
+    # not numbers to the subset that is made without the parser: parsed, as compose does
+    configs, cell = CellConfigs([]), ["method=weak", "dataset=grid", f"dataset.noise={value}"]
+    configs(["method=weak", "dataset=grid", "dataset.noise=2"])
+    assert_same(configs(cell), compose(config_name="config", overrides=cell))
 
 
 @pytest.mark.parametrize("cell, error", [

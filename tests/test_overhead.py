@@ -10,7 +10,7 @@ from omegaconf import OmegaConf
 import pandas as pd
 
 from bench import cache as cache_module
-from bench import runner
+from bench import records, runner
 from bench.app import compose_method, data_groups, shard_cells
 from bench.cache import SuiteCache
 from bench.records import TIMINGS, ResultsFile
@@ -35,6 +35,24 @@ def test_the_reference_lasts_a_share_of_the_trial(monkeypatch):
     clock["calls"] = 0
     assert runner.reference_seconds(1e-5) == pytest.approx(0.001)
     assert clock["calls"] == 2  # a trial shorter than two calls still gets two
+
+
+def test_a_suite_syncs_its_results_at_most_once_a_second_and_at_its_end(tmp_path,
+                                                                        monkeypatch):
+    clock, synced = {"t": 100.0}, []
+    monkeypatch.setattr(records.time, "monotonic", lambda: clock["t"])
+    monkeypatch.setattr(records.os, "fsync", synced.append)
+    plain, suite = ResultsFile(tmp_path / "a.csv"), ResultsFile(tmp_path / "b.csv", 1.0)
+    for f in (plain, suite):
+        f.path.write_text("x\n")
+    for t in (100.0, 100.4, 100.9, 101.0, 101.5):  # a cell ends at each of these times
+        clock["t"] = t
+        plain.sync()
+        suite.sync()
+    # plain: 5 cells, 5 fsyncs; suite: at 100.0 and 101.0, 1 s after the first
+    assert len(synced) == 5 + 2
+    suite.sync(force=True)  # the suite's end, 0.5 s after its last fsync
+    assert len(synced) == 8
 
 
 def test_a_suite_builds_each_config_once(tmp_path):
