@@ -375,7 +375,8 @@ def run_cell(cfg: DictConfig, method_label: str, dataset_label: str, results: Re
 
     Raises HarnessError (exit status 2) when the method or dataset cannot be built or the
     first sequence is invalid: nothing is written then."""
-    missing, save = cfg.missing, cfg.save  # read once, not per trial (10 us a lookup)
+    # read once, not per trial (10 us a lookup)
+    missing, save, reference = cfg.missing, cfg.save, bool(cfg.reference)
     if missing not in MISSING_CHOICES:
         raise ConfigError(f"missing={missing!r}; valid: {', '.join(MISSING_CHOICES)}")
     wanted, seed = whole_number(cfg, "trials", 1), whole_number(cfg, "seed", 0)
@@ -420,7 +421,7 @@ def run_cell(cfg: DictConfig, method_label: str, dataset_label: str, results: Re
                                     error=one_line(exc)), None
         else:
             record, result = run_trial(method, seq, dict(template, trial=k), missing,
-                                       bound, timeout, reference=True, cache=cache,
+                                       bound, timeout, reference=reference, cache=cache,
                                        started=started)
             if save and result is not None:
                 folder = out_dir / "reconstructions"
