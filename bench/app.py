@@ -38,8 +38,8 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 
 
-#: A value that Hydra's override grammar reads as one INT or FLOAT token (a subset: no sign
-#: +, no `_`, no exponent, no leading zeros).
+#: A value that Hydra's override grammar reads as one INT or FLOAT token (a subset of them:
+#: no `+` sign, no `_`, no exponent, no leading zero).
 NUMBER = re.compile(r"-?(0|[1-9][0-9]*)(\.[0-9]+)?")
 
 
@@ -52,7 +52,7 @@ def compose_method(name: str, hydra: list[str] = ()) -> DictConfig:
 class CellConfigs:
     """The config of each cell of a suite: what compose(config_name="config",
     overrides=base + cell) gives, derived from one compose of the root config and the group
-    configs each loaded once (a compose costs about 0.1-0.3 s, a derived config a few ms).
+    configs each loaded once (a compose costs about 0.1-0.3 s, a derived config under 1 ms).
 
     A cell's overrides are `method=M`, `dataset=D`, then values (`dataset.frames=null`,
     `trials=40`); they apply after the command line's (`base`), in order, as compose applies
