@@ -81,13 +81,18 @@ def _build(sequence: Sequence, R: np.ndarray, t: np.ndarray, points: np.ndarray
                              camera_id=int(cam_of[m]), image_id=int(m) + 1)
         rec.add_image_with_trivial_frame(img, pycolmap.Rigid3d(poses[m]))
     seen = observed & posed[:, None]
-    track_of = {}
-    for n in np.flatnonzero(np.isfinite(points).all(axis=1) & (seen.sum(axis=0) >= 2)):
-        frames = np.flatnonzero(seen[:, n])
+    used = np.flatnonzero(np.isfinite(points).all(axis=1) & (seen.sum(axis=0) >= 2))
+    # every track's (frame, keypoint) elements at once, point by point, frames in order
+    n_of, frame = np.nonzero(seen[:, used].T)
+    images, keys = (frame + 1).tolist(), idx[frame, used[n_of]].tolist()
+    ends = np.cumsum(seen[:, used].sum(axis=0)).tolist()
+    track_of, start = {}, 0
+    for n, end in zip(used.tolist(), ends):
         track = pycolmap.Track()
-        for image_id, k in zip((frames + 1).tolist(), idx[frames, n].tolist()):
+        for image_id, k in zip(images[start:end], keys[start:end]):
             track.add_element(image_id, k)
-        track_of[rec.add_point3D(points[n], track)] = int(n)
+        track_of[rec.add_point3D(points[n], track)] = n
+        start = end
     return rec, track_of
 
 
