@@ -7,6 +7,7 @@ incomplete (bench.callbacks).
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import logging
 import pickle
@@ -204,16 +205,25 @@ def data_groups(cells: list) -> list[list]:
     appear, each group's cells in the suite's order."""
     groups: dict[tuple, list] = {}
     for cell in cells:
-        key = tuple(o for o in cell[0] if o.lstrip("+~").split("=", 1)[0].split(".")[0]
-                    != "method")
-        groups.setdefault(key, []).append(cell)
+        groups.setdefault(data_key(cell), []).append(cell)
     return list(groups.values())
+
+
+def data_key(cell: tuple) -> tuple:
+    """What decides a cell's data: its overrides but the method's."""
+    return tuple(o for o in cell[0] if o.lstrip("+~").split("=", 1)[0].split(".")[0]
+                 != "method")
 
 
 def shard_cells(cells: list, shards, shard) -> list[list]:
     """The groups of cells (data_groups) that job `shard` of a suite split over `shards`
-    jobs runs: every shards-th group from group `shard` (all of them when `shard` is None).
-    A group stays in one job, which makes its sequences and their completion once.
+    jobs runs, in the suite's order (all of them when `shard` is None): the groups ordered
+    by a digest of their overrides and dealt out in turn. A grid's groups dealt in the
+    suite's order would give a job the same values of its inner axes (every other group
+    of a grid whose last axis has 3 values: one shard of the default map had 7% more work
+    than the other); the digest's order shares them out like a random one, the same on
+    every run. A group stays in one job, which makes its sequences and their completion
+    once.
 
     Raises ConfigError unless `shards` is an integer from 1 to the number of groups and
     `shard` None or an integer in [0, shards).
@@ -231,7 +241,9 @@ def shard_cells(cells: list, shards, shard) -> list[list]:
     if not whole(shard) or not 0 <= shard < shards:
         raise ConfigError(f"suite.shard={shard!r} is not valid; valid: an integer from 0 to "
                           f"{shards - 1} (suite.shards={shards})")
-    return groups[shard::shards]
+    dealt = sorted(range(len(groups)), key=lambda k: (hashlib.blake2b(
+        "\n".join(data_key(groups[k][0])).encode(), digest_size=8).digest(), k))
+    return [groups[k] for k in sorted(dealt[shard::shards])]
 
 
 def write_outputs(out_dir: Path, full: bool = True) -> pd.DataFrame:
@@ -293,7 +305,7 @@ def run_suite(cfg: DictConfig, out_dir: Path) -> int:
     base = [o for o in hc.overrides.task
             if o.split("=", 1)[0].lstrip("+~") not in ("suite", "method", "dataset")
             and not o.startswith("suite.")] + searchpath(list(hc.overrides.hydra))
-    shard = suite.get("shard")  # one job of a sharded suite: every shards-th dataset
+    shard = suite.get("shard")  # one job of a sharded suite: a shards-th of the datasets
     groups = shard_cells(suite_cells(suite), suite.get("shards", 1), shard)
     cells = [cell for group in groups for cell in group]
     check_cells(cells, base, suite.get("name", ""))

@@ -178,10 +178,29 @@ def test_a_grid_points_cells_form_one_group_across_blocks_and_shards_keep_groups
                "method.mode=bound"], 8, False)]
     groups = data_groups(cells)
     assert groups == [[cells[0], cells[1], cells[3]], [cells[2]]]
-    assert shard_cells(cells, 2, 0) == [groups[0]] and shard_cells(cells, 2, 1) == [groups[1]]
+    assert sorted([shard_cells(cells, 2, 0), shard_cells(cells, 2, 1)]) == sorted(
+        [[groups[0]], [groups[1]]])
     assert shard_cells(cells, 1, None) == groups
     with pytest.raises(ConfigError, match="from 1 to 2 "):
         shard_cells(cells, 3, 0)
+
+
+def test_shards_share_a_grids_points_whatever_their_order():
+    # the default map's grid: a shard must not get the same values of the inner axes
+    noise, missing = (0.1, 0.5, 2, 6), (0, 0.25, 0.5)
+    cells = [(["method=para", "dataset=grid", f"dataset.offset={o}", f"dataset.noise={n}",
+               f"dataset.missing={m}"], 8, False)
+             for o in (0, 0.1, 0.25, 0.5) for n in noise for m in missing]
+    shards = [shard_cells(cells, 2, s) for s in (0, 1)]
+    assert sorted(g for s in shards for g in s) == sorted(data_groups(cells))  # a partition
+    assert shards == [shard_cells(cells, 2, s) for s in (0, 1)]  # the same on every call
+    for s in shards:  # each in the suite's order
+        assert s == [g for g in data_groups(cells) if g in s]
+        assert abs(len(s) - 24) <= 1
+        # most (noise, missing) pairs in both shards; dealt in the suite's order, each of
+        # the 12 would be in one shard only (the pair decides the parity of its index)
+        pairs = {tuple(o.split("=")[1] for o in g[0][0][3:]) for g in s}
+        assert len(pairs) >= 9, sorted(pairs)
 
 
 def test_a_cell_with_the_suites_cache_records_what_it_records_alone(tmp_path):

@@ -91,7 +91,7 @@ def test_a_cancelled_job_gives_the_incomplete_status_and_a_resume_completes_it(s
     assert sweep.returncode == 3, err[-3000:]
     assert f"failed job {job}: CANCELLED" in err and "(suite.shard=1)" in err
     assert "incomplete: shard 1 of suite.shards=2 did not finish\n" \
-           "  shard 1: weak on christy, para on christy\n" in err
+           "  shard 1: weak on approach, para on approach\n" in err
     assert "Traceback" not in err + out
     assert "combined report:" in err + out  # shard 0's results were combined
 
@@ -110,4 +110,4 @@ def test_a_slurm_sweep_missing_a_shard_gives_the_incomplete_status(slurm, tmp_pa
               *SLURM)
     assert r.returncode == 3, r.stderr[-3000:]
     assert "incomplete: shard 1 of suite.shards=2 did not finish\n" \
-           "  shard 1: weak on christy, para on christy\n" in r.stderr
+           "  shard 1: weak on approach, para on approach\n" in r.stderr

@@ -139,12 +139,13 @@ def test_a_sweep_missing_a_shard_exits_3_and_its_resume_completes_the_table(tmp_
     suite = sharded_suite(tmp_path)
     r = bench(tmp_path, "-m", *suite, "suite.shards=2", "suite.shard=range(1)")
     assert r.returncode == 3, r.stderr[-3000:]
+    # the shards' datasets, dealt out by bench.app.shard_cells: christy, then approach
     assert "incomplete: shard 1 of suite.shards=2 did not finish\n" \
-           "  shard 1: weak on christy, para on christy\n" in r.stderr
+           "  shard 1: weak on approach, para on approach\n" in r.stderr
     assert "Traceback" not in r.stderr
     part = combined(tmp_path)  # what finished is combined
-    assert sorted(set(zip(part.method, part.dataset))) == [("para", "approach"),
-                                                           ("weak", "approach")]
+    assert sorted(set(zip(part.method, part.dataset))) == [("para", "christy"),
+                                                           ("weak", "christy")]
     (sweep,) = (tmp_path / "out" / "sweeps").iterdir()
     assert (sweep / "report.html").is_file()
 
