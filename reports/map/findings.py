@@ -259,7 +259,7 @@ def page(df: pd.DataFrame, table: pd.DataFrame, rel: float, floor: float,
         "known answer (`tests/test_looks.py`: 300 points each) the wrong verdicts stay "
         "within that rate: 5.0% `worse` at no difference (the best being the one of two "
         "equal methods that looked better), 0.7% `equivalent` at 1.2 minimum effects and "
-        "none at 2; at half a minimum effect, the slowest to settle, 4% of the points "
+        "none at 2; at half a minimum effect, the slowest to settle, 2% of the points "
         "stay `inconclusive` after 64 trials. "
         + _open(table) + "\n",
         "## Where each model wins\n",
