@@ -299,6 +299,27 @@ def test_the_winner_map_shows_every_grid_point_in_its_best_methods_colour(motion
     assert legend == ["O orthographic", "W weak", "P para"]
 
 
+def test_the_winner_map_dots_the_points_where_no_method_recovers_the_shape():
+    best = {k: "weak" for k in range(len(PICTURE_GRID))}
+    table = picture_table(best, {})
+    table = table[table["motion"] == "orbit"].reset_index(drop=True)
+    # the best's 95% interval: above UNRECOVERED (0.3) at the first point only
+    table["ci_low"] = np.where(table.index < len(PICTURE_METHODS), 0.31, 0.29)
+    grid = winner_figure(table, "depth_ratio", "noise")
+    colour = colours(grid)
+    points = table.drop_duplicates(["depth_ratio", "noise"])
+    darkest = []
+    for point in points.itertuples():
+        at = [2.0, 20.0].index(point.depth_ratio), [0.5, 2.0].index(point.noise)
+        # a quadrant of the cell, off the letter
+        darkest.append(min(colour(0, 0, at[0] + dx, at[1] + dy).sum()
+                           for dx in np.linspace(-0.45, -0.15, 13)
+                           for dy in np.linspace(-0.45, -0.15, 13)))
+    weak = sum(np.array([1.0, 0.498, 0.055]))  # tab:orange, the best's colour
+    assert darkest[0] < 0.6 * weak and all(d > 0.95 * weak for d in darkest[1:]), darkest
+    assert "dotted: no method recovers the shape" in grid.fig.legends[0].get_title().get_text()
+
+
 def test_the_heat_maps_pool_each_method_and_motion_over_the_other_axes():
     from matplotlib import colormaps
     from matplotlib.colors import LogNorm

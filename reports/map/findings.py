@@ -318,7 +318,8 @@ def page(df: pd.DataFrame, table: pd.DataFrame, rel: float, floor: float,
         "interval), `min_effect`, "
         "`ml_ratio` and `verdict`. `map.html` has the winner maps (the best method over two "
         "axes at a time, small multiples over the others; lighter and hatched where "
-        "another method is equivalent, whose lower-case letters follow the best's), and "
+        "another method is equivalent, whose lower-case letters follow the best's; dotted "
+        "where no method recovers the shape), and "
         "heat maps of each method's `ml_ratio`, failure rate and share of grid points left "
         "`inconclusive`. `python -m reports map "
         "FOLDER` rebuilds both from the results of a run or sweep folder.\n",

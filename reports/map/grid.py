@@ -24,8 +24,9 @@ point and method (map.csv, COLUMNS):
 
 The pictures (map.html): the winner maps (the best method per grid point over two axes,
 small multiples over the others; lighter and hatched where another method is
-equivalent, the letters naming them), and heat maps of each method's ml_ratio, failure
-rate and share of grid points left inconclusive.
+equivalent, the letters naming them; dotted where no method recovers the shape), and
+heat maps of each method's ml_ratio, failure rate and share of grid points left
+inconclusive.
 """
 from __future__ import annotations
 
@@ -345,17 +346,22 @@ def _png(fig: Figure) -> bytes:
     return buf.getvalue()
 
 
-def _winners(table: pd.DataFrame) -> tuple[dict, dict]:
+def _winners(table: pd.DataFrame) -> tuple[dict, dict, set]:
     """({grid point's axes (AXES order): its best method}, {...: the methods equivalent
-    to the best})."""
-    best, equal = {}, {}
+    to the best}, {the points where no method recovers the shape: the best's interval
+    above UNRECOVERED})."""
+    best, equal, lost = {}, {}, set()
     keys = zip(*(table[a].tolist() for a in AXES))
-    for key, m, v in zip(keys, table["method"].tolist(), table["verdict"].tolist()):
+    low = table["ci_low"] if "ci_low" in table else pd.Series(np.nan, index=table.index)
+    for key, m, v, b in zip(keys, table["method"].tolist(), table["verdict"].tolist(),
+                            low.tolist()):
         if v == "best":
             best[key] = m
+            if b > UNRECOVERED:
+                lost.add(key)
         elif v == "equivalent":
             equal.setdefault(key, []).append(m)
-    return best, equal
+    return best, equal, lost
 
 
 def winner_figure(table: pd.DataFrame, x: str, y: str) -> Multiples:
@@ -365,7 +371,7 @@ def winner_figure(table: pd.DataFrame, x: str, y: str) -> Multiples:
 
     methods = list(dict.fromkeys(table["method"]))
     color = {m: np.array(to_rgb(COLORS[i % len(COLORS)])) for i, m in enumerate(methods)}
-    best, equal = _winners(table)
+    best, equal, lost = _winners(table)
     col, cols, row_axes, rows = _panels(table, x, y)
     xs, ys = _levels(table, x), _levels(table, y)
     fixed = {a: table[a].iloc[0] for a in AXES}  # (an axis of one level)
@@ -373,7 +379,7 @@ def winner_figure(table: pd.DataFrame, x: str, y: str) -> Multiples:
     grid = Multiples(len(rows), len(cols), len(xs), len(ys),
                      (cell_width(0.5, len(xs), titles), 0.32), (0.55, 0.6),
                      (0.75, 0.2, 1.05, 0.75), min_width=7.0)
-    centres, faces, letters, hatched, crossed = [], [], [], [], []
+    centres, faces, letters, hatched, crossed, dotted = [], [], [], [], [], []
     for (i, r), (j, c) in itertools.product(enumerate(rows), enumerate(cols)):
         x0, y0 = grid.origin(i, j)
         point = {**fixed, **({} if col is None else {col: c}), **dict(zip(row_axes, r))}
@@ -388,8 +394,11 @@ def winner_figure(table: pd.DataFrame, x: str, y: str) -> Multiples:
             letters.append(_letter(m) + "".join(_letter(e).lower() for e in equals))
             if equals:
                 hatched.append(at)
+            if key in lost:
+                dotted.append(at)
     grid.cells(centres, facecolors=faces, edgecolors="white", linewidths=0.5)
     grid.cells(hatched, facecolors="none", edgecolors="white", linewidths=0, hatch="//")
+    grid.cells(dotted, facecolors="none", edgecolors="black", linewidths=0, hatch="..")
     grid.cells(crossed, facecolors="white", edgecolors="0.5", linewidths=0, hatch="xx")
     grid.labels(centres, letters, 7)
     grid.frames(titles, [_tick(v) for v in xs], [_tick(v) for v in ys], x, y)
@@ -397,8 +406,10 @@ def winner_figure(table: pd.DataFrame, x: str, y: str) -> Multiples:
                     [f"{_letter(m)} {m}" for m in methods], loc="upper center",
                     ncols=min(len(methods), 3), fontsize=8,
                     title="the best method (its letter); lighter and hatched: others "
-                          "equivalent\n(their lower-case letters); crossed: every method "
-                          "failed", title_fontsize=8)
+                          "equivalent\n(their lower-case letters); dotted: no method "
+                          f"recovers the shape (the best's\n95% interval above "
+                          f"{UNRECOVERED:g} RMS radii); crossed: every method failed",
+                    title_fontsize=8)
     return grid
 
 
