@@ -244,7 +244,7 @@ def picture_table(best: dict, equivalent: dict) -> pd.DataFrame:
             verdict = ("failed" if k not in best else "best" if best[k] == m else
                        "equivalent" if m in equivalent.get(k, []) else "worse")
             rows.append({**point, "method": m, "trials": 8, "failed": 0, "ml_ratio": 2.0,
-                         "verdict": verdict})
+                         "ci_low": 0.1, "verdict": verdict})
     return pd.DataFrame(rows)
 
 

@@ -149,7 +149,7 @@ def _wins_text(table: pd.DataFrame) -> str:
                      f"above {grid_map.UNRECOVERED:g} (units of the object's RMS radius; "
                      f"{where}): there no model recovers the shape, and which one is `best` "
                      "says little. Where the best's 95% interval lies above it "
-                     f"({lost[grid_map.AXES[0]].size} pairs at "
+                     f"({len(lost)} pairs at "
                      f"{len(lost.drop_duplicates(list(grid_map.AXES)))} grid points), a "
                      "verdict still open is `unrecovered`, and the point gets no more trials.")
     return "\n".join(lines)

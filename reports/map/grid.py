@@ -352,9 +352,8 @@ def _winners(table: pd.DataFrame) -> tuple[dict, dict, set]:
     above UNRECOVERED})."""
     best, equal, lost = {}, {}, set()
     keys = zip(*(table[a].tolist() for a in AXES))
-    low = table["ci_low"] if "ci_low" in table else pd.Series(np.nan, index=table.index)
     for key, m, v, b in zip(keys, table["method"].tolist(), table["verdict"].tolist(),
-                            low.tolist()):
+                            table["ci_low"].tolist()):
         if v == "best":
             best[key] = m
             if b > UNRECOVERED:
