@@ -7,7 +7,6 @@ incomplete (bench.callbacks).
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
 import logging
 import pickle
@@ -31,6 +30,7 @@ from bench.kernel import MACHINE_FILE, cell_labels, label, machine, suite_cells
 from bench.looks import Looks, looks_of
 from bench.records import ResultsFile
 from bench.runner import run_cell
+from bench.shards import shard_work
 from bench.types import ConfigError, HarnessError
 
 if TYPE_CHECKING:
@@ -199,53 +199,6 @@ def check_cells(cells: list, overrides: list[str], suite: str) -> None:
                                              for reason, names in failing.items()))
 
 
-def data_groups(cells: list) -> list[list]:
-    """A suite's cells in groups that share their data: the same overrides but the method's
-    (`method=...`, `method.*`), so the same seeded sequences. Groups in the order they first
-    appear, each group's cells in the suite's order."""
-    groups: dict[tuple, list] = {}
-    for cell in cells:
-        groups.setdefault(data_key(cell), []).append(cell)
-    return list(groups.values())
-
-
-def data_key(cell: tuple) -> tuple:
-    """What decides a cell's data: its overrides but the method's."""
-    return tuple(o for o in cell[0] if o.lstrip("+~").split("=", 1)[0].split(".")[0]
-                 != "method")
-
-
-def shard_cells(cells: list, shards, shard) -> list[list]:
-    """The groups of cells (data_groups) that job `shard` of a suite split over `shards`
-    jobs runs, in the suite's order (all of them when `shard` is None): the groups ordered
-    by a digest of their overrides and dealt out in turn. A grid's groups dealt in the
-    suite's order would give a job the same values of its inner axes (every other group
-    of a grid whose last axis has 3 values: one shard of the default map had 7% more work
-    than the other); the digest's order shares them out like a random one, the same on
-    every run. A group stays in one job, which makes its sequences and their completion
-    once.
-
-    Raises ConfigError unless `shards` is an integer from 1 to the number of groups and
-    `shard` None or an integer in [0, shards).
-    """
-    def whole(x) -> bool:
-        return isinstance(x, int) and not isinstance(x, bool)
-
-    groups = data_groups(cells)
-    if not whole(shards) or not 1 <= shards <= len(groups):
-        raise ConfigError(f"suite.shards={shards!r} is not valid; valid: an integer from 1 "
-                          f"to {len(groups)} (the suite's datasets: a shard runs every method "
-                          "of a dataset)")
-    if shard is None:
-        return groups
-    if not whole(shard) or not 0 <= shard < shards:
-        raise ConfigError(f"suite.shard={shard!r} is not valid; valid: an integer from 0 to "
-                          f"{shards - 1} (suite.shards={shards})")
-    dealt = sorted(range(len(groups)), key=lambda k: (hashlib.blake2b(
-        "\n".join(data_key(groups[k][0])).encode(), digest_size=8).digest(), k))
-    return [groups[k] for k in sorted(dealt[shard::shards])]
-
-
 def write_outputs(out_dir: Path, full: bool = True) -> pd.DataFrame:
     """summary.md (with full=True also the plots and report.html) from the run's
     results.csv; print the summary table."""
@@ -305,13 +258,12 @@ def run_suite(cfg: DictConfig, out_dir: Path) -> int:
     base = [o for o in hc.overrides.task
             if o.split("=", 1)[0].lstrip("+~") not in ("suite", "method", "dataset")
             and not o.startswith("suite.")] + searchpath(list(hc.overrides.hydra))
-    shard = suite.get("shard")  # one job of a sharded suite: a shards-th of the datasets
-    groups = shard_cells(suite_cells(suite), suite.get("shards", 1), shard)
-    cells = [cell for group in groups for cell in group]
-    check_cells(cells, base, suite.get("name", ""))
+    shard = suite.get("shard")  # one job of a sharded suite: its share of the datasets
+    work = shard_work(suite)
+    check_cells(work.cells, base, suite.get("name", ""))
     not_run = {}  # cell labels -> why it did not run
     empty = _no_recorded_data(cfg.get("data_root"))
-    if empty and any(recorded for _, _, recorded in cells):
+    if empty and any(recorded for _, _, recorded in work.cells):
         if all(recorded for _, _, recorded in suite_cells(suite)):
             raise ConfigError(empty)
         log.warning("the recorded cells do not run: %s", empty)
@@ -325,8 +277,10 @@ def run_suite(cfg: DictConfig, out_dir: Path) -> int:
         if recorded and empty:
             not_run[(m, d)] = empty
             return []
-        log.info("[%d/%d] %s on %s%s", i, len(cells), m, d,
-                 f" (to {trials} trials)" if more else "")
+        taken = work.taken_from(cell)
+        log.info("[%d/%d] %s on %s%s%s", i, work.own, m, d,
+                 f" (to {trials} trials)" if more else "",
+                 "" if taken is None else f" (taken over from shard {taken})")
         try:
             return run_cell(configs(overrides + [f"trials={trials}"]
                                     + (["resume=true"] if more else [])),
@@ -340,11 +294,11 @@ def run_suite(cfg: DictConfig, out_dir: Path) -> int:
 
     try:
         if looks is None:
-            for i, cell in enumerate(cells, 1):
+            for i, cell in enumerate((c for group in work.groups for c in group), 1):
                 run(i, cell, cell[1])
         else:
             Looks(looks, results.path if cfg.resume else None).run_groups(
-                groups, run, lambda cell: cell_labels(cell[0]))
+                work.groups, run, lambda cell: cell_labels(cell[0]))
     finally:
         results.sync(force=True)
     ran = (out_dir / "results.csv").exists()

@@ -1,7 +1,7 @@
 """What the cells of a suite share, so that per-cell work is done once.
 
 A suite runs the cells of one dataset config one after another, one cell per method
-(bench.app.data_groups). Those cells see the same seeded trials, so each trial's sequence
+(bench.shards.data_groups). Those cells see the same seeded trials, so each trial's sequence
 and, for the methods that need complete tracks, its affine completion are the same for
 all of them: SuiteCache makes each once and hands every cell its own copy (a method may
 write into what it is given). It holds the trial data of one dataset at a time, and

@@ -28,8 +28,9 @@ from hydra.experimental.callback import Callback
 from hydra.types import RunMode
 from omegaconf import DictConfig
 
-from bench.app import shard_cells, unresolved
+from bench.app import unresolved
 from bench.kernel import cell_labels, suite_cells
+from bench.shards import claimed, shard_groups, sweep_shards
 from bench.types import ConfigError, HarnessError
 
 log = logging.getLogger(__name__)
@@ -42,34 +43,6 @@ POLL_SECONDS = 2.0
 
 # The config of the multirun running in this process (for launch_failure) and its start.
 _running: tuple[DictConfig, float] | None = None
-
-
-def sweep_shards(config: DictConfig) -> tuple[int, list[int]] | None:
-    """(suite.shards, the shards the sweep runs) for a multirun of a sharded suite, None for
-    any other multirun. Reads the sweep's overrides, so it needs no launcher.
-
-    Raises ConfigError when suite.shards or a swept suite.shard is not valid (see
-    bench.app.shard_cells).
-    """
-    if config.get("suite") is None:
-        return None
-    values = {"suite.shards": [config.suite.get("shards", 1)],
-              "suite.shard": [config.suite.get("shard")]}
-    for override in OverridesParser.create().parse_overrides(list(config.hydra.overrides.task)):
-        key = override.key_or_group.lstrip("+~")
-        if key in values:
-            values[key] = (list(override.sweep_iterator()) if override.is_sweep_override()
-                           else [override.value()])
-    if len(values["suite.shards"]) != 1:
-        raise ConfigError(f"suite.shards takes one value in a sweep, not "
-                          f"{','.join(map(str, values['suite.shards']))}; valid: one positive "
-                          "integer, with the shards swept as suite.shard")
-    (shards,) = values["suite.shards"]
-    cells = suite_cells(config.suite)
-    for shard in values["suite.shard"]:
-        shard_cells(cells, shards, shard)
-    run = [s for s in values["suite.shard"] if s is not None]
-    return (shards, run) if run else None
 
 
 def check_sweep(config: DictConfig) -> None:
@@ -119,12 +92,14 @@ def incomplete_message(config: DictConfig, sharding: tuple[int, list[int]] | Non
     shards = sharding[0] if sharding else None
     if missing:
         cells = suite_cells(config.suite)
+        claims = claimed(Path(config.hydra.sweep.dir))
         lines.append(f"incomplete: shard{'s' if len(missing) > 1 else ''} "
                      f"{', '.join(map(str, missing))} of suite.shards={shards} did not finish")
         for shard in missing:
-            names = [" on ".join(cell_labels(o)) for group in shard_cells(cells, shards, shard)
-                     for o, _, _ in group]
-            lines.append(f"  shard {shard}: {', '.join(names)}")
+            groups = shard_groups(cells, shards, shard, claims)
+            names = [" on ".join(cell_labels(o)) for group in groups for o, _, _ in group]
+            lines.append(f"  shard {shard}: {', '.join(names)}" if names else
+                         f"  shard {shard}: none of its cells (the other shards took them over)")
     else:
         lines.append("incomplete: some jobs of the sweep did not finish")
     lines.append(f"resume (computes only what is missing): {resume_command(config, shards)}")

@@ -1,10 +1,13 @@
 """A map's trials in looks: more trials only where a verdict is still open.
 
 A map suite with `looks: [16, 32, 64]` runs the cells of each grid point (a data group,
-bench.app.data_groups: every method and the bound, on the same seeded trials) with the
+bench.shards.data_groups: every method and the bound, on the same seeded trials) with the
 first look's number of trials. Where a method is still `inconclusive` against the best
-(reports.map.open_verdicts), every cell of that point runs on to the next look's number,
-and so on up to the last look. reports.map judges every look with intervals at LEVEL =
+and its interval, narrowed as the last look's number of trials would narrow it, could be
+settled (reports.map.grid.open_verdicts, could_settle), every cell of that point runs on
+to the next look's number, and so on up to the last look; an open verdict that even the
+last look could not settle stops the point where it is (a futility stop: it runs fewer
+trials, so it cannot add to the wrong verdicts). reports.map judges every look with intervals at LEVEL =
 1 - ALPHA / LOOKS, so the chance that a verdict is wrong (worse or equivalent where it is
 not) stays at most ALPHA whichever look a point stops at (docs/map.md). A look adds
 trials to those run before (trial k's draws depend only on the seed and k); a resumed
@@ -74,14 +77,14 @@ class Looks:
 
     def open(self, keys: list[tuple[str, str]], trials: int) -> int:
         """How many of the methods of cells `keys` (one grid point) are inconclusive on
-        their first `trials` trials."""
+        their first `trials` trials and could be settled by the last look."""
         from reports.map.grid import open_verdicts
 
         columns = [self.values[k] for k in keys if self.values.get(k) is not None]
         if not columns:
             return 0
         values = np.array([[c.get(k, np.nan) for c in columns] for k in range(trials)])
-        return open_verdicts(values)
+        return open_verdicts(values, self.looks[-1])
 
     def run_groups(self, groups: list[list], run, cell_keys) -> None:
         """Every group of cells, look by look: run(number, cell, trials, resume) runs a

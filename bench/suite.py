@@ -17,9 +17,10 @@ reports.map.grid), `grids` and `grid` (a block with `grid: true` sweeps the grid
 names among `grids`);
 and `shards` / `shard` to split the cells over the jobs of a multirun
 (`-m suite=nightly suite.shards=4 suite.shard=0,1,2,3`): job i runs the cells of a
-quarter of the datasets (dealt out in the order of a digest, bench.app.shard_cells), and
-the multirun's end (bench.callbacks) finishes the suite on the combined table, so a
-sharded nightly is checked and recorded once, by one process.
+quarter of the datasets (dealt out in the order of a digest, bench.shards.shard_cells),
+then takes over the datasets of the sweep's other jobs that none has begun
+(bench.shards.shard_work), and the multirun's end (bench.callbacks) finishes the suite on
+the combined table, so a sharded nightly is checked and recorded once, by one process.
 """
 from __future__ import annotations
 

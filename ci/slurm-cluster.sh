@@ -56,6 +56,9 @@ AccountingStoragePass=$dir/munge/munge.socket
 SelectType=select/cons_tres
 SelectTypeParameters=CR_Core
 ReturnToService=2
+# SIGKILL 2 s after a cancel's SIGTERM (default 30 s): submitit's jobs ignore SIGTERM, so a
+# cancelled job would otherwise finish the work it has left
+KillWait=2
 MpiDefault=none
 StateSaveLocation=$dir/state
 SlurmdSpoolDir=$dir/spool

@@ -97,7 +97,7 @@ def complete(tracks: np.ndarray, rank: int = 3, affine: bool = True, *,
     costs = np.array([f[2] for f in fits])
     U, m, cost, iterations, converged = fits[int(np.argmin(costs))]
     n_obs = mask.sum()
-    V = _solve_points(W, mask, U, m)
+    V = _solve_points(W, mask, U, m)[0]
     filled = np.where(mask > 0, W, U @ V.T + m[:, None])
     out = filled.reshape(M, 2, N).transpose(0, 2, 1).copy()
     rms = math.sqrt(cost / n_obs)
@@ -164,39 +164,46 @@ def _random_start(W, mask, rank, affine, rng):
 
 
 def _solve_points(W, mask, U, m):
-    """V (N, r): per point the least-squares coordinates on its observed rows."""
-    Ut = mask.T[:, :, None] * U[None]  # (N, 2M, r)
-    G = Ut.transpose(0, 2, 1) @ Ut
-    b = np.einsum("jkr,kj->jr", Ut, (W - m[:, None]) * mask)
-    return np.linalg.solve(G, b[..., None])[..., 0]
+    """V (N, r): per point the least-squares coordinates on its observed rows, and the
+    inverse Cholesky factors Ci (N, r, r) of the points' U_j^T U_j = (Ci^T Ci)^-1."""
+    rows, r = U.shape
+    G = (mask.T @ (U[:, :, None] * U[:, None, :]).reshape(rows, r * r)).reshape(-1, r, r)
+    Ci = np.linalg.inv(np.linalg.cholesky(G))
+    b = ((W - m[:, None]) * mask).T @ U  # (N, r): U_j^T (w_j - m0) on the observed rows
+    return np.einsum("jdc,jde,je->jc", Ci, Ci, b), Ci
 
 
 def _cost(W, mask, U, m):
     try:
-        V = _solve_points(W, mask, U, m)
+        V, Ci = _solve_points(W, mask, U, m)
     except np.linalg.LinAlgError:
         return math.inf, None
     R = mask * (W - m[:, None] - U @ V.T)
-    return float((R * R).sum()), (V, R)
+    return float((R * R).sum()), (V, R, Ci)
 
 
-def _normal_equations(mask, U, V, R, affine):
-    """Gauss-Newton matrix H and gradient g over the rows of [U m0] (row-major)."""
+def _normal_equations(mask, U, V, R, Ci, affine):
+    """Gauss-Newton matrix H and gradient g over the rows of [U m0] (row-major).
+
+    P_j = D_j - L_j L_j^T with D_j the diagonal mask of point j and L_j = U_j Ci_j^T, so
+    H = sum_j D_j (x) v_j v_j^T, block-diagonal over the rows, minus K K^T, the columns of
+    K being L_j[:, c] (x) v_j: one matrix product rather than a 2M x 2M projector a point.
+    """
     rows, r = U.shape
     Ve = np.hstack([V, np.ones((len(V), 1))]) if affine else V  # (N, q)
     q = Ve.shape[1]
-    H = np.zeros((rows, rows, q, q))
-    step = max(1, _CHUNK_FLOATS // (rows * rows))
+    H = np.zeros((rows, q, rows, q))
+    vv = (Ve[:, :, None] * Ve[:, None, :]).reshape(len(Ve), q * q)
+    H[np.arange(rows), :, np.arange(rows), :] = (mask @ vv).reshape(rows, q, q)
+    H = H.reshape(rows * q, rows * q)
+    L = (U @ Ci.transpose(0, 2, 1)).transpose(1, 2, 0) * mask[:, None, :]  # (2M, r, N)
+    VeT = Ve.T
+    step = max(1, _CHUNK_FLOATS // (rows * q * r))
     for s in range(0, len(V), step):
-        mk = mask.T[s:s + step]  # (n, 2M)
-        Ut = mk[:, :, None] * U[None]
-        Gi = np.linalg.inv(Ut.transpose(0, 2, 1) @ Ut)
-        P = mk[:, :, None] * np.eye(rows)[None] - Ut @ Gi @ Ut.transpose(0, 2, 1)
-        v = Ve[s:s + step]
-        vv = (v[:, :, None] * v[:, None, :]).reshape(len(v), q * q)
-        H += (P.reshape(len(v), rows * rows).T @ vv).reshape(rows, rows, q, q)
+        K = (L[:, None, :, s:s + step] * VeT[None, :, None, s:s + step]).reshape(rows * q, -1)
+        H -= K @ K.T
     g = -(R @ Ve)  # (2M, q)
-    return H.transpose(0, 2, 1, 3).reshape(rows * q, rows * q), g.reshape(-1)
+    return H, g.reshape(-1)
 
 
 def _damped_wiberg(W, mask, U, m, affine, max_iterations, tol):
@@ -206,13 +213,13 @@ def _damped_wiberg(W, mask, U, m, affine, max_iterations, tol):
     if parts is None:
         raise DegenerateError("completion: the observed entries of some point do not determine "
                               "its coordinates in the starting subspace (rank-deficient data)")
-    V, R = parts
+    V, R, Ci = parts
     lam, it = 1e-3, 0
     floor = 1e-24 * max(1.0, float((W * W * mask).sum()))
     converged = cost <= floor
     while it < max_iterations and not converged:
         it += 1
-        H, g = _normal_equations(mask, U, V, R, affine)
+        H, g = _normal_equations(mask, U, V, R, Ci, affine)
         scale = np.trace(H) / len(H) or 1.0  # damping relative to the curvature
         while True:
             step = np.linalg.solve(H + lam * scale * np.eye(len(H)), -g).reshape(rows, -1)
@@ -220,7 +227,7 @@ def _damped_wiberg(W, mask, U, m, affine, max_iterations, tol):
             new, parts = _cost(W, mask, Un, mn)
             if new < cost:
                 converged = cost - new <= tol * cost or new <= floor
-                U, m, cost, (V, R) = Un, mn, new, parts
+                U, m, cost, (V, R, Ci) = Un, mn, new, parts
                 lam = max(lam / 10, 1e-12)
                 break
             lam *= 10

@@ -8,7 +8,7 @@ import pytest
 from bench.looks import Looks, looks_of
 from bench.records import Record, ResultsFile
 from bench.types import ConfigError
-from reports.map.grid import ALPHA, decide, point_verdicts
+from reports.map.grid import ALPHA, could_settle, decide, point_verdicts
 
 LOOKS = [16, 32, 64]
 BEST = 0.1  # the best's mean error: a recovered shape (under reports.map.UNRECOVERED)
@@ -17,11 +17,12 @@ EFFECT = 0.05 * BEST + 0.0002  # the minimum effect against the best (reports.ma
 REPEATS = 300
 
 
-def draws(diff: float, rng: np.random.Generator, scale: float = 1.0) -> dict:
+def draws(diff: float, rng: np.random.Generator, scale: float = 1.0,
+          noise: float = NOISE) -> dict:
     """64 trials of the best `a` (mean BEST) and of `b`, b - a = diff + noise per trial;
     `scale` multiplies all of it."""
     a = BEST * (1.0 + 0.1 * rng.standard_normal(64))
-    return {"a": scale * a, "b": scale * (a + diff + NOISE * rng.standard_normal(64))}
+    return {"a": scale * a, "b": scale * (a + diff + noise * rng.standard_normal(64))}
 
 
 def run_point(values: dict) -> tuple[list[str], int]:
@@ -82,10 +83,40 @@ def test_more_trials_run_only_where_a_verdict_is_open_and_settle_most_of_them():
     runs = [run_point(d) for d in points]
     stops = [n for _, n in runs]
     assert set(stops) <= set(LOOKS) and stops.count(16) > 0 and max(stops) > 16
-    # a point stops early only when nothing is open there
+    # a point stops early only when nothing is open there (at this noise the last look
+    # could settle every open verdict: see the next test)
     assert all(v[1] != "inconclusive" for v, n in runs if n < LOOKS[-1])
     first = [point_verdicts(np.column_stack([d["a"][:16], d["b"][:16]]))[1] for d in points]
     assert sum(v[1] == "inconclusive" for v, _ in runs) < first.count("inconclusive")
+
+
+def test_a_point_that_the_last_look_could_not_settle_stops_early():
+    # four times the noise: at 64 trials the interval's half-width is about 4 x 0.0025 =
+    # 0.01, twice EFFECT, so not equivalent whatever its centre, and at 0.5 EFFECT its
+    # centre is not a half-width above 0: more trials would leave it open
+    rng = np.random.default_rng(17)
+    points = [draws(0.5 * EFFECT, rng, noise=4 * NOISE) for _ in range(100)]
+    runs = [run_point(d) for d in points]
+    stopped = [d for d, (v, n) in zip(points, runs) if n < LOOKS[-1] and other(v) ==
+               "inconclusive"]  # stopped with a verdict open
+    assert len(stopped) >= 75, len(stopped)
+    # what the stop costs: the points it stopped that 64 trials would have settled
+    settled = [other(point_verdicts(np.column_stack([d["a"], d["b"]]))) != "inconclusive"
+               for d in stopped]
+    assert sum(settled) <= 0.1 * len(stopped), sum(settled)
+
+
+def test_could_settle_asks_whether_the_narrowed_interval_could_be_decided():
+    e = 0.01  # 16 trials narrowed to 64: the half-width halves
+    assert could_settle(-0.01, 0.03, e, 16, 64)  # half-width 0.01: equivalence within reach
+    assert not could_settle(-0.03, 0.05, e, 16, 64)  # half 0.02 > e, centre - half < 0
+    assert could_settle(-0.01, 0.09, e, 16, 64)  # half 0.025, centre 0.04: above 0
+    assert could_settle(-0.2, np.inf, e, 16, 64)  # failures on one side: may yet be worse
+
+
+def other(verdicts: list[str]) -> str:
+    """The verdict of the method that is not `best` of a two-method point."""
+    return next(v for v in verdicts if v != "best")
 
 
 def test_a_point_where_no_method_recovers_the_shape_gets_no_more_trials():

@@ -11,7 +11,8 @@ import pandas as pd
 
 from bench import cache as cache_module
 from bench import records, runner
-from bench.app import compose_method, data_groups, shard_cells
+from bench.app import compose_method
+from bench.shards import data_groups, shard_cells
 from bench.cache import SuiteCache
 from bench.records import TIMINGS, ResultsFile
 from bench.runner import run_cell

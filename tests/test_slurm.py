@@ -6,10 +6,12 @@ import os
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pandas as pd
 import pytest
 from conftest import SMALL_MAP
+from bench.shards import claimed
 from helpers import bench, table
 from needs import need, slurm_missing
 from test_sweeps import combined, resume_words, sharded_suite
@@ -71,9 +73,21 @@ def running_task(name: str, task: int, within: float = 60.0) -> str:
     raise AssertionError(f"task {task} of {name} did not start within {within} s")
 
 
+def claimed_by(out: Path, shard: int, within: float = 60.0) -> None:
+    """Wait until `shard` has claimed a dataset of the sweep below `out` (bench.shards)."""
+    end = time.monotonic() + within
+    while time.monotonic() < end:
+        if shard in claimed(next(out.glob("sweeps/*"), out)).values():
+            return
+        time.sleep(0.1)
+    raise AssertionError(f"shard {shard} claimed nothing within {within} s")
+
+
 def test_a_cancelled_job_gives_the_incomplete_status_and_a_resume_completes_it(slurm,
                                                                                tmp_path):
-    suite = sharded_suite(tmp_path)
+    # enough trials that shard 1 still runs its dataset when cancelled, and that shard 0,
+    # busy with its own, cannot have taken it over first (bench.shards)
+    suite = [*sharded_suite(tmp_path), "suite.trials=2000"]
     name = f"affine-bench-test-{os.getpid()}"
     sweep = subprocess.Popen(
         [sys.executable, "-m", "bench", "-m", *suite, "suite.shards=2", "suite.shard=range(2)",
@@ -82,6 +96,7 @@ def test_a_cancelled_job_gives_the_incomplete_status_and_a_resume_completes_it(s
         stderr=subprocess.PIPE, text=True)
     try:
         job = running_task(name, 1)
+        claimed_by(tmp_path / "out", 1)
         assert run("scancel", job).returncode == 0
         cancelled = time.monotonic()
         out, err = sweep.communicate(timeout=300)

@@ -6,6 +6,8 @@ import sys
 import pandas as pd
 import pytest
 
+from bench.callbacks import SHARD_DONE
+from bench.shards import claimed
 from helpers import bench, fake_clock, table
 
 pytestmark = pytest.mark.slow
@@ -139,7 +141,7 @@ def test_a_sweep_missing_a_shard_exits_3_and_its_resume_completes_the_table(tmp_
     suite = sharded_suite(tmp_path)
     r = bench(tmp_path, "-m", *suite, "suite.shards=2", "suite.shard=range(1)")
     assert r.returncode == 3, r.stderr[-3000:]
-    # the shards' datasets, dealt out by bench.app.shard_cells: christy, then approach
+    # the shards' datasets, dealt out by bench.shards.shard_cells: christy, then approach
     assert "incomplete: shard 1 of suite.shards=2 did not finish\n" \
            "  shard 1: weak on approach, para on approach\n" in r.stderr
     assert "Traceback" not in r.stderr
@@ -154,6 +156,25 @@ def test_a_sweep_missing_a_shard_exits_3_and_its_resume_completes_the_table(tmp_
     assert r.returncode == 0, r.stderr[-3000:]
     (tmp_path / "whole").mkdir()
     r = bench(tmp_path / "whole", *suite)  # the same suite in one job
+    assert r.returncode == 0, r.stderr[-3000:]
+    (run,) = (tmp_path / "whole" / "out" / "runs").iterdir()
+    pd.testing.assert_frame_equal(combined(tmp_path), table(run / "results.csv"))
+
+
+def test_the_shards_of_a_sweep_share_its_work(tmp_path):
+    """The basic launcher runs a sweep's jobs one after the other: the first shard runs its
+    own dataset, then takes the second shard's over, and the second finds nothing left."""
+    suite = sharded_suite(tmp_path)
+    r = bench(tmp_path, "-m", *suite, "suite.shards=2", "suite.shard=range(2)")
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "para on approach (taken over from shard 1)" in r.stdout + r.stderr
+    (sweep,) = (tmp_path / "out" / "sweeps").iterdir()
+    assert sorted(claimed(sweep).values()) == [0, 0]
+    (first,) = [p.parent for p in sweep.glob("*/results.csv")]  # one job made rows
+    assert sorted(set(table(first / "results.csv").dataset)) == ["approach", "christy"]
+    assert len(list(sweep.glob(f"*/{SHARD_DONE}"))) == 2  # both jobs ended well
+    (tmp_path / "whole").mkdir()
+    r = bench(tmp_path / "whole", *suite)
     assert r.returncode == 0, r.stderr[-3000:]
     (run,) = (tmp_path / "whole" / "out" / "runs").iterdir()
     pd.testing.assert_frame_equal(combined(tmp_path), table(run / "results.csv"))

@@ -20,7 +20,8 @@ point and method (map.csv, COLUMNS):
   shape; `unrecovered` instead of `inconclusive` where no method recovers the shape (the
   best's 95% interval of its mean above UNRECOVERED: which method is best there says
   little, and no number of trials changes that). A map run adds trials to a grid point
-  while a verdict there is open (bench.looks, open_verdicts).
+  while a verdict there is open and could be settled by its last look (bench.looks,
+  open_verdicts).
 
 The pictures (map.html): the winner maps (the best method per grid point over two axes,
 small multiples over the others; lighter and hatched where another method is
@@ -34,6 +35,7 @@ import base64
 import io
 import itertools
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -224,18 +226,25 @@ def point_verdicts(values: np.ndarray, rel: float = RELATIVE, floor: float = FLO
                    resamples: int = stats.RESAMPLES, seed: int = stats.SEED) -> list[str]:
     """The verdict of each method of one grid point, as map_table gives it: values
     (trials, methods) of METRIC, inf for a failed trial, NaN where a method has no trial."""
+    return [r["verdict"] for r in _verdict_rows(values, rel, floor, resamples, seed)]
+
+
+def _verdict_rows(values: np.ndarray, rel: float, floor: float, resamples: int,
+                  seed: int) -> list[dict]:
+    """point_verdicts' rows: each method's verdict, and for those judged against the best
+    their interval (diff_low, diff_high) and minimum effect."""
     rows, _, against = _point(values, list(range(values.shape[1])),
                               np.full(len(values), np.nan), rel, floor)
     found = differences([d for _, d in against], [r["min_effect"] for r, _ in against],
                         resamples, seed)
     for (r, _), d in zip(against, found):
-        r["verdict"] = d["verdict"]
+        r.update(verdict=d["verdict"], diff_low=d["diff_low"], diff_high=d["diff_high"])
     best = next((j for j, r in enumerate(rows) if r["verdict"] == "best"), None)
     low = (np.nan if best is None else
            _intervals([stats.parts(values[~np.isnan(values[:, best]), best])], resamples,
                       seed, 0.95)[0][0])
     settle(rows, low)
-    return [r["verdict"] for r in rows]
+    return rows
 
 
 def settle(rows: list[dict], best_low: float) -> None:
@@ -247,10 +256,28 @@ def settle(rows: list[dict], best_low: float) -> None:
             r["verdict"] = "unrecovered" if best_low > UNRECOVERED else "inconclusive"
 
 
-def open_verdicts(values: np.ndarray, rel: float = RELATIVE, floor: float = FLOOR) -> int:
+def could_settle(low: float, high: float, min_effect: float, trials: int, last: int) -> bool:
+    """Whether an open interval [low, high] of `trials` paired trials may be settled at
+    `last` trials. Narrowed about its centre as the interval of a mean narrows (by
+    sqrt(trials / last)), it could be `equivalent` when its half-width is then at most the
+    minimum effect (the centre moves with more trials), or `worse` when it then lies above
+    0; neither, and it stays open. An interval with an infinite end (failures on one side)
+    could: more trials may move its other end past 0."""
+    if not (np.isfinite(low) and np.isfinite(high)):
+        return True
+    centre, half = (low + high) / 2, (high - low) / 2 * math.sqrt(trials / last)
+    return half <= min_effect or centre - half > 0
+
+
+def open_verdicts(values: np.ndarray, last: int | None = None, rel: float = RELATIVE,
+                  floor: float = FLOOR) -> int:
     """How many methods of one grid point are `inconclusive` (point_verdicts; not
-    `unrecovered`: more trials would not make a shape)."""
-    return point_verdicts(values, rel, floor).count("inconclusive")
+    `unrecovered`: more trials would not make a shape) and, with `last` (the most trials
+    the point may get), could still be settled by then (could_settle)."""
+    return sum(r["verdict"] == "inconclusive" and (
+        last is None or could_settle(r["diff_low"], r["diff_high"], r["min_effect"],
+                                     len(values), last))
+        for r in _verdict_rows(values, rel, floor, stats.RESAMPLES, stats.SEED))
 
 
 def point_values(df: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame, pd.Series]:
