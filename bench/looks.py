@@ -30,11 +30,11 @@ METRIC = "shape_rms_mirror"
 def looks_of(suite) -> list[int] | None:
     """The suite's looks (increasing numbers of trials), None when it has none; ConfigError
     when they are not up to reports.map.LOOKS increasing integers of at least 2."""
-    from reports.map.grid import LOOKS
-
     looks = suite.get("looks")
     if looks is None:
         return None
+    from reports.map.grid import LOOKS  # only for a map: it imports matplotlib
+
     looks = list(looks)
     if (not looks or len(looks) > LOOKS or sorted(set(looks)) != looks
             or not all(isinstance(n, int) and not isinstance(n, bool) and n >= 2

@@ -340,6 +340,20 @@ def children_cpu() -> float:
     return usage.ru_utime + usage.ru_stime
 
 
+def reference_ms(seconds: float = 0.5) -> float:
+    """The median time of bench.runner's reference call (a small factorization) over
+    `seconds`, in ms: the machine's speed at the time, beside a suite's wall (this
+    machine's speed drifts by more than half between quiet spells)."""
+    from bench.runner import _reference
+
+    times, end = [], time.perf_counter() + seconds
+    while time.perf_counter() < end:
+        t0 = time.perf_counter()
+        _reference()
+        times.append(time.perf_counter() - t0)
+    return 1e3 * statistics.median(times)
+
+
 def suite_run(name: str, folder: Path, shards: int = 1, extra: list[str] = ()) -> dict:
     """`python -m bench suite=NAME` (suite_command) into `folder`: its wall; the CPU seconds
     of all its processes (the command, its shards, the report process); its cells; the sum
@@ -351,10 +365,12 @@ def suite_run(name: str, folder: Path, shards: int = 1, extra: list[str] = ()) -
     from reports.results import load_results
 
     run = folder / f"suite-{name}"
+    speed = reference_ms()
     cpu, t0 = children_cpu(), time.perf_counter()
     r = subprocess.run(suite_command(name, run, shards, list(extra)), capture_output=True,
                        text=True)
     seconds, cpu = time.perf_counter() - t0, children_cpu() - cpu
+    speed = (speed, reference_ms())
     if r.returncode not in (0, 1):  # 1: a regression, still a timed run
         lines = r.stderr.strip().splitlines() or [f"exit status {r.returncode}"]
         raise RuntimeError(f"suite={name}: {lines[-1]}")
@@ -368,7 +384,7 @@ def suite_run(name: str, folder: Path, shards: int = 1, extra: list[str] = ()) -
     return {"suite": " ".join([name, *extra]), "shards": shards, "wall": seconds, "cpu": cpu,
             "methods": float(df["seconds"].sum()), "prepare": float(df["prepare_seconds"].sum()),
             "cells": int(df.groupby(["method", "dataset"]).ngroups), "trials": len(df),
-            "status": r.returncode, "report": report}
+            "status": r.returncode, "report": report, "speed": speed}
 
 
 def measure_size(size, names, repeats, svd_max, colmap_max, rng, cold_trials=0,
@@ -556,14 +572,18 @@ def markdown(res: Result, sizes, small, large, command: str, cold_trials: int) -
         lines += ["", "A suite's overhead: the CPU seconds of all its processes (the command, "
                   "its shards, the report process) over the sum of its methods' `seconds` and "
                   "the harness's `prepare_seconds` (results.csv); load average "
-                  f"{res.load[0]:.2f} at the start, {res.load[1]:.2f} at the end.", "",
+                  f"{res.load[0]:.2f} at the start, {res.load[1]:.2f} at the end; the "
+                  "machine's speed as the median time of bench.runner's reference call "
+                  "just before and after the suite.", "",
                   "| suite | processes | cells | trials | wall s | CPU s | methods s | "
-                  "preparation s | CPU / (methods + preparation) | report again s | exit |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|"]
+                  "preparation s | CPU / (methods + preparation) | report again s | "
+                  "reference call ms (before, after) | exit |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|"]
         lines += [f"| {r['suite']} | {r['shards']} | {r['cells']} | {r['trials']} | "
                   f"{r['wall']:.3g} | {r['cpu']:.3g} | {r['methods']:.3g} | "
                   f"{r['prepare']:.3g} | {overhead(r):.3g} | {r['report']:.3g} | "
-                  f"{r['status']} |" for r in res.suites]
+                  f"{r['speed'][0]:.3g}, {r['speed'][1]:.3g} | {r['status']} |"
+                  for r in res.suites]
     found = targets(res, small, large)
     if found:
         lines += ["", "| target | measured | limit | met |", "|---|---|---|---|"]

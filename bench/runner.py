@@ -144,8 +144,10 @@ def _reference() -> None:
     (u[:, :3] * s[:3]) @ vt[:3]
 
 
-#: The reference after a trial lasts this share of the trial's time (at least two calls).
-REF_SHARE = 0.1
+#: The reference after a trial lasts this share of the trial's time (at least two calls):
+#: under a load average of 3 to 5 on 2 cores, COLMAP's time ratio spread as little over
+#: runs with a twentieth as with a tenth (docs/performance.md), at half the cost.
+REF_SHARE = 0.05
 
 
 def reference_seconds(seconds: float, share: float = REF_SHARE) -> float:
@@ -153,7 +155,7 @@ def reference_seconds(seconds: float, share: float = REF_SHARE) -> float:
     over a block of calls lasting `share` of a trial of `seconds` (at least two calls): the
     yardstick that turns a method's time into a ratio that does not depend on the machine.
     Timed right after each trial and in proportion to it, so that it samples the load that
-    a long trial met over a long enough stretch (a trial of 0.5 s gets 0.1 s), at a bounded
+    a long trial met over a long enough stretch (a trial of 0.5 s gets 25 ms), at a bounded
     share of the methods' time."""
     calls, t0 = 0, time.perf_counter()
     least = share * seconds

@@ -32,7 +32,6 @@ from pathlib import Path
 
 import numpy as np
 import pycolmap
-from scipy.spatial import cKDTree
 
 from bench.types import DegenerateError, InputError, Sequence, perspective_projection
 from methods import colmap_db
@@ -70,6 +69,8 @@ def entry_keypoints(tracks: np.ndarray, keypoints: list[np.ndarray]
     (several keypoints may share a place: SIFT gives one per orientation), as lists
     [m][n]; and the shift tracks - keypoints found (SHIFTS). InputError when fewer than
     MIN_FOUND of the entries are keypoints under every shift."""
+    from scipy.spatial import cKDTree  # here: 0.1 s of imports that only images need
+
     observed = np.isfinite(tracks[..., 0])
     trees = [cKDTree(k) for k in keypoints]
     best = None

@@ -314,3 +314,19 @@ def test_command_line_after_an_ad_hoc_run_says_what_the_store_holds(tmp_path, ca
             "results and 80 trials, from 2026-12-01 to 2026-12-01.") in out
     assert "No run checked against a baseline yet" in out
     assert "No checked runs in the store." not in out
+
+
+def test_runs_with_the_same_trials_are_compared_as_arrays_as_the_pairing_would():
+    # one cell over five runs: unchanged, a moved value and a changed status, then fewer
+    # trials (paired by the table), then the same trials in another order
+    base = pd.DataFrame({"trial": range(4), "seed": range(10, 14), "status": ["ok"] * 4,
+                         "value": [0.1, 0.2, 0.3, 0.4]})
+    moved = base.assign(value=[0.1, 0.25, 0.3, 0.4], status=["ok", "ok", "ok", "failed"])
+    runs = [base, base, moved, moved.iloc[:3], moved.iloc[[2, 0, 1]]]
+    cell = pd.concat([r.assign(run=k + 1) for k, r in enumerate(runs)], ignore_index=True)
+    found = history._cell_changes(cell)
+    pairwise = [(k + 1, k, history._change(runs[k - 1], runs[k]))
+                for k in range(1, len(runs))]
+    assert found == [(r, p, c) for r, p, c in pairwise if c]
+    assert [r for r, _, _ in found] == [3, 4]  # run 5 is run 4's trials reordered
+    assert found[0][2]["changed"] == 2 and found[0][2]["note"] == "1 trials changed status"

@@ -18,7 +18,8 @@ from bench.records import TIMINGS, ResultsFile
 from bench.runner import run_cell
 from bench.types import ConfigError, Sequence
 from methods.completion import Completion
-from reports.pages.plots import swept_parameters, write_plots
+from matplotlib.figure import Figure
+from reports.pages.plots import log_axis, swept_parameters, write_plots
 from reports.testing import Cell, synthetic_results
 
 
@@ -32,7 +33,7 @@ def test_the_reference_lasts_a_share_of_the_trial(monkeypatch):
     monkeypatch.setattr(runner.time, "perf_counter", lambda: clock["t"])
     monkeypatch.setattr(runner, "_reference", reference)
     assert runner.reference_seconds(0.5) == pytest.approx(0.001)
-    assert clock["calls"] == 50  # REF_SHARE 0.1 of a 0.5 s trial, not a 20 ms cap
+    assert clock["calls"] == 25  # REF_SHARE 0.05 of a 0.5 s trial, not a 20 ms cap
     clock["calls"] = 0
     assert runner.reference_seconds(1e-5) == pytest.approx(0.001)
     assert clock["calls"] == 2  # a trial shorter than two calls still gets two
@@ -99,6 +100,19 @@ def test_sweep_plots_are_for_parameters_swept_within_a_config(tmp_path):
     assert swept_parameters(df) == ["dataset.noise"]
     titles = [p.title for p in write_plots(df, tmp_path)]
     assert titles[-1] == "error against dataset.noise" and len(titles) == 4
+
+
+def test_a_log_axis_is_labelled_with_plain_numbers_without_mathtext():
+    fig = Figure()
+    ax = fig.subplots()
+    ax.plot([1, 2], [0.03, 0.6])
+    log_axis(ax, "y")
+    fig.canvas.draw()
+    labels = [t.get_text() for t in ax.get_yticklabels(minor=False)
+              + ax.get_yticklabels(minor=True) if t.get_text()]
+    assert "0.1" in labels and all("$" not in t for t in labels), labels
+    assert all(float(t) > 0 for t in labels)  # plain numbers, each a tick's value
+    assert ax.get_yscale() == "log"
 
 
 def test_many_datasets_are_pooled_per_config(tmp_path):

@@ -108,3 +108,6 @@ def test_a_suites_overhead_counts_the_cpu_of_all_its_processes(tmp_path):
     assert cpu >= 8 * BURN and methods >= 8 * BURN and prepare > 0
     assert float(row["CPU / (methods + preparation)"]) == pytest.approx(
         cpu / (methods + prepare), rel=0.01)
+    # the machine's speed beside the wall: the reference call's median, before and after
+    speed = [float(v) for v in row["reference call ms (before, after)"].split(",")]
+    assert len(speed) == 2 and all(0.001 < v < 100 for v in speed), speed

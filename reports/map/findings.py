@@ -30,10 +30,12 @@ def _open(table: pd.DataFrame) -> str:
     failing = ~np.isfinite(rows["diff_high"])
     busy = rows[~failing].groupby(["noise", "missing"]).size().sort_values(ascending=False)
     where = ", ".join(f"noise {n:g} with missing {m:g}: {k}" for (n, m), k in busy.head(2).items())
+    early = int((rows.loc[~failing, "trials"] < rows["trials"].max()).sum())
     return (f"Of the {len(rows)} pairs left `inconclusive`, in {int(failing.sum())} some "
             "trials failed on one side only, so the interval has an infinite end and reaches "
             f"below 0; the other {int((~failing).sum())} have intervals still wider than the "
-            f"minimum effect after 64 trials ({where or 'none'}).")
+            f"minimum effect ({where or 'none'}), {early} of them at points that stopped "
+            "before the last look because it could not settle them.")
 
 
 def versus(df: pd.DataFrame, a: str, b: str, rel: float, floor: float) -> pd.DataFrame:
@@ -247,7 +249,13 @@ def page(df: pd.DataFrame, table: pd.DataFrame, rel: float, floor: float,
         "## How many trials\n",
         "A grid point runs its methods and the bound on 16 paired trials; where a method is "
         "still `inconclusive` against the best, all of them run on to 32 trials, and from "
-        "there to 64 (`looks: [16, 32, 64]` in `bench/conf/suite/map.yaml`, `bench/looks.py`). "
+        "there to 64 (`looks: [16, 32, 64]` in `bench/conf/suite/map.yaml`, `bench/looks.py`), "
+        "unless no verdict open there could be settled by 64 trials: narrowed as 64 trials "
+        "would narrow it (its half-width times the square root of its trials over 64), "
+        "every open interval would still be wider than the minimum effect on either side "
+        "of its centre, so never `equivalent`, and reach 0 from its centre, so not `worse` "
+        "(a futility stop, `could_settle` in `reports/map/grid.py`; an interval with an "
+        "infinite end, from failures on one side, always runs on). "
         "The verdicts of every look use intervals at "
         f"1 - {grid_map.ALPHA:g} / {grid_map.LOOKS} = {grid_map.LEVEL:.1%}, each the "
         "expanded percentile interval (Hesterberg 2015: the plain percentile interval of 16 "
@@ -260,7 +268,13 @@ def page(df: pd.DataFrame, table: pd.DataFrame, rel: float, floor: float,
         "within that rate: 5.0% `worse` at no difference (the best being the one of two "
         "equal methods that looked better), 0.7% `equivalent` at 1.2 minimum effects and "
         "none at 2; at half a minimum effect, the slowest to settle, 2% of the points "
-        "stay `inconclusive` after 64 trials. "
+        "stay `inconclusive` after 64 trials. A futility stop runs fewer trials, so it adds "
+        "no wrong verdict; what it costs is verdicts that more trials would have settled: "
+        "with four times that noise, where 64 trials cannot settle most points, it stopped "
+        "87 of 100 points early with the verdict open, of which 4 would have been `worse` "
+        "after 64 trials. On the default grid it saves a sixth of the trials: the trials of "
+        "a run without it (29,456 a method) judged with it stop 128 grid points early and "
+        "leave 380 pairs `inconclusive` instead of 328. "
         + _open(table) + "\n",
         "## Where each model wins\n",
         "Grid points per method and verdict, and the method's median and 90th-percentile "

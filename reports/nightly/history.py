@@ -38,7 +38,8 @@ from reports.nightly.regression import (ALL_DATASETS, TIME_RATIO, VERDICT_COLUMN
                                 trial_table)
 from reports.results import SCORED
 from reports.tables import formatted, summary_table
-from reports.verdicts import ROUNDING, any_regressed, equal_to_rounding, failed, pair_trials
+from reports.verdicts import (ROUNDING, TRIAL_KEY, any_regressed, equal_to_rounding, failed,
+                              pair_trials)
 
 log = logging.getLogger(__name__)
 
@@ -302,14 +303,10 @@ def change_points(hist: History, k: int = K) -> pd.DataFrame:
         ids = list(ids)
         trials = hist.trials[hist.trials["run"].isin(ids)]
         for (method, dataset), cell in trials.groupby(["method", "dataset"], sort=False):
-            prev = None
-            for run, now in cell.groupby("run", sort=True):
-                change = None if prev is None else _change(prev[1], now)
-                if change:
-                    rows.append(dict(method=method, dataset=dataset, metric=_metric(
-                        hist, run, method, dataset), series=series, run=run,
-                        previous=prev[0], **change))
-                prev = (run, now)
+            for run, previous, change in _cell_changes(cell):
+                rows.append(dict(method=method, dataset=dataset, metric=_metric(
+                    hist, run, method, dataset), series=series, run=run,
+                    previous=previous, **change))
         rows += _speed_steps(hist, ids, series, k)
     table = pd.DataFrame(rows, columns=[c for c in CHANGE_COLUMNS if c not in (
         "since", "commit", "culprit")] if rows else CHANGE_COLUMNS)
@@ -351,15 +348,17 @@ def _speed_steps(hist: History, ids: list[int], series: str, k: int) -> list[dic
     v = hist.verdicts
     limits = v[v["metric"] == TIME_RATIO].set_index(["run", "method"])["threshold"]
     for method, mine in cells.groupby("method", sort=False):
-        runs = [r for r in ids if r in set(mine["run"])]
+        by_run = dict(tuple(mine.groupby("run", sort=False)))  # each run's rows, split once
+        runs = [r for r in ids if r in by_run]
         start = 0
         for i, run in enumerate(runs[1:], 1):
             before = runs[max(start, i - k):i]
             limit = limits.get((run, method), np.nan)
             speed = (dict(speed=limit, speed_long=limit) if pd.notna(limit) else
                      dict(speed=regression.SPEED, speed_long=regression.SPEED_LONG))
-            now = mine[mine["run"] == run][["method", "dataset", "timed", TIME_RATIO]]
-            [row] = speed_rows(now, SpeedReference(reference_ratios(mine, before), ""),
+            now = by_run[run][["method", "dataset", "timed", TIME_RATIO]]
+            earlier = pd.concat([by_run[r] for r in before])
+            [row] = speed_rows(now, SpeedReference(reference_ratios(earlier, before), ""),
                                resamples=200, seed=0, **speed)
             if row["verdict"] in ("regressed", "improved"):
                 start = i
@@ -376,11 +375,43 @@ def movement(a: pd.DataFrame, b: pd.DataFrame) -> np.ndarray:
     """How far each trial of one cell moved from run a to run b (rows of the same trials
     and seeds, in the same order; columns status, value): inf for a change of status or of
     having a value, |b - a| where both are scored and differ beyond rounding, else 0."""
-    status_a, status_b = a["status"].to_numpy(), b["status"].to_numpy()
-    va, vb = a["value"].to_numpy(np.float64), b["value"].to_numpy(np.float64)
+    return _moved(*_arrays(a), *_arrays(b))
+
+
+def _arrays(rows: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
+    return rows["status"].to_numpy(), rows["value"].to_numpy(np.float64)
+
+
+def _moved(status_a, va, status_b, vb) -> np.ndarray:
+    """movement on arrays of statuses and values (any shape, a and b alike)."""
     scored = np.isin(status_a, SCORED) & np.isin(status_b, SCORED) & ~np.isnan(va + vb)
     out = np.where(scored & ~equal_to_rounding(va, vb), np.abs(vb - va), 0.0)
     out[(status_a != status_b) | (np.isnan(va) != np.isnan(vb))] = np.inf
+    return out
+
+
+def _cell_changes(cell: pd.DataFrame) -> list[tuple[int, int, dict]]:
+    """(run, the run before it, how its trials moved: _change) for every run of one cell's
+    trials (rows of several runs) that differs from the run before. Two runs with the same
+    trials in the same order (the runs of a suite) are compared on arrays, without pairing
+    the tables: the page is rebuilt after every nightly from the whole history."""
+    cell = cell.sort_values("run", kind="stable")
+    runs, first, counts = np.unique(cell["run"].to_numpy(), return_index=True,
+                                    return_counts=True)
+    keys = [cell[k].to_numpy() for k in TRIAL_KEY]
+    status, value = _arrays(cell)
+    out = []
+    for i in range(1, len(runs)):
+        a = slice(first[i - 1], first[i - 1] + counts[i - 1])
+        b = slice(first[i], first[i] + counts[i])
+        if counts[i] == counts[i - 1] and all((k[a] == k[b]).all() for k in keys):
+            moved = _moved(status[a], value[a], status[b], value[b]) > 0
+            change = (_summary(status[a], value[a], status[b], value[b], moved)
+                      if moved.any() else None)
+        else:
+            change = _change(cell.iloc[a], cell.iloc[b])
+        if change:
+            out.append((int(runs[i]), int(runs[i - 1]), change))
     return out
 
 
@@ -393,10 +424,11 @@ def _change(a: pd.DataFrame, b: pd.DataFrame) -> dict | None:
     a, b = (p[[f"status_{s}", f"value_{s}"]].set_axis(["status", "value"], axis=1)
             for s in "ab")
     changed = movement(a, b) > 0
-    if not changed.any():
-        return None
-    status_a, status_b = a["status"].to_numpy(), b["status"].to_numpy()
-    va, vb = a["value"].to_numpy(np.float64), b["value"].to_numpy(np.float64)
+    return _summary(*_arrays(a), *_arrays(b), changed) if changed.any() else None
+
+
+def _summary(status_a, va, status_b, vb, changed) -> dict:
+    """_change's answer for one pair of runs' trials (arrays) of which `changed` moved."""
     scored = np.isin(status_a, SCORED) & np.isin(status_b, SCORED) & ~np.isnan(va + vb)
     d = (vb - va)[scored]
     diff = float(d.mean()) if len(d) else np.nan

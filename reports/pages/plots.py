@@ -24,6 +24,7 @@ from typing import NamedTuple
 import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
+from matplotlib.ticker import LogFormatter
 
 from reports import stats
 from reports.results import errors, metric_for
@@ -122,6 +123,23 @@ def _margins(fig: Figure, left: float = 0.75, right: float = 0.2, top: float = 0
                         bottom=bottom / height)
 
 
+class PlainLog(LogFormatter):
+    """A log axis's labels as plain numbers (0.03, 0.1, 2) where LogFormatter puts one: the
+    default form, 10^-2 in mathtext, is parsed anew for every figure, a quarter of the
+    drawing of a plot with a log axis."""
+
+    def __call__(self, x, pos=None):
+        return f"{x:g}" if super().__call__(x, pos) else ""
+
+
+def log_axis(ax, which: str) -> None:
+    """Make the x or y axis of `ax` logarithmic, labelled by PlainLog."""
+    getattr(ax, f"set_{which}scale")("log")
+    axis = getattr(ax, f"{which}axis")
+    axis.set_major_formatter(PlainLog())
+    axis.set_minor_formatter(PlainLog(labelOnlyBase=False))
+
+
 def _log_scale(values: np.ndarray) -> bool:
     v = values[np.isfinite(values)]
     return v.size > 1 and v.min() > 0 and v.max() / v.min() > LOG_RATIO
@@ -152,7 +170,7 @@ def distribution_plot(rows: pd.DataFrame, metric: str, title: str, path: Path) -
     ax.set_ylabel(metric)
     ax.set_title(title, fontsize=10)
     if everything and _log_scale(np.concatenate(everything)):
-        ax.set_yscale("log")
+        log_axis(ax, "y")
     ax.grid(axis="y", alpha=0.3)
     longest = max((len(label.split("\n")[0]) for label in labels), default=0)
     _margins(fig, left=0.95, bottom=(0.15 + 0.04 * longest if rotate else 0.45)
@@ -206,11 +224,11 @@ def sweep_plot(df: pd.DataFrame, param: str, path: Path,
             ax.plot(s["x"][~ok], np.full((~ok).sum(), top), "x", markersize=9,
                     color=bars[0].get_color(), clip_on=False)
     if log_y:
-        ax.set_yscale("log")
+        log_axis(ax, "y")
     ax.set_ylim(top=top)
     xs = x.to_numpy()
     if xs.min() > 0 and xs.max() / xs.min() > LOG_RATIO:
-        ax.set_xscale("log")
+        log_axis(ax, "x")
     ax.set_xlabel(param)
     ax.set_ylabel(f"{metric} (mean, 95% interval)")
     ax.set_title(f"{metric} against {param} (x on the top edge: failures, mean inf)",
