@@ -33,9 +33,9 @@ import pandas as pd
 from bench.kernel import git_output, machine
 from bench.types import InputError
 from reports.nightly import regression
-from reports.nightly.regression import (ALL_DATASETS, TIME_RATIO, VERDICT_COLUMNS, Baseline,
-                                SpeedReference, anchor, cell_mean, speed_rows, time_ratios,
-                                trial_table)
+from reports.nightly.regression import (ALL_DATASETS, MIN_TIMED, TIME_RATIO, VERDICT_COLUMNS,
+                                         Baseline, SpeedReference, anchor, cell_mean,
+                                         time_ratios, trial_table)
 from reports.results import SCORED
 from reports.tables import formatted, summary_table
 from reports.verdicts import (ROUNDING, TRIAL_KEY, any_regressed, equal_to_rounding, failed,
@@ -342,31 +342,42 @@ def _culprit(culprits: pd.DataFrame, run: int, method: str, dataset: str, metric
 def _speed_steps(hist: History, ids: list[int], series: str, k: int) -> list[dict]:
     """The speed change points of one series: per method, each run whose time ratio
     stepped against the median of the (up to `k`) runs before it since the method's last
-    step, so that a lasting step is one change point (see change_points)."""
+    step, so that a lasting step is one change point (see change_points). The verdict is
+    regression.speed_step's, on arrays of the method's ratios (runs x datasets): the page
+    is rebuilt after every nightly from the whole history."""
     rows = []
     cells = hist.cells[hist.cells["run"].isin(ids)]
     v = hist.verdicts
     limits = v[v["metric"] == TIME_RATIO].set_index(["run", "method"])["threshold"]
     for method, mine in cells.groupby("method", sort=False):
-        by_run = dict(tuple(mine.groupby("run", sort=False)))  # each run's rows, split once
-        runs = [r for r in ids if r in by_run]
+        ratio, timed = (mine.pivot_table(index="run", columns="dataset", values=c,
+                                         aggfunc="median", dropna=False)
+                        for c in (TIME_RATIO, "timed"))
+        runs = [r for r in ids if r in ratio.index]
+        ratio = ratio.loc[runs].to_numpy(np.float64)
+        timed = timed.loc[runs].to_numpy(np.float64)
         start = 0
         for i, run in enumerate(runs[1:], 1):
-            before = runs[max(start, i - k):i]
+            before = ratio[max(start, i - k):i]
+            judged = ~np.isnan(before).all(axis=0)  # a reference ratio: some run has one
+            ref = np.full(before.shape[1], np.nan)
+            ref[judged] = np.nanmedian(before[:, judged], axis=0)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                growth = np.log(ratio[i] / ref)
+            ok = (timed[i] >= MIN_TIMED) & np.isfinite(growth)
+            if not ok.any():
+                continue
             limit = limits.get((run, method), np.nan)
-            speed = (dict(speed=limit, speed_long=limit) if pd.notna(limit) else
-                     dict(speed=regression.SPEED, speed_long=regression.SPEED_LONG))
-            now = by_run[run][["method", "dataset", "timed", TIME_RATIO]]
-            earlier = pd.concat([by_run[r] for r in before])
-            [row] = speed_rows(now, SpeedReference(reference_ratios(earlier, before), ""),
-                               resamples=200, seed=0, **speed)
-            if row["verdict"] in ("regressed", "improved"):
+            speed = (limit, limit) if pd.notna(limit) else (regression.SPEED,
+                                                             regression.SPEED_LONG)
+            verdict, factor, _, _ = regression.speed_step(growth[ok], ref[ok], *speed)
+            if verdict in ("regressed", "improved"):
                 start = i
                 rows.append(dict(method=method, dataset=ALL_DATASETS, metric=TIME_RATIO,
-                                 series=series, run=run, previous=before[-1],
-                                 changed=row["pairs"], difference=row["difference"],
-                                 relative=row["difference"],
-                                 note=f"time ratio x{row['difference'] + 1:.3g} of the median "
+                                 series=series, run=run, previous=runs[i - 1],
+                                 changed=int(ok.sum()), difference=factor - 1,
+                                 relative=factor - 1,
+                                 note=f"time ratio x{factor:.3g} of the median "
                                       f"of the {len(before)} runs before"))
     return rows
 

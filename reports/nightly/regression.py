@@ -311,7 +311,8 @@ def baseline_speed(baseline: Baseline, about: str = "the baseline's time ratios"
 def speed_rows(cur: pd.DataFrame, reference: SpeedReference, speed: float,
                speed_long: float, resamples: int, seed: int) -> list[dict]:
     """One row per method of `cur` (time_ratios: method, dataset, timed, time_ratio)
-    against the reference's ratios (see the module docstring)."""
+    against the reference's ratios (see the module docstring); resamples=0: no interval
+    (ci_low, ci_high NaN), which the verdict does not use."""
     ref = reference.ratios
     note = f"reference: {reference.about}"
     rows = []
@@ -332,17 +333,26 @@ def speed_rows(cur: pd.DataFrame, reference: SpeedReference, speed: float,
                                   "reference ratio"))
             continue
         g = one["growth"].to_numpy()
-        low, high = _median_ci(g, resamples, seed)
-        growth = float(np.exp(np.median(g)))
-        before = float(np.exp(np.median(np.log(one["value"]))))
-        limit = speed if before < LONG else speed_long
-        verdict = ("regressed" if growth > 1 + limit else
-                   "improved" if growth < 1 / (1 + limit) else "unchanged")
+        low, high = _median_ci(g, resamples, seed) if resamples else (np.nan, np.nan)
+        verdict, growth, before, limit = speed_step(g, one["value"].to_numpy(), speed,
+                                                    speed_long)
         rows.append(dict(row, verdict=verdict, threshold=limit, mde=limit, baseline=before,
                          current=float(np.exp(np.median(np.log(one[TIME_RATIO])))),
                          difference=growth - 1, ci_low=np.exp(low) - 1,
                          ci_high=np.exp(high) - 1))
     return rows
+
+
+def speed_step(growth: np.ndarray, before: np.ndarray, speed: float,
+               speed_long: float) -> tuple[str, float, float, float]:
+    """One method's speed verdict from its cells' log growths (finite) and time ratios
+    before: (verdict, the median growth factor, the median ratio before, its threshold)."""
+    factor = float(np.exp(np.median(growth)))
+    level = float(np.exp(np.median(np.log(before))))
+    limit = speed if level < LONG else speed_long
+    verdict = ("regressed" if factor > 1 + limit else
+               "improved" if factor < 1 / (1 + limit) else "unchanged")
+    return verdict, factor, level, limit
 
 
 def anchor(*names: str) -> str:
