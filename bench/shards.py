@@ -183,8 +183,10 @@ def shard_work(suite: DictConfig) -> Work:
     groups = shard_cells(cells, shards, shard)
     alone = Work(groups, [c for g in groups for c in g], sum(map(len, groups)), {})
     hc = HydraConfig.get()
+    if shard is None or hc.mode != RunMode.MULTIRUN:
+        return alone
     sweep = Path(hc.sweep.dir)
-    if shard is None or hc.mode != RunMode.MULTIRUN or not (sweep / "multirun.yaml").is_file():
+    if not (sweep / "multirun.yaml").is_file():  # written by Hydra's sweeper before any job
         return alone
     folder = sweep / CLAIMS
     if not folder.is_dir():

@@ -10,8 +10,11 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from omegaconf import OmegaConf
+
+from bench.kernel import suite_cells
+from bench.shards import CLAIMS, data_groups, group_digest
 from conftest import SMALL_MAP
-from bench.shards import claimed
 from helpers import bench, table
 from needs import need, slurm_missing
 from test_sweeps import combined, resume_words, sharded_suite
@@ -73,30 +76,42 @@ def running_task(name: str, task: int, within: float = 60.0) -> str:
     raise AssertionError(f"task {task} of {name} did not start within {within} s")
 
 
-def claimed_by(out: Path, shard: int, within: float = 60.0) -> None:
-    """Wait until `shard` has claimed a dataset of the sweep below `out` (bench.shards)."""
+def hold(tmp_path: Path, sweep: Path, dataset: str, shard: int) -> None:
+    """Claim the dataset of sharded_suite's suite for `shard` before its sweep starts
+    (bench.shards: a file in the sweep's claims folder holding the shard's number)."""
+    suite = OmegaConf.load(tmp_path / "conf" / "suite" / "mini.yaml")
+    (group,) = [g for g in data_groups(suite_cells(suite)) if f"dataset={dataset}" in g[0][0]]
+    (sweep / CLAIMS).mkdir(parents=True)
+    (sweep / CLAIMS / group_digest(group)).write_text(f"{shard}\n")
+
+
+def begun(folder: Path, within: float = 60.0) -> None:
+    """Wait until a job has written rows into its folder's results.csv."""
     end = time.monotonic() + within
     while time.monotonic() < end:
-        if shard in claimed(next(out.glob("sweeps/*"), out)).values():
+        if (folder / "results.csv").is_file():
             return
         time.sleep(0.1)
-    raise AssertionError(f"shard {shard} claimed nothing within {within} s")
+    raise AssertionError(f"no rows in {folder} within {within} s")
 
 
 def test_a_cancelled_job_gives_the_incomplete_status_and_a_resume_completes_it(slurm,
                                                                                tmp_path):
-    # enough trials that shard 1 still runs its dataset when cancelled, and that shard 0,
-    # busy with its own, cannot have taken it over first (bench.shards)
+    # enough trials that shard 1 still runs its dataset when cancelled; shard 1 holds it
+    # from the start, so that shard 0, done with its own, cannot have taken it over
+    # (bench.shards) whichever job Slurm starts first
     suite = [*sharded_suite(tmp_path), "suite.trials=2000"]
+    folder = tmp_path / "out" / "sweeps" / "cancelled"
+    hold(tmp_path, folder, "approach", 1)
     name = f"affine-bench-test-{os.getpid()}"
     sweep = subprocess.Popen(
         [sys.executable, "-m", "bench", "-m", *suite, "suite.shards=2", "suite.shard=range(2)",
          *SLURM, f"hydra.launcher.name={name}", "progress=false",
-         f"out_root={tmp_path / 'out'}"], cwd=tmp_path, stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE, text=True)
+         f"out_root={tmp_path / 'out'}", f"hydra.sweep.dir={folder}"], cwd=tmp_path,
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         job = running_task(name, 1)
-        claimed_by(tmp_path / "out", 1)
+        begun(folder / "1_mini")
         assert run("scancel", job).returncode == 0
         cancelled = time.monotonic()
         out, err = sweep.communicate(timeout=300)
